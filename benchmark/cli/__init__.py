@@ -1,0 +1,48 @@
+"""The ``bench`` command line: each command parses, calls one library function and renders.
+
+Commands live in one module per room (scoring, data, baselines, leaderboard); this module builds the
+app and turns the library's :class:`~benchmark.errors.BenchmarkError` into a message and exit code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+from rich.console import Console
+
+from benchmark.errors import BenchmarkError
+
+app = typer.Typer(
+    name="bench",
+    help="Shifts vehicle motion prediction benchmark: score, validate, simulate, train and report.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+data_app = typer.Typer(help="Datasets: generate, inspect, render, ground truth.", no_args_is_help=True)
+list_app = typer.Typer(help="List registered entries.", no_args_is_help=True)
+app.add_typer(data_app, name="data")
+app.add_typer(list_app, name="list")
+
+err_console = Console(stderr=True, highlight=False)
+
+EXIT_INVALID_INPUT = 2
+
+
+def _register_commands() -> None:
+    # imported for their side effect of adding commands; none imports torch or SUMO at module level
+    from benchmark.cli import scoring  # noqa: F401
+
+
+def main() -> None:
+    """Entry point of the ``bench`` console script."""
+    _register_commands()
+    try:
+        app()
+    except BenchmarkError as error:
+        err_console.print(f"error: {error}", markup=False)
+        sys.exit(EXIT_INVALID_INPUT)
+    except KeyboardInterrupt:
+        err_console.print("interrupted", markup=False)
+        sys.exit(130)
