@@ -32,7 +32,7 @@ EXIT_INVALID_INPUT = 2
 
 def _register_commands() -> None:
     # imported for their side effect of adding commands; none imports torch or SUMO at module level
-    from benchmark.cli import scoring  # noqa: F401
+    from benchmark.cli import baselines, data, leaderboard, scoring, world  # noqa: F401
 
 
 def main() -> None:

@@ -1,0 +1,3 @@
+"""Commands of the `baselines` room."""
+
+from __future__ import annotations

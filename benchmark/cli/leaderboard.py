@@ -1,0 +1,3 @@
+"""Commands of the `leaderboard` room."""
+
+from __future__ import annotations

@@ -1,0 +1,3 @@
+"""Commands of the `world` room."""
+
+from __future__ import annotations
