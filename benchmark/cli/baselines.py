@@ -1,3 +1,142 @@
-"""Commands of the `baselines` room."""
+"""Commands of the `baselines` room: ``bench list baselines``, ``bench run-baseline``, ``bench train-baseline``,
+``bench predict``.
+
+torch and the models are imported inside the commands, so that ``import benchmark.cli`` stays light.
+"""
 
 from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from benchmark.cli import app, list_app
+
+console = Console(highlight=False)
+
+Preset = Annotated[str | None, typer.Option("--preset", "-p", help="Preset name (the baseline's default if omitted).")]
+Data = Annotated[Path | None, typer.Option("--data", help="Dataset folder (default: the embedded default benchmark).")]
+Device = Annotated[str, typer.Option("--device", help="cpu or cuda.")]
+Seed = Annotated[int, typer.Option("--seed", help="Run seed; ensemble members use seed, seed + 1, ...")]
+RunsDir = Annotated[Path, typer.Option("--runs-dir", help="Where training runs keep their checkpoints.")]
+
+
+@list_app.command("baselines")
+def list_baselines() -> None:
+    """Registered baselines with their presets (default first) and descriptions."""
+    from baselines.registry import BASELINES
+
+    table = Table("name", "trains", "presets", "description")
+    for name in BASELINES:
+        spec = BASELINES.get(name)
+        presets = [spec.default_preset] + [p for p in spec.presets if p != spec.default_preset]
+        table.add_row(name, "yes" if spec.trains else "no", ", ".join(presets), spec.description)
+    console.print(table)
+
+
+def _check_device(device: str) -> None:
+    if device not in ("cpu", "cuda"):
+        raise typer.BadParameter(f"--device must be cpu or cuda; got {device!r}")
+
+
+@app.command("run-baseline")
+def run_baseline(
+    name: Annotated[str, typer.Argument(help="Baseline name (see `bench list baselines`).")],
+    preset: Preset = None,
+    data: Data = None,
+    epochs: Annotated[int | None, typer.Option("--epochs", help="Total training epochs (keeps the schedule's shape).")] = None,
+    device: Device = "cpu",
+    out: Annotated[Path | None, typer.Option("--out", help="Submission path [default: submissions/NAME.npz].")] = None,
+    pb: Annotated[bool, typer.Option("--pb", help="Also write the Shifts protobuf submission (same stem, .pb).")] = False,
+    seed: Seed = 0,
+    runs_dir: RunsDir = Path("runs"),
+    team: Annotated[str, typer.Option("--team", help="Team name in the submission metadata.")] = "shifts-bench",
+) -> None:
+    """Train (or reuse a matching checkpoint), predict dev and eval, write the eval submission, score it."""
+    _check_device(device)
+    from baselines.run import run_baseline as run
+
+    result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out or Path("submissions") / f"{name}.npz",
+                 pb=pb, seed=seed, runs_dir=runs_dir, team=team, progress=True)
+    if result is None:  # a non-zero rank of a torchrun job
+        return
+    trained = result.trained
+    console.print(_metrics_table({"dev": result.dev_metrics, "eval": result.eval_metrics},
+                                 f"{name} ({trained.preset}, seed {trained.seed})"))
+    if trained.spec.trains:
+        state = "reused the finished checkpoints in" if trained.reused else "trained into"
+        console.print(f"{state} {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
+    console.print(f"wrote {result.submission_path} ({result.eval.submission.n} requests)")
+    _speed(device, result.dev, result.eval)
+
+
+@app.command("train-baseline")
+def train_baseline(
+    name: Annotated[str, typer.Argument(help="Baseline name (see `bench list baselines`).")],
+    preset: Preset = None,
+    data: Data = None,
+    epochs: Annotated[int | None, typer.Option("--epochs", help="Total training epochs (keeps the schedule's shape).")] = None,
+    device: Device = "cpu",
+    seed: Seed = 0,
+    runs_dir: RunsDir = Path("runs"),
+) -> None:
+    """Train only; runs under `torchrun --nproc_per_node N -m benchmark train-baseline ...` (docs/training.md)."""
+    _check_device(device)
+    import torch.distributed as dist
+
+    from baselines.run import train_baseline as train
+
+    trained = train(name, preset, data_dir=data, epochs=epochs, device=device, seed=seed, runs_dir=runs_dir,
+                    progress=True)
+    if dist.is_initialized() and dist.get_rank() != 0:
+        return
+    for m, history in enumerate(trained.history):
+        best = min(history, key=lambda r: r.dev.get("cnll_in", r.dev.get("cnll_all", r.loss)), default=None)
+        if best is not None:
+            console.print(f"member {m}: {len(history)} epochs, best epoch {best.epoch} "
+                          f"(dev cNLL in-distribution {best.dev.get('cnll_in', float('nan')):.3f})")
+    console.print(f"checkpoints in {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
+
+
+@app.command("predict")
+def predict(
+    name: Annotated[str, typer.Argument(help="Baseline name.")],
+    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="A best.pt / last.pt file, or a run folder.")],
+    data: Data = None,
+    split: Annotated[str, typer.Option("--split", help="train, dev or eval.")] = "eval",
+    out: Annotated[Path | None, typer.Option("--out", help="Write the submission here (.npz).")] = None,
+    pb: Annotated[bool, typer.Option("--pb", help="Also write the Shifts protobuf submission.")] = False,
+    device: Device = "cpu",
+    batch_size: Annotated[int, typer.Option("--batch-size")] = 256,
+) -> None:
+    """Inference only with a trained checkpoint; prints metrics and the speed."""
+    _check_device(device)
+    from baselines.run import predict_checkpoint
+
+    result = predict_checkpoint(name, checkpoint, data_dir=data, split=split, out=out, pb=pb, device=device,
+                                batch_size=batch_size)
+    console.print(_metrics_table({split: result.metrics}, f"{name} from {checkpoint}"))
+    if result.submission_path is not None:
+        console.print(f"wrote {result.submission_path} ({result.prediction.submission.n} requests)")
+    _speed(device, result.prediction)
+
+
+def _metrics_table(splits: dict[str, dict[str, float]], title: str) -> Table:
+    table = Table("split", "subset", "cNLL", "minADE (m)", "minFDE (m)", title=title)
+    for split, metrics in splits.items():
+        for subset in ("in", "shifted", "all"):
+            if f"cnll_{subset}" in metrics:
+                table.add_row(split, subset, *(f"{metrics[f'{m}_{subset}']:.3f}" for m in ("cnll", "min_ade", "min_fde")))
+    return table
+
+
+def _speed(device: str, *predictions: Any) -> None:
+    import torch
+
+    n = sum(p.submission.n for p in predictions)
+    seconds = sum(p.seconds for p in predictions)
+    where = f"CPU, {torch.get_num_threads()} threads" if device == "cpu" else "GPU"
+    console.print(f"inference: {n / max(seconds, 1e-9):.1f} requests/s ({n} requests, {seconds:.2f} s, {where})")

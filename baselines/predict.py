@@ -1,0 +1,147 @@
+"""Inference: trained members -> :class:`~baselines.registry.Prediction`, and a whole split -> a submission.
+
+A learned baseline's member is a ``torch.nn.Module`` with
+
+- ``forward(raster, kinematics, noise) -> ModelOutput`` (see :mod:`baselines.batch`),
+- ``noise_shape``: ``(K, D)`` of the decoder noise it takes, or None,
+- ``config``: its model config dataclass.
+
+At evaluation the noise is keyed by ``(seed, request)``, so a predictor gives the same numbers for a
+request whatever batch it is in, and twice in a row.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from baselines.batch import collate, model_inputs
+from baselines.registry import Prediction, Predictor
+from baselines.rip import EnsembleConfig, rip_combine
+from benchmark.formats.types import Submission
+
+EVAL_SALT = 0  # noise salt at evaluation; training uses 1 + epoch
+
+
+class ModelPredictor:
+    """Predicts with M members: the member itself for M = 1, robust imitative planning for M > 1.
+
+    Args:
+        members: trained (or fresh) modules with the interface of this module's docstring.
+        ensemble: aggregation rules (its ``size`` is not checked against ``len(members)``).
+        seed: salt of the evaluation noise.
+        device: where the members run.
+    """
+
+    def __init__(self, members: Sequence[nn.Module], ensemble: EnsembleConfig | None = None, seed: int = 0,
+                 device: str | torch.device = "cpu") -> None:
+        self.device = torch.device(device)
+        self.members = [member.to(self.device) for member in members]
+        self.ensemble = ensemble or EnsembleConfig(size=len(self.members))
+        self.seed = seed
+
+    @torch.no_grad()
+    def predict(self, batch: Mapping[str, Any]) -> Prediction:
+        """Predict a collated batch; members are put in eval mode for the call and restored after.
+
+        Returns:
+            trajectories (B, K, 25, 2), weights (B, K), uncertainty (B,), float32 numpy.
+        """
+        trajectories, log_weights, uncertainty = [], [], []
+        for member in self.members:
+            was_training = member.training
+            member.eval()
+            try:
+                inputs = model_inputs(batch, self.device, member.noise_shape, (self.seed, EVAL_SALT))
+                out = member(*inputs)
+            finally:
+                member.train(was_training)
+            trajectories.append(out.trajectories.float())
+            log_weights.append(torch.log_softmax(out.logits.float(), dim=-1))
+            uncertainty.append(out.uncertainty.float())
+        traj, weights, u = rip_combine(torch.stack(trajectories), torch.stack(log_weights),
+                                       torch.stack(uncertainty), self.ensemble)
+        weights = weights.double()
+        weights = weights / weights.sum(dim=-1, keepdim=True)  # exact in float64 before the float32 cast
+        return Prediction(traj.cpu().numpy().astype(np.float32), weights.cpu().numpy().astype(np.float32),
+                          u.cpu().numpy().astype(np.float32))
+
+
+@dataclass(frozen=True, eq=False)
+class SplitPrediction:
+    """Predictions of a whole split, with what the scorer and the training loop need beside them.
+
+    Attributes:
+        submission: the predictions as a :class:`~benchmark.formats.types.Submission`.
+        ground_truth: (N, T, 2) float32 futures (zeros where ``has_ground_truth`` is False).
+        has_ground_truth: (N,) bool.
+        seconds: wall time of the prediction loop, data loading included.
+    """
+
+    submission: Submission
+    ground_truth: np.ndarray
+    has_ground_truth: np.ndarray
+    seconds: float
+
+    @property
+    def requests_per_s(self) -> float:
+        """Inference speed."""
+        return self.submission.n / max(self.seconds, 1e-9)
+
+
+def predict_dataset(predictor: Predictor, dataset: Any, batch_size: int = 256, num_workers: int = 0,
+                    metadata: Mapping[str, Any] | None = None) -> SplitPrediction:
+    """Run ``predictor`` over every request of a map-style ``dataset``, in order.
+
+    Args:
+        predictor: any :class:`~baselines.registry.Predictor`.
+        dataset: items of the request contract (``RequestDataset`` or ``SyntheticRequests``).
+        batch_size: requests per call.
+        num_workers: DataLoader workers.
+        metadata: stored in the submission (team, method, ...).
+    """
+    loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False,
+                                         num_workers=num_workers, collate_fn=collate)
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("scene_id", "track_id", "is_ood", "trajectories",
+                                                          "weights", "uncertainty", "ground_truth", "has_gt")}
+    start = time.perf_counter()
+    for batch in loader:
+        prediction = predictor.predict(batch)
+        parts["trajectories"].append(prediction.trajectories)
+        parts["weights"].append(prediction.weights)
+        parts["uncertainty"].append(prediction.uncertainty)
+        parts["scene_id"].append(np.asarray(list(batch["scene_id"]), dtype=str))
+        for key, name in (("track_id", "track_id"), ("is_ood", "is_ood"), ("ground_truth", "ground_truth"),
+                          ("has_gt", "has_ground_truth")):
+            parts[key].append(_numpy(batch[name]))
+    seconds = time.perf_counter() - start
+    arrays = {k: np.concatenate(v) for k, v in parts.items()} if len(dataset) else _empty()
+    submission = Submission(
+        scene_id=arrays["scene_id"].astype(str),
+        track_id=arrays["track_id"].astype(np.int64),
+        trajectories=arrays["trajectories"].astype(np.float32),
+        weights=arrays["weights"].astype(np.float32),
+        uncertainty=arrays["uncertainty"].astype(np.float32),
+        mode_mask=np.ones(arrays["weights"].shape, dtype=bool),
+        is_ood=arrays["is_ood"].astype(bool),
+        metadata=dict(metadata or {}),
+    )
+    return SplitPrediction(submission, arrays["ground_truth"].astype(np.float32),
+                           arrays["has_gt"].astype(bool), seconds)
+
+
+def _numpy(x: Any) -> np.ndarray:
+    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+
+
+def _empty() -> dict[str, np.ndarray]:
+    return {"scene_id": np.zeros(0, str), "track_id": np.zeros(0, np.int64), "is_ood": np.zeros(0, bool),
+            "trajectories": np.zeros((0, 1, 25, 2), np.float32), "weights": np.zeros((0, 1), np.float32),
+            "uncertainty": np.zeros(0, np.float32), "ground_truth": np.zeros((0, 25, 2), np.float32),
+            "has_gt": np.zeros(0, bool)}

@@ -1,0 +1,300 @@
+"""Train (or reuse), predict, write and score a baseline: what ``bench run-baseline`` and ``bench predict`` call.
+
+A learned baseline's members are trained into ``runs/<name>/<preset>-seed<seed>-<fingerprint>/member-<m>/``
+where the fingerprint hashes the full config, the seed and the training data; a later run with the same
+three finds the finished checkpoints there and only predicts, and an interrupted one resumes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset
+from baselines.registry import BaselineSpec, Predictor, config_from_dict, config_to_dict, get_baseline
+from baselines.train import EpochRecord, dev_metrics, init_distributed, load_checkpoint, train
+from benchmark.errors import BenchmarkError
+from benchmark.provenance import package_version
+
+SPLITS = ("train", "dev", "eval")
+
+
+def open_split(data_dir: str | os.PathLike[str], split: str) -> Any:
+    """The torch dataset of one split of a dataset folder (the data layer's ``RequestDataset``)."""
+    try:
+        from benchmark.data.torch_dataset import RequestDataset
+    except ImportError as error:
+        raise BenchmarkError(
+            "reading a dataset folder needs the data layer (benchmark.data.torch_dataset), which is not "
+            "installed in this tree"
+        ) from error
+    return RequestDataset(Path(data_dir), split=split)
+
+
+def default_data_dir() -> Path:
+    """The embedded default benchmark, generated on first use."""
+    try:
+        from benchmark.world import ensure_benchmark
+    except ImportError as error:
+        raise BenchmarkError("no --data given and the simulated benchmark (benchmark.world) is not installed") from error
+    return Path(ensure_benchmark("default"))
+
+
+def data_fingerprint(source: str | os.PathLike[str] | Any) -> str:
+    """A short hash identifying training data: a dataset's own ``fingerprint``, or a folder's file list.
+
+    For a folder it hashes every file's relative path and size (not contents, which can be large),
+    skipping dot-folders such as render caches.
+    """
+    if not isinstance(source, (str, os.PathLike)):
+        own = getattr(source, "fingerprint", None)
+        return str(own) if own is not None else f"{type(source).__name__}:{len(source)}"
+    root = Path(source)
+    digest = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        relative = path.relative_to(root)
+        if not any(part.startswith(".") for part in relative.parts):
+            digest.update(f"{relative.as_posix()}\0{path.stat().st_size}\n".encode())
+    return digest.hexdigest()[:16]
+
+
+@dataclass(frozen=True, eq=False)
+class TrainedBaseline:
+    """A baseline ready to predict.
+
+    Attributes:
+        spec: the registry entry.
+        preset: preset name, or None for a config passed in.
+        config: the exact config.
+        seed: run seed (members use seed, seed + 1, ...).
+        members: trained modules (learned baselines) or the predictor itself.
+        run_dir: where the members' checkpoints are (None for baselines that do not train).
+        train_seconds: total training time of all members, earlier interrupted runs included.
+        reused: every member came from a finished checkpoint; nothing was trained now.
+        history: per member, its epoch records.
+    """
+
+    spec: BaselineSpec
+    preset: str | None
+    config: Any
+    seed: int
+    members: list[Any]
+    run_dir: Path | None = None
+    train_seconds: float = 0.0
+    reused: bool = False
+    history: list[list[EpochRecord]] = field(default_factory=list)
+
+    def predictor(self, device: str | torch.device = "cpu") -> Predictor:
+        """The predictor of the trained members (RIP when there are several)."""
+        if not self.spec.trains:
+            return self.members[0]
+        return ModelPredictor(self.members, ensemble=self.config.ensemble, seed=self.seed, device=device)
+
+
+def resolve_config(spec: BaselineSpec, preset: str | None, epochs: int | None) -> Any:
+    """The preset's config, with the training schedule stretched to ``epochs`` when given."""
+    config = spec.config(preset)
+    if epochs is not None:
+        if not spec.trains:
+            raise BenchmarkError(f"baseline {spec.name!r} does not train; --epochs does not apply")
+        config = dataclasses.replace(config, train=config.train.with_epochs(epochs))
+    return config
+
+
+def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.PathLike[str] | None = None,
+                   datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
+                   seed: int = 0, runs_dir: str | os.PathLike[str] = "runs", progress: bool = False) -> TrainedBaseline:
+    """Train every member of a baseline, or load them when a finished run with the same fingerprint exists.
+
+    Under ``torchrun`` every rank must call this; all ranks return the trained members.
+
+    Args:
+        name: registry name.
+        preset: preset name (the baseline's default when None).
+        data_dir: dataset folder with ``train`` and ``dev`` splits (default benchmark when both this and
+            ``datasets`` are None).
+        datasets: in-memory splits ``{"train": ..., "dev": ...}`` used instead of ``data_dir``.
+        epochs: total epochs (the schedule keeps its AdamW/SGD proportions).
+        device: ``"cpu"`` or ``"cuda"``.
+        seed: run seed.
+        runs_dir: root of the run folders.
+        progress: rich progress bars.
+    """
+    spec = get_baseline(name)
+    preset = preset or spec.default_preset
+    config = resolve_config(spec, preset, epochs)
+    if not spec.trains:
+        return TrainedBaseline(spec, preset, config, seed, [spec.factory(config, seed)])
+    splits = _splits(data_dir, datasets, ("train", "dev"))
+    ctx = init_distributed(device)
+    run_info = {"baseline": name, "preset": preset, "config": config_to_dict(config), "seed": seed,
+                "data": data_fingerprint(datasets["train"] if datasets else splits["train"].source)}
+    key = hashlib.sha256(json.dumps(run_info, sort_keys=True).encode()).hexdigest()[:12]
+    run_dir = Path(runs_dir) / name / f"{preset}-seed{seed}-{key}"
+    members, histories, seconds, reused = [], [], 0.0, True
+    for m in range(config.ensemble.size):
+        model = spec.factory(config, seed + m)
+        result = train(model, config.train, splits["train"].dataset, splits["dev"].dataset,
+                       out_dir=run_dir / f"member-{m}", seed=seed + m, run_info={**run_info, "member": m},
+                       device=ctx.device, resume=True, progress=progress)
+        model.load_state_dict(load_checkpoint(result.best_path, ctx.device)["model"])
+        members.append(model)
+        histories.append(result.history)
+        seconds += result.train_seconds
+        reused &= result.resumed_epochs == config.train.epochs
+    return TrainedBaseline(spec, preset, config, seed, members, run_dir, seconds, reused, histories)
+
+
+@dataclass(frozen=True)
+class _Split:
+    dataset: Any
+    source: Any
+
+
+def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...]) -> dict[str, _Split]:
+    if datasets is not None:
+        missing = [n for n in names if n not in datasets]
+        if missing:
+            raise BenchmarkError(f"datasets must have the splits {', '.join(names)}; missing {', '.join(missing)}")
+        return {n: _Split(datasets[n], datasets[n]) for n in names}
+    root = Path(data_dir) if data_dir is not None else default_data_dir()
+    return {n: _Split(open_split(root, n), root) for n in names}
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """What ``bench run-baseline`` reports.
+
+    Attributes:
+        trained: the trained baseline.
+        dev, eval: predictions of the dev and eval splits.
+        dev_metrics, eval_metrics: mean cNLL, minADE, minFDE per subset (see ``baselines.train.dev_metrics``).
+        submission_path: the eval submission written, or None.
+    """
+
+    trained: TrainedBaseline
+    dev: SplitPrediction
+    eval: SplitPrediction
+    dev_metrics: dict[str, float]
+    eval_metrics: dict[str, float]
+    submission_path: Path | None
+
+
+def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.PathLike[str] | None = None,
+                 datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
+                 out: str | os.PathLike[str] | None = None, pb: bool = False, seed: int = 0,
+                 runs_dir: str | os.PathLike[str] = "runs", team: str = "shifts-bench",
+                 batch_size: int = 256, progress: bool = False) -> RunResult | None:
+    """Train or reuse a baseline, predict dev and eval, write the eval submission, score both.
+
+    Args:
+        out: submission path (``.npz``); None writes nothing. ``pb`` also writes the Shifts protobuf
+            form beside it (same stem, ``.pb``).
+        team: the submission's ``team`` metadata.
+        Others: as :func:`train_baseline`; ``datasets`` must then also hold ``"eval"``.
+
+    Returns:
+        The result on rank 0; None on the other ranks of a torchrun job.
+    """
+    resolve_config(get_baseline(name), preset, epochs)  # unknown names fail first
+    if out is not None:
+        _submission_writer()  # fail before training, not after
+    trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
+                             seed=seed, runs_dir=runs_dir, progress=progress)
+    if torch.distributed.is_initialized() and torch.distributed.get_rank() != 0:
+        return None
+    splits = _splits(data_dir, datasets, ("dev", "eval"))
+    predictor = trained.predictor(device)
+    metadata = {"team": team, "method": name, "preset": trained.preset, "seed": seed,
+                "training_seconds": round(trained.train_seconds, 3), "package_version": package_version(),
+                "description": trained.spec.description, "config": config_to_dict(trained.config)}
+    dev = predict_dataset(predictor, splits["dev"].dataset, batch_size=batch_size, metadata=metadata)
+    ev = predict_dataset(predictor, splits["eval"].dataset, batch_size=batch_size, metadata=metadata)
+    path = None
+    if out is not None:
+        path = write_submission(ev, out, pb=pb)
+    return RunResult(trained, dev, ev, _metrics(dev), _metrics(ev), path)
+
+
+def _metrics(split: SplitPrediction) -> dict[str, float]:
+    sub = split.submission
+    return dev_metrics(sub.trajectories, sub.weights, split.ground_truth, split.has_ground_truth, sub.is_ood)
+
+
+def _submission_writer():
+    try:
+        from benchmark.formats import save_submission
+    except ImportError as error:
+        raise BenchmarkError("writing a submission needs benchmark.formats.save_submission, which is not "
+                             "installed in this tree") from error
+    return save_submission
+
+
+def write_submission(split: SplitPrediction, out: str | os.PathLike[str], pb: bool = False) -> Path:
+    """Write a split's submission to ``out`` (and ``out`` with suffix ``.pb`` when ``pb``)."""
+    save = _submission_writer()
+    path = Path(out)
+    save(split.submission, path)
+    if pb:
+        save(split.submission, path.with_suffix(".pb"))
+    return path
+
+
+@dataclass(frozen=True, eq=False)
+class PredictResult:
+    """What ``bench predict`` reports: the split's predictions, their metrics, where they were written."""
+
+    prediction: SplitPrediction
+    metrics: dict[str, float]
+    submission_path: Path | None
+
+
+def load_trained(name: str, checkpoint: str | os.PathLike[str], device: str = "cpu") -> TrainedBaseline:
+    """Rebuild a trained baseline from a checkpoint file or a run folder (``member-*/best.pt``).
+
+    Raises:
+        BenchmarkError: no checkpoint there, or one of another baseline.
+    """
+    spec = get_baseline(name)
+    if not spec.trains:
+        raise BenchmarkError(f"baseline {name!r} does not train and has no checkpoints; use bench run-baseline")
+    root = Path(checkpoint)
+    paths = [root] if root.is_file() else sorted(root.glob("member-*/best.pt")) or [root / "best.pt"]
+    members, config, seed = [], None, 0
+    for path in paths:
+        state = load_checkpoint(path, device)
+        run = state.get("run") or {}
+        if run.get("baseline") != name:
+            raise BenchmarkError(f"{path} is a checkpoint of baseline {run.get('baseline')!r}, not {name!r}")
+        config = config_from_dict(spec.config_cls, run["config"])
+        seed = int(run.get("seed", 0))
+        model = spec.factory(config, state["seed"])
+        model.load_state_dict(state["model"])
+        members.append(model)
+    return TrainedBaseline(spec, run.get("preset"), config, seed, members, root if root.is_dir() else root.parent)
+
+
+def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str], *, data_dir: str | os.PathLike[str] | None = None,
+                       dataset: Any | None = None, split: str = "eval", out: str | os.PathLike[str] | None = None,
+                       pb: bool = False, device: str = "cpu", batch_size: int = 256) -> PredictResult:
+    """Inference only: predict one split with a trained checkpoint (and write its submission)."""
+    if split not in SPLITS:
+        raise BenchmarkError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
+    get_baseline(name)
+    if out is not None:
+        _submission_writer()
+    trained = load_trained(name, checkpoint, device)
+    data = dataset if dataset is not None else open_split(data_dir if data_dir is not None else default_data_dir(), split)
+    metadata = {"method": name, "preset": trained.preset, "seed": trained.seed, "package_version": package_version(),
+                "checkpoint": str(checkpoint)}
+    prediction = predict_dataset(trained.predictor(device), data, batch_size=batch_size, metadata=metadata)
+    path = write_submission(prediction, out, pb=pb) if out is not None else None
+    return PredictResult(prediction, _metrics(prediction), path)
