@@ -28,9 +28,9 @@ def mixture_nll(trajectories: torch.Tensor, log_weights: torch.Tensor, ground_tr
     Returns:
         (B,) cNLL >= 0 when the weights sum to 1; computed in float32 or wider.
     """
-    trajectories, ground_truth = trajectories.float(), ground_truth.float()
-    squared = (trajectories - ground_truth[:, None]).square().sum(dim=(-2, -1))  # (B, K)
-    return -torch.logsumexp(log_weights.float() - 0.5 * squared, dim=-1)
+    dtype = torch.promote_types(trajectories.dtype, torch.float32)  # bf16 under autocast -> float32
+    squared = (trajectories.to(dtype) - ground_truth.to(dtype)[:, None]).square().sum(dim=(-2, -1))  # (B, K)
+    return -torch.logsumexp(log_weights.to(dtype) - 0.5 * squared, dim=-1)
 
 
 def displacement_errors(trajectories: torch.Tensor, ground_truth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -65,6 +65,9 @@ class BaselineSpec:
     factory: Callable[[Any, int], Any]
     trains: bool
 
+    def __repr__(self) -> str:  # short: it appears in registry messages
+        return f"BaselineSpec({self.name!r})"
+
     def config(self, preset: str | None = None) -> Any:
         """The config of ``preset`` (the default preset when None); unknown names get "did you mean"."""
         preset = self.default_preset if preset is None else preset

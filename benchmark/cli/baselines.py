@@ -15,7 +15,10 @@ from rich.table import Table
 
 from benchmark.cli import app, list_app
 
-console = Console(highlight=False)
+
+
+def _console() -> Console:
+    return Console(highlight=False)  # made per command, so that it sees the terminal of the call
 
 Preset = Annotated[str | None, typer.Option("--preset", "-p", help="Preset name (the baseline's default if omitted).")]
 Data = Annotated[Path | None, typer.Option("--data", help="Dataset folder (default: the embedded default benchmark).")]
@@ -34,7 +37,7 @@ def list_baselines() -> None:
         spec = BASELINES.get(name)
         presets = [spec.default_preset] + [p for p in spec.presets if p != spec.default_preset]
         table.add_row(name, "yes" if spec.trains else "no", ", ".join(presets), spec.description)
-    console.print(table)
+    _console().print(table)
 
 
 def _check_device(device: str) -> None:
@@ -56,6 +59,7 @@ def run_baseline(
     team: Annotated[str, typer.Option("--team", help="Team name in the submission metadata.")] = "shifts-bench",
 ) -> None:
     """Train (or reuse a matching checkpoint), predict dev and eval, write the eval submission, score it."""
+    console = _console()
     _check_device(device)
     from baselines.run import run_baseline as run
 
@@ -70,7 +74,7 @@ def run_baseline(
         state = "reused the finished checkpoints in" if trained.reused else "trained into"
         console.print(f"{state} {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
     console.print(f"wrote {result.submission_path} ({result.eval.submission.n} requests)")
-    _speed(device, result.dev, result.eval)
+    _speed(console, device, result.dev, result.eval)
 
 
 @app.command("train-baseline")
@@ -84,6 +88,7 @@ def train_baseline(
     runs_dir: RunsDir = Path("runs"),
 ) -> None:
     """Train only; runs under `torchrun --nproc_per_node N -m benchmark train-baseline ...` (docs/training.md)."""
+    console = _console()
     _check_device(device)
     import torch.distributed as dist
 
@@ -113,6 +118,7 @@ def predict(
     batch_size: Annotated[int, typer.Option("--batch-size")] = 256,
 ) -> None:
     """Inference only with a trained checkpoint; prints metrics and the speed."""
+    console = _console()
     _check_device(device)
     from baselines.run import predict_checkpoint
 
@@ -121,7 +127,7 @@ def predict(
     console.print(_metrics_table({split: result.metrics}, f"{name} from {checkpoint}"))
     if result.submission_path is not None:
         console.print(f"wrote {result.submission_path} ({result.prediction.submission.n} requests)")
-    _speed(device, result.prediction)
+    _speed(console, device, result.prediction)
 
 
 def _metrics_table(splits: dict[str, dict[str, float]], title: str) -> Table:
@@ -133,7 +139,7 @@ def _metrics_table(splits: dict[str, dict[str, float]], title: str) -> Table:
     return table
 
 
-def _speed(device: str, *predictions: Any) -> None:
+def _speed(console: Console, device: str, *predictions: Any) -> None:
     import torch
 
     n = sum(p.submission.n for p in predictions)

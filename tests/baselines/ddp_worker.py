@@ -1,0 +1,43 @@
+"""One rank of the DDP test: ``torchrun --standalone --nproc_per_node 2 ddp_worker.py OUT_DIR``.
+
+Trains the tiny ViT-transformer on a synthetic split through the same ``init_distributed`` + ``train``
+path as ``bench train-baseline`` under torchrun; rank 0 writes OUT_DIR/last.pt.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+from conftest import small, split  # noqa: E402
+
+
+def job():
+    """The model, config and data shared by the distributed run and its single-process reference."""
+    from baselines.registry import get_baseline
+
+    spec = get_baseline("vit_transformer")
+    config = small(spec.config("tiny"))
+    # 1 AdamW + 1 SGD epoch of 4 steps each; global batch 16 = 2 ranks x 8
+    config = dataclasses.replace(config, train=dataclasses.replace(config.train, global_batch_size=16))
+    return spec, config, split(64, "ddp")
+
+
+def main(out_dir: str) -> None:
+    import torch.distributed as dist
+
+    from baselines.train import init_distributed, train
+
+    torch.set_num_threads(1)
+    ctx = init_distributed("cpu")
+    spec, config, data = job()
+    train(spec.factory(config, 0), config.train, data, out_dir=out_dir, seed=0, device=ctx.device)
+    dist.destroy_process_group()
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])

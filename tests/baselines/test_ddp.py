@@ -1,0 +1,36 @@
+"""Two CPU ranks (gloo, launched by torchrun) train to the same weights as one process with the same global batch."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from baselines.train import load_checkpoint, train
+
+import ddp_worker
+
+
+@pytest.mark.slow
+def test_two_gloo_ranks_match_one_process(tmp_path):
+    env = {**os.environ, "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[2]), os.environ.get("PYTHONPATH", "")])}
+    command = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+               str(Path(ddp_worker.__file__)), str(tmp_path / "ddp")]
+    out = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-4000:]
+    distributed = load_checkpoint(tmp_path / "ddp" / "last.pt")
+
+    spec, config, data = ddp_worker.job()
+    single = train(spec.factory(config, 0), config.train, data, out_dir=tmp_path / "single", seed=0)
+    reference = load_checkpoint(single.last_path)
+
+    assert distributed["step"] == reference["step"] == 8  # 2 epochs x 64 / 16
+    assert distributed["optimizer_kind"] == reference["optimizer_kind"] == "sgd"
+    for key, value in reference["model"].items():
+        torch.testing.assert_close(distributed["model"][key], value, rtol=1e-4, atol=1e-5, msg=key)
+    for a, b in zip(distributed["history"], reference["history"]):
+        assert a["loss"] == pytest.approx(b["loss"], rel=1e-4)
+        assert a["uncertainty_rmse"] == pytest.approx(b["uncertainty_rmse"], rel=1e-4)

@@ -1,0 +1,147 @@
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from baselines.batch import collate, model_inputs
+from baselines.losses import motion_loss
+from baselines.registry import config_from_dict, get_baseline
+from baselines.train import TrainConfig, load_checkpoint, train
+from benchmark.errors import BenchmarkError
+from benchmark.provenance import package_version
+
+from conftest import small, split
+
+LEARNED = ["cnn", "vit_transformer"]
+
+
+def _setup(name, **train_changes):
+    spec = get_baseline(name)
+    config = small(spec.config("tiny"))
+    config = dataclasses.replace(config, train=dataclasses.replace(config.train, **train_changes))
+    return spec, config
+
+
+def _loss(model, batch):
+    model.eval()
+    with torch.no_grad():
+        out = model(*model_inputs(batch, "cpu", model.noise_shape, (0, 99)))
+        return motion_loss(out.trajectories, out.logits, out.uncertainty, batch["ground_truth"],
+                           batch["has_ground_truth"]).total.item()
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_a_few_epochs_reduce_the_loss(name, tmp_path):
+    spec, config = _setup(name, adamw_epochs=5, sgd_epochs=0)
+    data = split(64, "train", ood_fraction=0.0)
+    batch = collate([data[i] for i in range(32)])
+    model = spec.factory(config, 0)
+    before = _loss(model, batch)
+    train(model, config.train, data, out_dir=tmp_path, seed=0)
+    after = _loss(model, batch)
+    assert after < 0.6 * before, (before, after)
+
+
+def test_checkpoint_carries_config_seed_version_and_state(tmp_path):
+    spec, config = _setup("cnn", adamw_epochs=1)
+    model = spec.factory(config, 7)
+    result = train(model, config.train, split(32, "train"), split(8, "dev"), out_dir=tmp_path, seed=7,
+                   run_info={"baseline": "cnn", "config": dataclasses.asdict(config)})
+    last = load_checkpoint(result.last_path)
+    assert last["seed"] == 7 and last["completed"] and last["epoch"] == 1
+    assert last["provenance"]["package_version"] == package_version()
+    assert config_from_dict(spec.config_cls, last["run"]["config"]) == config
+    assert last["train_config"]["global_batch_size"] == config.train.global_batch_size
+    assert last["optimizer_kind"] == "adamw" and last["optimizer"]["state"]
+    assert last["step"] == 2 and isinstance(last["rng"]["torch"], torch.Tensor)
+    # the weights load into a fresh model and predict exactly as the trained one
+    fresh = spec.factory(config, 0)
+    fresh.load_state_dict(load_checkpoint(result.best_path)["model"])
+    batch = collate([split(4, "x")[i] for i in range(4)])
+    a = model.eval()(*model_inputs(batch, "cpu", None, (0,)))
+    b = fresh.eval()(*model_inputs(batch, "cpu", None, (0,)))
+    torch.testing.assert_close(a.trajectories, b.trajectories, rtol=0, atol=0)
+
+
+class Interrupted(Exception):
+    pass
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_resume_continues_exactly_as_an_uninterrupted_run(name, tmp_path):
+    # vit tiny: 1 AdamW epoch then 1 SGD epoch, so the resume also crosses the optimiser switch
+    spec, config = _setup(name, adamw_epochs=1, sgd_epochs=1) if name == "vit_transformer" else _setup(name, adamw_epochs=2)
+    data, dev = split(48, "train"), split(8, "dev")
+    straight = spec.factory(config, 0)
+    train(straight, config.train, data, dev, out_dir=tmp_path / "straight", seed=0)
+
+    def stop(record):
+        if record.epoch == 1:
+            raise Interrupted
+
+    first = spec.factory(config, 0)
+    with pytest.raises(Interrupted):
+        train(first, config.train, data, dev, out_dir=tmp_path / "resumed", seed=0, on_epoch_end=stop)
+    torch.manual_seed(12345)  # a different global RNG state must not matter: the checkpoint restores it
+    resumed = spec.factory(config, 0)
+    result = train(resumed, config.train, data, dev, out_dir=tmp_path / "resumed", seed=0)
+    assert result.resumed_epochs == 1 and [r.epoch for r in result.history] == [1, 2]
+    for (key, a), b in zip(straight.state_dict().items(), resumed.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=key)
+
+
+def test_resume_refuses_a_checkpoint_of_another_run(tmp_path):
+    spec, config = _setup("cnn", adamw_epochs=1)
+    data = split(32, "train")
+    train(spec.factory(config, 0), config.train, data, out_dir=tmp_path, seed=0)
+    with pytest.raises(BenchmarkError, match="belongs to another run \\(seed differs"):
+        train(spec.factory(config, 1), config.train, data, out_dir=tmp_path, seed=1)
+
+
+def test_finished_run_is_returned_without_training(tmp_path):
+    spec, config = _setup("cnn", adamw_epochs=1)
+    data = split(32, "train")
+    model = spec.factory(config, 0)
+    train(model, config.train, data, out_dir=tmp_path, seed=0)
+    again = spec.factory(config, 0)
+    result = train(again, config.train, data, out_dir=tmp_path, seed=0)
+    assert result.resumed_epochs == 1
+    torch.testing.assert_close(model.state_dict(), again.state_dict(), rtol=0, atol=0)
+
+
+def test_best_checkpoint_is_the_epoch_of_lowest_dev_in_distribution_cnll(tmp_path):
+    spec, config = _setup("cnn", adamw_epochs=3, adamw_lr=3e-2)  # a large lr makes epochs worse and better
+    result = train(spec.factory(config, 0), config.train, split(32, "train"), split(16, "dev"), out_dir=tmp_path,
+                   seed=0)
+    scores = [r.dev["cnll_in"] for r in result.history]
+    assert result.best_epoch == 1 + int(np.argmin(scores))
+    assert load_checkpoint(result.best_path)["epoch"] == result.best_epoch
+    assert set(result.history[0].dev) >= {"cnll_in", "cnll_shifted", "min_ade_in", "min_fde_shifted"}
+
+
+def test_training_split_smaller_than_a_batch_is_an_error(tmp_path):
+    spec, config = _setup("cnn", global_batch_size=64)
+    with pytest.raises(BenchmarkError, match="the training split has 10 requests, fewer than one global batch of 64"):
+        train(spec.factory(config, 0), config.train, split(10, "train"), out_dir=tmp_path)
+
+
+def test_schedule_warms_up_decays_and_restarts():
+    config = TrainConfig(adamw_epochs=4, sgd_epochs=4, adamw_lr=1e-3, warmup_epochs=1, min_lr_ratio=0.0,
+                         sgd_lr=1e-2, restart_epochs=2)
+    lrs = [config.learning_rate(step, 10) for step in range(80)]
+    assert [k for k, _ in lrs] == ["adamw"] * 40 + ["sgd"] * 40
+    adamw = [lr for _, lr in lrs[:40]]
+    assert adamw[0] == pytest.approx(1e-4) and adamw[9] == pytest.approx(1e-3)  # linear warm-up over 10 steps
+    assert all(a >= b for a, b in zip(adamw[9:], adamw[10:]))  # cosine decay
+    sgd = [lr for _, lr in lrs[40:]]
+    assert sgd[0] == pytest.approx(1e-2) and sgd[20] == pytest.approx(1e-2)  # a restart every 2 epochs
+    assert sgd[19] < 1e-4
+
+
+def test_with_epochs_keeps_the_phase_proportions():
+    config = TrainConfig(adamw_epochs=40, sgd_epochs=40)
+    assert (config.with_epochs(10).adamw_epochs, config.with_epochs(10).sgd_epochs) == (5, 5)
+    assert (config.with_epochs(1).adamw_epochs, config.with_epochs(1).sgd_epochs) == (1, 0)
+    with pytest.raises(BenchmarkError, match="epochs must be >= 1"):
+        config.with_epochs(0)
