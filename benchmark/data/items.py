@@ -1,0 +1,102 @@
+"""Training/evaluation items of an index: one dict of arrays per request, scenes read on demand.
+
+Item keys (``ITEM_KEYS``): ``raster`` float32 (C, H, W) (absent when no raster config is given),
+``ground_truth`` float32 (25, 2) metres in the agent frame (zeros where ``has_ground_truth`` is
+False: a scene whose futures were held back), ``has_ground_truth`` bool, ``history`` float32 (25, 2)
+past positions oldest first, ``history_mask`` bool (25,), ``velocity`` float32 (2,) m/s and
+``acceleration`` float32 (2,) m/s^2 in the agent frame, ``scene_id`` str, ``track_id`` int,
+``is_ood`` bool.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+
+from benchmark.data.arrays import FUTURE_STEPS, SceneArrays, scene_to_arrays
+from benchmark.data.errors import SceneError
+from benchmark.data.render import RasterConfig, SceneRenderer
+from benchmark.data.requests import Request, extract_request
+from benchmark.data.scene_io import read_scene
+from benchmark.data.splits import RequestIndex
+
+ITEM_KEYS = ("raster", "ground_truth", "has_ground_truth", "history", "history_mask", "velocity",
+             "acceleration", "scene_id", "track_id", "is_ood")
+
+
+class SceneReader:
+    """Reads the scenes of an index when asked, keeping the last ``capacity`` converted scenes.
+
+    Holds no open file between calls, so a copy in each data-loader worker is independent;
+    requests are grouped by scene in an index, so reading them in order converts each scene once.
+
+    Args:
+        index: the requests.
+        raster_config: raster geometry, or None to make items without ``raster``.
+        capacity: converted scenes kept (with their renderer).
+    """
+
+    def __init__(self, index: RequestIndex, raster_config: RasterConfig | None = RasterConfig(), capacity: int = 2):
+        self.index = index
+        self.raster_config = raster_config
+        self.capacity = capacity
+        self._scenes: OrderedDict[int, tuple[SceneArrays, SceneRenderer | None]] = OrderedDict()
+
+    def scene(self, s: int) -> tuple[SceneArrays, SceneRenderer | None]:
+        """Scene ``s`` of the index as arrays, with its renderer when rasters are drawn."""
+        hit = self._scenes.get(s)
+        if hit is not None:
+            self._scenes.move_to_end(s)
+            return hit
+        path = self.index.scene_path(s)
+        try:
+            arrays = scene_to_arrays(read_scene(path))
+        except SceneError as error:
+            raise error.at(path) from None
+        renderer = SceneRenderer(arrays, self.raster_config) if self.raster_config is not None else None
+        self._scenes[s] = (arrays, renderer)
+        if len(self._scenes) > self.capacity:
+            self._scenes.popitem(last=False)
+        return arrays, renderer
+
+    def request(self, i: int) -> tuple[Request, SceneRenderer | None]:
+        """Request ``i`` of the index, with the renderer of its scene."""
+        s = int(self.index.request_scene[i])
+        arrays, renderer = self.scene(s)
+        try:
+            request = extract_request(arrays, int(self.index.track_id[i]), is_ood=bool(self.index.scene_is_ood[s]))
+        except SceneError as error:
+            raise error.at(self.index.scene_path(s)) from None
+        return request, renderer
+
+    def item(self, i: int, raster: np.ndarray | None = None) -> dict[str, Any]:
+        """The item dict of request ``i`` (see the module docstring).
+
+        Args:
+            i: request row.
+            raster: a raster already at hand (a cache); drawn when None and a config is set.
+        """
+        request, renderer = self.request(i)
+        has_gt = request.ground_truth is not None
+        item: dict[str, Any] = {
+            "ground_truth": (request.ground_truth if has_gt else np.zeros((FUTURE_STEPS, 2))).astype(np.float32),
+            "has_ground_truth": has_gt,
+            "history": request.history.astype(np.float32),
+            "history_mask": request.history_mask,
+            "velocity": request.velocity.astype(np.float32),
+            "acceleration": request.acceleration.astype(np.float32),
+            "scene_id": request.scene_id,
+            "track_id": request.track_id,
+            "is_ood": request.is_ood,
+        }
+        if raster is not None:
+            item["raster"] = np.asarray(raster, dtype=np.float32)
+        elif renderer is not None:
+            item["raster"] = renderer.render(request.state)
+        return item
+
+    def __getstate__(self) -> dict[str, Any]:
+        # converted scenes are a per-process cache; a worker starts with none
+        return {**self.__dict__, "_scenes": OrderedDict()}

@@ -1,0 +1,154 @@
+"""PyTorch access to an index: a map-style dataset of request items, a collate function, samplers.
+
+Import this module only where torch is wanted; ``benchmark.data`` itself never imports torch.
+Items are the dicts of :mod:`benchmark.data.items` with arrays as tensors.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from benchmark.data.items import ITEM_KEYS, SceneReader
+from benchmark.data.raster_cache import open_raster_cache
+from benchmark.data.render import RasterConfig
+from benchmark.data.splits import RequestIndex, open_split
+
+_LIST_KEYS = ("scene_id", "track_id")  # kept as Python lists by collate
+
+
+class RequestDataset(Dataset):
+    """The requests of an index as items (see :data:`ITEM_KEYS`).
+
+    Worker-safe: no file stays open between items and the per-process caches (converted scenes,
+    the memory-mapped raster cache) are dropped when the dataset is sent to a worker.
+
+    Args:
+        index: a :class:`~benchmark.data.splits.RequestIndex`, or a dataset folder with ``split``.
+        split: the split name when ``index`` is a folder.
+        raster_config: raster geometry; None for items without ``raster`` (e.g. for a constant-velocity model).
+        raster_cache: a file made by :func:`~benchmark.data.raster_cache.build_raster_cache` for
+            this index and config; rasters are then read from it (float16, returned as float32).
+        skip_invalid: passed to :func:`~benchmark.data.splits.open_split` when opening a folder.
+        scene_cache_size: converted scenes kept per process.
+    """
+
+    def __init__(
+        self,
+        index: RequestIndex | str | os.PathLike[str],
+        split: str | None = None,
+        raster_config: RasterConfig | None = RasterConfig(),
+        *,
+        raster_cache: str | os.PathLike[str] | None = None,
+        skip_invalid: bool = False,
+        scene_cache_size: int = 2,
+    ) -> None:
+        if not isinstance(index, RequestIndex):
+            if split is None:
+                raise ValueError("RequestDataset needs split= when given a dataset folder")
+            index = open_split(Path(index), split, skip_invalid=skip_invalid)
+        if raster_cache is not None and raster_config is None:
+            raise ValueError("a raster cache needs the raster_config it was built with")
+        self.index = index
+        self.raster_config = raster_config
+        self.raster_cache = None if raster_cache is None else Path(raster_cache)
+        if self.raster_cache is not None:
+            open_raster_cache(self.raster_cache, index, raster_config)  # fail now, not in a worker
+        self._reader = SceneReader(index, None if self.raster_cache is not None else raster_config,
+                                   capacity=scene_cache_size)
+        self._rasters: np.memmap | None = None
+
+    def __len__(self) -> int:
+        return self.index.n
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        if not 0 <= i < len(self):
+            raise IndexError(f"request {i} out of range for {len(self)} requests")
+        raster = None
+        if self.raster_cache is not None:
+            if self._rasters is None:
+                self._rasters = open_raster_cache(self.raster_cache, self.index, self.raster_config)
+            raster = self._rasters[i]
+        item = self._reader.item(i, raster)
+        return {k: torch.from_numpy(np.ascontiguousarray(v)) if isinstance(v, np.ndarray) else v
+                for k, v in item.items()}
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "_rasters": None}
+
+
+def collate(items: list[dict[str, Any]]) -> dict[str, Any]:
+    """Stack a list of items into a batch: tensors stacked along a new dim 0 (B, ...), bools into a
+    (B,) bool tensor, ``scene_id`` and ``track_id`` kept as lists of str and int."""
+    batch: dict[str, Any] = {}
+    for key in items[0]:
+        values = [item[key] for item in items]
+        if key in _LIST_KEYS:
+            batch[key] = values
+        elif isinstance(values[0], torch.Tensor):
+            batch[key] = torch.stack(values)
+        else:
+            batch[key] = torch.tensor(values)
+    return batch
+
+
+def request_order(index: RequestIndex, seed: int, *, grouped: bool = True) -> np.ndarray:
+    """(N,) int64 a seeded permutation of the requests.
+
+    Args:
+        index: the requests.
+        seed: the permutation's seed; the same seed gives the same order.
+        grouped: shuffle the scenes and the requests within each scene, but keep each scene's
+            requests together, so that a worker converts each scene once (a full shuffle reads a
+            scene per item, several times slower without a raster cache).
+    """
+    rng = np.random.default_rng(seed)
+    if not grouped:
+        return rng.permutation(index.n)
+    scenes, starts = np.unique(index.request_scene, return_index=True)
+    bounds = np.append(starts, index.n)
+    blocks = [rng.permutation(np.arange(bounds[k], bounds[k + 1])) for k in range(len(scenes))]
+    return np.concatenate([blocks[k] for k in rng.permutation(len(blocks))]) if blocks else np.zeros(0, np.int64)
+
+
+class SeededSampler(Sampler[int]):
+    """Yields :func:`request_order` for ``seed + epoch``; call :meth:`set_epoch` between epochs."""
+
+    def __init__(self, index: RequestIndex, seed: int = 0, *, grouped: bool = True) -> None:
+        self.index, self.seed, self.grouped, self.epoch = index, seed, grouped, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Use the order of ``epoch``."""
+        self.epoch = epoch
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(request_order(self.index, self.seed + self.epoch, grouped=self.grouped).tolist())
+
+    def __len__(self) -> int:
+        return self.index.n
+
+
+def make_loader(
+    dataset: RequestDataset,
+    batch_size: int,
+    *,
+    shuffle: bool = False,
+    seed: int = 0,
+    grouped: bool = True,
+    num_workers: int = 0,
+    drop_last: bool = False,
+) -> DataLoader:
+    """A DataLoader over ``dataset`` with :func:`collate`: in index order, or seeded-shuffled
+    (:class:`SeededSampler`) when ``shuffle``. The same seed gives the same batches."""
+    sampler = SeededSampler(dataset.index, seed, grouped=grouped) if shuffle else None
+    return DataLoader(dataset, batch_size=batch_size, sampler=sampler, shuffle=False, num_workers=num_workers,
+                      collate_fn=collate, drop_last=drop_last, persistent_workers=num_workers > 0)
+
+
+__all__ = ["ITEM_KEYS", "RequestDataset", "collate", "make_loader", "request_order", "SeededSampler"]
