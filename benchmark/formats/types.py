@@ -31,6 +31,9 @@ class Submission:
         mode_mask: (N, K) bool, True for real modes; requests with fewer than K modes are padded.
         is_ood: (N,) bool or None when the submission does not say.
         metadata: free-form JSON-able description (team, method, description, ...).
+        source: where it was read from (a file path), for messages; ``"<arrays>"`` when built in memory.
+        weight_normalization: ``None`` when the weights are as submitted, else the opt-in rule that
+            produced them from the submitted values (``"sum"`` or ``"softmax"``); results record it.
     """
 
     scene_id: np.ndarray
@@ -41,6 +44,8 @@ class Submission:
     mode_mask: np.ndarray
     is_ood: np.ndarray | None = None
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    source: str = "<arrays>"
+    weight_normalization: str | None = None
 
     @property
     def n(self) -> int:
@@ -51,6 +56,11 @@ class Submission:
     def num_modes(self) -> int:
         """Padded mode count K."""
         return int(self.trajectories.shape[1])
+
+    @property
+    def modes_per_request(self) -> np.ndarray:
+        """(N,) int64 number of real modes of each request (K unless ``mode_mask`` pads some)."""
+        return self.mode_mask.sum(axis=1, dtype=np.int64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,6 +76,7 @@ class GroundTruth:
             strings (``"track"``, ``"precipitation"``, ``"day_time"``, ``"season"``, ``"sun_phase"``)
             and trajectory tags as bool arrays named by the enum (``"kMoveLeft"``, ...).
         metadata: where it came from (dataset folder, split, ...).
+        source: the file it was read from, for messages; ``"<arrays>"`` when built in memory.
     """
 
     scene_id: np.ndarray
@@ -74,6 +85,7 @@ class GroundTruth:
     is_ood: np.ndarray
     tags: Mapping[str, np.ndarray] = field(default_factory=dict)
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    source: str = "<arrays>"
 
     @property
     def n(self) -> int:
