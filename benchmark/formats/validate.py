@@ -167,9 +167,10 @@ def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | No
         per_request = mask.sum(axis=1) if mask is not None else np.full(n, k)
         for i in np.flatnonzero(per_request == 0):
             found.add(Problem("no_modes", "request has no modes (every mode_mask entry is False)", key(i)))
-        for i in np.flatnonzero(per_request > MAX_MODES):
-            found.add(Problem("too_many_modes", _too_many(int(per_request[i]), "request has"), key(i)))
-        if k > MAX_MODES and not np.any(per_request > MAX_MODES):
+        if mask is not None:
+            for i in np.flatnonzero(per_request > MAX_MODES):
+                found.add(Problem("too_many_modes", _too_many(int(per_request[i]), "request has"), key(i)))
+        if k > MAX_MODES and (mask is None or not np.any(per_request > MAX_MODES)):
             found.array("too_many_modes", _too_many(k, f"submission {src} has K ="))
 
     weights = None
