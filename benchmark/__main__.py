@@ -2,4 +2,6 @@
 
 from benchmark.cli import main
 
-main()
+# guarded: worker processes started with "spawn" import this module again and must not rerun the CLI
+if __name__ == "__main__":
+    main()

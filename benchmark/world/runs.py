@@ -1,0 +1,138 @@
+"""One unit of generation work each: preparing a city, and simulating one (city, weather, seed) run.
+
+Both are plain functions of picklable arguments so that worker processes can run them. Each writes its
+result into ``<name>.partial`` under the staging folder and commits it with one atomic rename, so a
+killed generation leaves either a complete result or a partial folder that is thrown away.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import pickle
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.io import atomic_write_bytes, atomic_write_text
+from benchmark.world.cities import city
+from benchmark.world.citymap import CityMap, read_city_map
+from benchmark.world.demand import write_demand
+from benchmark.world.network import build_network
+from benchmark.world.presets import Preset
+from benchmark.world.scenes import cut_run
+from benchmark.world.simulate import load_recording, run_sumo
+from benchmark.world.weather import weather
+
+CITY_MAP_FILE = "city_map.pkl"
+RUN_FILE = "run.json"
+INDEX_FILE = "scenes.jsonl"
+
+
+def derive_seed(*parts: object) -> int:
+    """A 31-bit seed from the global seed and names: stable across processes and Python versions."""
+    digest = hashlib.sha256("/".join(str(p) for p in parts).encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One simulation run.
+
+    Attributes:
+        split: ``train``, ``development`` or ``evaluation``.
+        track: city (Shifts track name).
+        precipitation: weather (Shifts precipitation name).
+        index: run number within its (split, track, precipitation).
+        seed: seed of the demand, the simulation and the cutting.
+    """
+
+    split: str
+    track: str
+    precipitation: str
+    index: int
+    seed: int
+
+    @property
+    def key(self) -> str:
+        """Unique, file-name-safe name of the run."""
+        return f"{self.split}-{self.track}-{self.precipitation}-{self.index:02d}"
+
+
+def _commit(partial: Path, final: Path) -> None:
+    if final.exists():
+        shutil.rmtree(final)
+    partial.rename(final)
+
+
+def prepare_city(track: str, seed: int, staging: Path) -> str:
+    """Build the network and map of ``track`` into ``staging/cities/<track>``; returns the track."""
+    final = staging / "cities" / track
+    if (final / CITY_MAP_FILE).exists():
+        return track
+    partial = final.with_name(track + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    style = city(track)
+    net = build_network(style, seed, partial)
+    city_map = read_city_map(net, style.origin_m)
+    atomic_write_bytes(partial / CITY_MAP_FILE, pickle.dumps(city_map, protocol=pickle.HIGHEST_PROTOCOL))
+    _commit(partial, final)
+    return track
+
+
+def execute_run(spec: RunSpec, preset: Preset, staging: Path) -> dict[str, object]:
+    """Simulate one run and write its scenes into ``staging/runs/<key>``.
+
+    Returns:
+        The run summary also written to ``run.json``: counts, rejections per reason and timings.
+    """
+    final = staging / "runs" / spec.key
+    if (final / RUN_FILE).exists():
+        return json.loads((final / RUN_FILE).read_text(encoding="utf-8"))
+    partial = final.with_name(spec.key + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    (partial / "scenes").mkdir(parents=True)
+    work = partial / "sumo"
+    work.mkdir()
+    style, w = city(spec.track), weather(spec.precipitation)
+    city_dir = staging / "cities" / spec.track
+    city_map: CityMap = pickle.loads((city_dir / CITY_MAP_FILE).read_bytes())
+    net = next(city_dir.glob("*.net.xml"))
+    end_s = preset.warmup_s + preset.record_s + 10.0  # the last window needs its full 10 s
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    write_demand(style, w, net, spec.seed, end_s, work)
+    timings["demand_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    run_sumo(net, work, spec.seed, end_s, preset.warmup_s)
+    rec = load_recording(work, preset.warmup_s, end_s)
+    timings["simulate_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    rng = np.random.default_rng(spec.seed)
+    scenes, rejected = cut_run(rec, city_map, style, w, preset.cut, rng, f"{spec.key}/{spec.seed}")
+    lines = []
+    for s in scenes:
+        atomic_write_bytes(partial / "scenes" / f"{s.scene_id}.pb", s.data)
+        lines.append(json.dumps({"id": s.scene_id, "tags": s.tags, "requests": s.n_requests,
+                                 "tag_counts": list(s.tag_counts)}))
+    timings["cut_s"] = time.perf_counter() - t
+    atomic_write_text(partial / INDEX_FILE, "".join(line + "\n" for line in lines))
+    shutil.rmtree(work)
+    summary: dict[str, object] = {
+        "key": spec.key, "split": spec.split, "track": spec.track, "precipitation": spec.precipitation,
+        "seed": spec.seed, "scenes": len(scenes), "requests": int(sum(s.n_requests for s in scenes)),
+        "rejected": dict(sorted(rejected.items())), "timings": {k: round(v, 3) for k, v in timings.items()},
+    }
+    atomic_write_text(partial / RUN_FILE, json.dumps(summary, indent=1) + "\n")
+    _commit(partial, final)
+    return summary
+
+
+def read_index(run_dir: Path) -> list[dict[str, object]]:
+    """The scene entries a committed run recorded, in cutting order."""
+    text = (run_dir / INDEX_FILE).read_text(encoding="utf-8")
+    return [json.loads(line) for line in text.splitlines() if line]

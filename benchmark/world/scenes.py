@@ -1,0 +1,284 @@
+"""Cutting 10-second Shifts scenes out of a recorded simulation run.
+
+Every ``stride_s`` a window of 50 steps (25 past, 25 future at 5 Hz) is considered. Egos are vehicles
+present at all 50 steps that move at least 10 m, preferring those that pass through a junction
+(turns and yields are where multimodality lives), at least ``ego_spacing_m`` apart at the prediction
+time. A scene keeps the vehicles and pedestrians that come within ``agent_radius_m`` of the ego, the
+map around it and the traffic-light states of the past steps.
+
+Requests are vehicles within the radius, present at the prediction time (past index 24) and at all
+25 future steps after sensing dropouts. SUMO queues stand still far more often than real traffic, so a
+stationary request is kept with probability ``keep_stationary`` only. Degenerate windows are rejected
+and counted per reason: ``no_ego`` (no vehicle qualifies), ``teleport`` or ``collision`` (a track in
+the scene jumps or collides), ``gridlock`` (almost every vehicle stands still for 10 s),
+``stationary`` (no request moves 2 m) and ``no_requests``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from benchmark.data.trajectory_tags import tag_lists, trajectory_tags
+from benchmark.formats import shifts_pb2 as pb
+from benchmark.world.cities import VEHICLE_CLASSES, CityStyle
+from benchmark.world.citymap import CityMap, light_state, path_graph
+from benchmark.world.convert import front_to_centre, heading_vectors, sumo_angle_to_yaw, to_agent_frame
+from benchmark.world.demand import PEDESTRIAN_DIMS_M
+from benchmark.world.simulate import Recording, Tracks
+from benchmark.world.weather import Weather, draw_conditions
+
+PAST, FUTURE = 25, 25
+WINDOW = PAST + FUTURE
+T0 = PAST - 1  # index of the prediction time
+PEDESTRIAN_ID_BASE = 1_000_000  # pedestrian track ids live apart from vehicle ids (ego is 0)
+
+
+@dataclass(frozen=True)
+class CutConfig:
+    """How scenes are cut from a run.
+
+    Attributes:
+        stride_s: time between consecutive windows.
+        max_egos_per_window: scenes per window at most.
+        ego_spacing_m: minimum distance between the egos of one window.
+        ego_min_move_m: an ego moves at least this far in the 10 s.
+        agent_radius_m: vehicles and pedestrians closer to the ego than this at some past step are kept.
+        map_half_size_m: half side of the square map crop around the ego.
+        keep_stationary: probability of keeping a stationary request.
+        gridlock_share: reject when at least this share of the scene's vehicles stand still all 10 s.
+    """
+
+    stride_s: float = 10.0
+    max_egos_per_window: int = 16
+    ego_spacing_m: float = 120.0
+    ego_min_move_m: float = 10.0
+    agent_radius_m: float = 60.0
+    map_half_size_m: float = 130.0
+    keep_stationary: float = 0.3
+    gridlock_share: float = 0.9
+
+
+@dataclass(frozen=True)
+class CutScene:
+    """One scene ready to be written: id, serialized bytes, scene tags and request tag counts."""
+
+    scene_id: str
+    data: bytes
+    tags: dict[str, str]
+    n_requests: int
+    tag_counts: tuple[int, ...]
+
+
+def _window(t: Tracks, s0: int) -> dict[str, np.ndarray]:
+    """Dense (n, 50) arrays of the actors seen in steps s0 .. s0 + 49 (NaN where absent)."""
+    lo, hi = t.offsets[s0], t.offsets[s0 + WINDOW]
+    ident = t.ident[lo:hi]
+    codes, row = np.unique(ident, return_inverse=True)
+    col = t.step[lo:hi] - s0
+    n = len(codes)
+    out: dict[str, np.ndarray] = {"codes": codes}
+    for name in ("x", "y", "angle", "speed", "accel"):
+        a = np.full((n, WINDOW), np.nan)
+        a[row, col] = getattr(t, name)[lo:hi]
+        out[name] = a
+    internal = np.zeros((n, WINDOW), dtype=bool)
+    internal[row, col] = t.internal[lo:hi]
+    out["internal"] = internal
+    kind = np.zeros(n, dtype=np.int64)
+    kind[row] = t.kind[lo:hi]
+    out["kind"] = kind
+    return out
+
+
+def _vehicle_states(w: dict[str, np.ndarray], kinds: list[str]) -> dict[str, np.ndarray]:
+    """True Shifts states (centre, yaw, velocity, acceleration, dims) of the window's vehicles."""
+    dims = np.array([[VEHICLE_CLASSES[k].length_m, VEHICLE_CLASSES[k].width_m, VEHICLE_CLASSES[k].height_m]
+                     for k in kinds]).reshape(-1, 3)[w["kind"]]
+    yaw = sumo_angle_to_yaw(w["angle"])
+    cx, cy = front_to_centre(w["x"], w["y"], yaw, dims[:, :1])
+    vx, vy = heading_vectors(w["speed"], yaw)
+    ax, ay = heading_vectors(w["accel"], yaw)
+    return {"x": cx, "y": cy, "yaw": yaw, "vx": vx, "vy": vy, "ax": ax, "ay": ay, "dims": dims}
+
+
+def _fill_vehicle(track: pb.VehicleTrack, tid: int, s: dict[str, np.ndarray], i: int, j: int) -> None:
+    track.track_id = tid
+    p, d, v, a = track.position, track.dimensions, track.linear_velocity, track.linear_acceleration
+    p.x, p.y = s["x"][i, j], s["y"][i, j]
+    d.x, d.y, d.z = s["dims"][i]
+    v.x, v.y = s["vx"][i, j], s["vy"][i, j]
+    a.x, a.y = s["ax"][i, j], s["ay"][i, j]
+    track.yaw = s["yaw"][i, j]
+
+
+def _noisy(s: dict[str, np.ndarray], rows: np.ndarray, cond, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Recorded copies of the states of ``rows``: tracking noise on position, velocity and yaw."""
+    n = len(rows)
+    out = {k: v[rows].copy() for k, v in s.items()}
+    for key, sd in (("x", cond.position_noise_m), ("y", cond.position_noise_m), ("vx", cond.velocity_noise_ms),
+                    ("vy", cond.velocity_noise_ms), ("ax", cond.velocity_noise_ms), ("ay", cond.velocity_noise_ms),
+                    ("yaw", cond.yaw_noise_rad)):
+        out[key] = out[key] + rng.normal(0.0, sd, size=(n, WINDOW))
+    return out
+
+
+def cut_run(
+    rec: Recording,
+    city_map: CityMap,
+    style: CityStyle,
+    w: Weather,
+    cfg: CutConfig,
+    rng: np.random.Generator,
+    run_key: str,
+) -> tuple[list[CutScene], Counter[str]]:
+    """Cut all scenes of one run.
+
+    Args:
+        rec: the run's recording (SUMO coordinates).
+        city_map: the city's map (world coordinates = SUMO + ``style.origin_m``).
+        style: the city.
+        w: the run's weather.
+        cfg: cutting parameters.
+        rng: the run's generator; the same generator state gives the same scenes.
+        run_key: unique name of the run, part of every scene id.
+
+    Returns:
+        The scenes in cutting order, and the number of rejected windows or egos per reason.
+    """
+    rejected: Counter[str] = Counter()
+    scenes: list[CutScene] = []
+    stride = max(1, int(round(cfg.stride_s / 0.2)))
+    origin = np.asarray(style.origin_m)
+    bad_step = rec.bad_events[:, 1] if len(rec.bad_events) else np.zeros(0, dtype=np.int64)
+    for s0 in range(int(rng.integers(0, stride)), rec.n_steps - WINDOW + 1, stride):
+        win = _window(rec.vehicles, s0)
+        if len(win["codes"]) == 0:
+            rejected["no_ego"] += 1
+            continue
+        in_win = (bad_step >= s0) & (bad_step < s0 + WINDOW)
+        bad = {int(c): str(k) for (c, _), k in zip(rec.bad_events[in_win], rec.bad_kinds[in_win])}
+        is_bad = np.array([int(c) in bad for c in win["codes"]])
+        x, y = win["x"], win["y"]
+        present = ~np.isnan(x)
+        full = present.all(axis=1)
+        moved = np.hypot(x[:, -1] - x[:, 0], y[:, -1] - y[:, 0])
+        cand = np.nonzero(full & (np.nan_to_num(moved) >= cfg.ego_min_move_m) & ~is_bad)[0]
+        if len(cand) == 0:
+            rejected["no_ego"] += 1
+            continue
+        cand = cand[rng.permutation(len(cand))]
+        cand = cand[np.argsort(~win["internal"][cand].any(axis=1), kind="stable")]
+        egos: list[int] = []
+        for e in cand:
+            if all(np.hypot(x[e, T0] - x[o, T0], y[e, T0] - y[o, T0]) >= cfg.ego_spacing_m for o in egos):
+                egos.append(int(e))
+                if len(egos) == cfg.max_egos_per_window:
+                    break
+        states = _vehicle_states(win, rec.vehicles.kinds)
+        states["x"] = states["x"] + origin[0]
+        states["y"] = states["y"] + origin[1]
+        peds = None
+        for e in egos:
+            if peds is None:
+                peds = _window(rec.pedestrians, s0)
+            result = _scene(win, states, peds, e, is_bad, bad, rec, city_map, style, w, cfg, rng, run_key, s0)
+            if isinstance(result, str):
+                rejected[result] += 1
+            else:
+                scenes.append(result)
+    return scenes, rejected
+
+
+def _scene(win, states, peds, e, is_bad, bad, rec, city_map, style, w, cfg, rng, run_key, s0) -> CutScene | str:
+    x, y = states["x"], states["y"]
+    dist = np.hypot(x - x[e], y - y[e])
+    # the ego's sensors saw them in the past: vehicles that only show up in the future are left out
+    near = np.where(np.isnan(dist[:, :PAST]), np.inf, dist[:, :PAST]).min(axis=1) <= cfg.agent_radius_m
+    near[e] = False
+    agents = np.nonzero(near)[0]
+    if is_bad[agents].any():
+        return "collision" if any(bad[int(win["codes"][a])] == "collision" for a in agents[is_bad[agents]]) else "teleport"
+    px, py = x[agents], y[agents]
+    spread = np.hypot(px - np.nanmean(px, axis=1, keepdims=True), py - np.nanmean(py, axis=1, keepdims=True))
+    still = np.where(np.isnan(spread), 0.0, spread).max(axis=1) < 0.5
+    if len(agents) >= 3 and still.mean() >= cfg.gridlock_share:
+        return "gridlock"
+    cond = draw_conditions(w, rng)
+    obs = _noisy(states, agents, cond, rng)
+    seen = ~np.isnan(px) & (rng.random(px.shape) >= cond.dropout)
+    valid = seen[:, T0] & seen[:, PAST:].all(axis=1) & (dist[agents, T0] <= cfg.agent_radius_m)
+    req = np.nonzero(valid)[0]
+    # tags describe what the vehicle really did: true positions in its true frame
+    true_pts = np.stack([px[req], py[req]], axis=-1)
+    frame = to_agent_frame(true_pts, true_pts[:, T0], states["yaw"][agents[req], T0])
+    tags = trajectory_tags(frame[:, PAST:], frame[:, :PAST])
+    keep = ~tags[:, pb.kStationary] | (rng.random(len(req)) < cfg.keep_stationary)
+    req, tags, frame = req[keep], tags[keep], frame[keep]
+    if len(req) == 0:
+        return "no_requests"
+    if np.linalg.norm(frame[:, PAST:], axis=2).max() < 2.0:
+        return "stationary"
+
+    scene = pb.Scene()
+    scene.id = hashlib.sha1(f"{run_key}/{s0}/{int(win['codes'][e])}".encode()).hexdigest()
+    track_ids = win["codes"][agents].astype(np.int64) + 1
+    for j in range(WINDOW):
+        frame_tracks = (scene.past_vehicle_tracks if j < PAST else scene.future_vehicle_tracks).add()
+        for i in np.nonzero(seen[:, j])[0]:
+            _fill_vehicle(frame_tracks.tracks.add(), int(track_ids[i]), obs, int(i), j)
+        _fill_vehicle((scene.past_ego_track if j < PAST else scene.future_ego_track).add(), 0, states, e, j)
+    _add_pedestrians(scene, peds, np.array([x[e], y[e]]), style, cond, cfg, rng)
+    for i, row in zip(req, tag_lists(tags)):
+        r = scene.prediction_requests.add()
+        r.track_id = int(track_ids[i])
+        r.trajectory_tags.extend(row)
+    center = np.array([x[e, T0], y[e, T0]])
+    graph, used = path_graph(city_map, center, cfg.map_half_size_m)
+    scene.path_graph.CopyFrom(graph)
+    states_of = {tls: rec.tls_states_between(tls, s0, s0 + PAST) for tls in {city_map.sections[i - 1][0] for i in used}}
+    for j in range(PAST):
+        lights = scene.traffic_lights.add()
+        for sid in used:
+            tls, link = city_map.sections[sid - 1]
+            state = states_of[tls][j]
+            sec = lights.sections.add()
+            sec.id = sid
+            sec.state = light_state(state[link]) if state is not None and link < len(state) else pb.STATE_UNKNOWN
+    tags_dict = {"day_time": cond.day_time, "season": cond.season, "track": style.track,
+                 "sun_phase": cond.sun_phase, "precipitation": cond.precipitation}
+    st = scene.scene_tags
+    st.day_time, st.season, st.track = pb.DayTimeTag.Value(cond.day_time), pb.SeasonTag.Value(cond.season), pb.Track.Value(style.track)
+    st.sun_phase, st.precipitation = pb.SunPhaseTag.Value(cond.sun_phase), pb.Precipitation.Value(cond.precipitation)
+    return CutScene(scene.id, scene.SerializeToString(), tags_dict, len(req), tuple(int(c) for c in tags.sum(axis=0)))
+
+
+def _add_pedestrians(scene: pb.Scene, peds, ego_xy, style: CityStyle, cond, cfg: CutConfig, rng) -> None:
+    if len(peds["codes"]) == 0:
+        for j in range(WINDOW):
+            (scene.past_pedestrian_tracks if j < PAST else scene.future_pedestrian_tracks).add()
+        return
+    x = peds["x"] + style.origin_m[0]
+    y = peds["y"] + style.origin_m[1]
+    d = np.hypot(x - ego_xy[0][None, :], y - ego_xy[1][None, :])
+    near = np.nonzero(np.nanmin(np.where(np.isnan(d), np.inf, d), axis=1) <= cfg.agent_radius_m)[0]
+    yaw = sumo_angle_to_yaw(peds["angle"][near])
+    vx, vy = heading_vectors(peds["speed"][near], yaw)
+    shape = (len(near), WINDOW)
+    x = x[near] + rng.normal(0.0, cond.position_noise_m, shape)
+    y = y[near] + rng.normal(0.0, cond.position_noise_m, shape)
+    vx = vx + rng.normal(0.0, cond.velocity_noise_ms, shape)
+    vy = vy + rng.normal(0.0, cond.velocity_noise_ms, shape)
+    seen = ~np.isnan(x) & (rng.random(shape) >= cond.dropout)
+    ids = peds["codes"][near].astype(np.int64) + PEDESTRIAN_ID_BASE
+    for j in range(WINDOW):
+        frame = (scene.past_pedestrian_tracks if j < PAST else scene.future_pedestrian_tracks).add()
+        for i in np.nonzero(seen[:, j])[0]:
+            t = frame.tracks.add()
+            t.track_id = int(ids[i])
+            t.position.x, t.position.y = x[i, j], y[i, j]
+            t.dimensions.x, t.dimensions.y, t.dimensions.z = PEDESTRIAN_DIMS_M
+            t.linear_velocity.x, t.linear_velocity.y = vx[i, j], vy[i, j]

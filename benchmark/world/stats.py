@@ -1,0 +1,167 @@
+"""Statistics of a dataset folder: what tells whether the simulated shift is real.
+
+Per split and track (and per in-distribution / shifted subset): requests, the speed and acceleration
+of the requested vehicles at the prediction time (mean, p50, p95), the share of requests tagged
+turning (left or right), stopping and stationary, vehicles per scene at the prediction time, and the
+error of a constant-velocity extrapolation of each request's current velocity in its agent frame
+(ADE and FDE over 5 s; with one mode minADE equals ADE).
+
+Requests are put into the agent frame as the Shifts dataset code does: the latest past state found
+at index -1 .. -24 (interpolated towards the first future state when older than -1), the yaw flipped
+when it points against the velocity, then x' = R(-yaw) (x - p).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from benchmark.errors import BenchmarkError
+from benchmark.formats import shifts_pb2 as pb
+
+SPLITS = ("train", "development", "evaluation")
+IN_DISTRIBUTION = {"Moscow"}
+STEP_S = 0.2
+
+
+def _scene_files(root: Path, split: str) -> list[Path]:
+    return sorted((root / f"{split}_pb").glob("*/*.pb"))
+
+
+def _latest(scene: pb.Scene, track_id: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """(position (2,), velocity (2,), yaw) of the track at the prediction time, Shifts-style."""
+    past = scene.past_vehicle_tracks
+    for offset in range(-1, -25, -1):
+        found = [t for t in past[offset].tracks if t.track_id == track_id]
+        if found:
+            t = found[0]
+            p = np.array([t.position.x, t.position.y])
+            v = np.array([t.linear_velocity.x, t.linear_velocity.y])
+            yaw = t.yaw
+            if offset <= -2:
+                nxt = [f for f in scene.future_vehicle_tracks[0].tracks if f.track_id == track_id][0]
+                ratio = -offset / (1 - offset)
+                p = p + ratio * (np.array([nxt.position.x, nxt.position.y]) - p)
+                v = v + ratio * (np.array([nxt.linear_velocity.x, nxt.linear_velocity.y]) - v)
+                yaw = yaw + ratio * (nxt.yaw - yaw)
+            return p, v, yaw
+    raise BenchmarkError(f"scene {scene.id!r}: request track {track_id} is not in past steps -1..-24")
+
+
+def scene_requests(scene: pb.Scene) -> dict[str, np.ndarray]:
+    """Per request of ``scene``: agent-frame velocity and ground truth, acceleration, tags.
+
+    Returns:
+        ``velocity`` (N, 2) m/s and ``future`` (N, 25, 2) m in the agent frame, ``speed`` (N,),
+        ``accel`` (N,) |acceleration| m/s^2 at the prediction time, ``tags`` (N, 10) bool.
+    """
+    n = len(scene.prediction_requests)
+    vel = np.zeros((n, 2))
+    fut = np.zeros((n, len(scene.future_vehicle_tracks), 2))
+    acc = np.zeros(n)
+    tags = np.zeros((n, len(pb.TrajectoryTag.keys())), dtype=bool)
+    future_pos = [{t.track_id: (t.position.x, t.position.y) for t in step.tracks} for step in scene.future_vehicle_tracks]
+    last = {t.track_id: t for t in scene.past_vehicle_tracks[-1].tracks} if len(scene.past_vehicle_tracks) else {}
+    for i, r in enumerate(scene.prediction_requests):
+        p, v, yaw = _latest(scene, r.track_id)
+        if np.dot(v, [np.cos(yaw), np.sin(yaw)]) < 0:
+            yaw += np.pi
+        c, s = np.cos(yaw), np.sin(yaw)
+        rot = np.array([[c, s], [-s, c]])
+        try:
+            gt = np.array([step[r.track_id] for step in future_pos])
+        except KeyError:
+            raise BenchmarkError(f"scene {scene.id!r}: request track {r.track_id} misses future steps") from None
+        fut[i] = (gt - p) @ rot.T
+        vel[i] = rot @ v
+        if r.track_id in last:
+            a = last[r.track_id].linear_acceleration
+            acc[i] = np.hypot(a.x, a.y)
+        tags[i, list(r.trajectory_tags)] = True
+    return {"velocity": vel, "future": fut, "speed": np.linalg.norm(vel, axis=1), "accel": acc, "tags": tags}
+
+
+def _iter_split(root: Path, split: str) -> Iterator[tuple[str, dict[str, np.ndarray], int]]:
+    for f in _scene_files(root, split):
+        scene = pb.Scene.FromString(f.read_bytes())
+        track = pb.Track.Name(scene.scene_tags.track) if scene.scene_tags.track else "unknown"
+        agents = len(scene.past_vehicle_tracks[-1].tracks) if len(scene.past_vehicle_tracks) else 0
+        yield track, scene_requests(scene), agents
+
+
+def constant_velocity_errors(velocity: np.ndarray, future: np.ndarray, step_s: float = STEP_S) -> tuple[np.ndarray, np.ndarray]:
+    """ADE and FDE of constant-velocity extrapolation.
+
+    Args:
+        velocity: (N, 2) current velocity in the agent frame, m/s.
+        future: (N, T, 2) ground-truth positions in the agent frame, m.
+
+    Returns:
+        (N,) ADE and (N,) FDE in metres; prediction at step t (1-based) is ``velocity * t * step_s``.
+    """
+    t = np.arange(1, future.shape[1] + 1) * step_s
+    pred = velocity[:, None, :] * t[None, :, None]
+    err = np.linalg.norm(pred - future, axis=2)
+    return err.mean(axis=1), err[:, -1]
+
+
+def _summary(split: str, subset: str, track: str, parts: list[dict[str, np.ndarray]], agents: list[int]) -> dict:
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in ("velocity", "future", "speed", "accel", "tags")} if parts else None
+    row: dict[str, object] = {"split": split, "subset": subset, "track": track, "scenes": len(agents)}
+    if cat is None or len(cat["speed"]) == 0:
+        row["requests"] = 0
+        return row
+    ade, fde = constant_velocity_errors(cat["velocity"], cat["future"])
+    tags = cat["tags"]
+    row.update({
+        "requests": int(len(ade)),
+        "speed_mean": float(cat["speed"].mean()), "speed_p50": float(np.percentile(cat["speed"], 50)),
+        "speed_p95": float(np.percentile(cat["speed"], 95)),
+        "accel_mean": float(cat["accel"].mean()), "accel_p50": float(np.percentile(cat["accel"], 50)),
+        "accel_p95": float(np.percentile(cat["accel"], 95)),
+        "turning": float((tags[:, pb.kMoveLeft] | tags[:, pb.kMoveRight]).mean()),
+        "stopping": float(tags[:, pb.kStopping].mean()),
+        "turn_or_stop": float((tags[:, pb.kMoveLeft] | tags[:, pb.kMoveRight] | tags[:, pb.kStopping]).mean()),
+        "stationary": float(tags[:, pb.kStationary].mean()),
+        "agents_per_scene": float(np.mean(agents)),
+        "cv_ade": float(ade.mean()), "cv_fde": float(fde.mean()),
+    })
+    return row
+
+
+def dataset_stats(root: str | Path) -> pd.DataFrame:
+    """Statistics of every split of a dataset folder.
+
+    Args:
+        root: folder with ``<split>_pb`` sub-folders (generated or a Shifts download).
+
+    Returns:
+        One row per (split, track) and per (split, subset) with ``track == "*"``; columns ``split``,
+        ``subset`` (``in``/``shifted``), ``track``, ``scenes``, ``requests``, ``speed_mean|p50|p95`` (m/s),
+        ``accel_mean|p50|p95`` (m/s^2), ``turning``, ``stopping``, ``turn_or_stop``, ``stationary``
+        (shares of requests), ``agents_per_scene``, ``cv_ade``, ``cv_fde`` (m).
+
+    Raises:
+        BenchmarkError: when no split folder exists under ``root``.
+    """
+    root = Path(root)
+    if not any((root / f"{s}_pb").is_dir() for s in SPLITS):
+        raise BenchmarkError(f"no split folders ({', '.join(s + '_pb' for s in SPLITS)}) in {root}")
+    rows = []
+    for split in SPLITS:
+        by_track: dict[str, tuple[list, list]] = {}
+        for track, req, agents in _iter_split(root, split):
+            parts, counts = by_track.setdefault(track, ([], []))
+            parts.append(req)
+            counts.append(agents)
+        for subset in ("in", "shifted"):
+            names = sorted(t for t in by_track if (t in IN_DISTRIBUTION) == (subset == "in"))
+            for t in names:
+                rows.append(_summary(split, subset, t, *by_track[t]))
+            if names:
+                rows.append(_summary(split, subset, "*", [p for t in names for p in by_track[t][0]],
+                                     [a for t in names for a in by_track[t][1]]))
+    return pd.DataFrame(rows)
