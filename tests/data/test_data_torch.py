@@ -1,0 +1,99 @@
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from benchmark.data import (
+    RasterConfig, SceneRenderer, build_raster_cache, cache_bytes, latest_state, open_split, scene_to_arrays,
+    write_dataset_split,
+)
+from benchmark.data.scene_io import read_scene
+from benchmark.data.synthetic import random_scene
+from benchmark.data.torch_dataset import RequestDataset, collate, make_loader, request_order
+from benchmark.errors import BenchmarkError
+
+SMALL = RasterConfig(height_px=32, width_px=32, resolution_m=2.0)
+
+
+@pytest.fixture(scope="module")
+def root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ds")
+    rng = np.random.default_rng(7)
+    write_dataset_split(root, "development", [random_scene(rng, f"d{i}", n_vehicles=5, n_lanes=6) for i in range(6)])
+    write_dataset_split(root, "evaluation", [random_scene(rng, "pub", n_vehicles=3, n_lanes=2, with_future=False)])
+    return root
+
+
+def test_items_have_the_documented_keys_types_and_shapes(root):
+    ds = RequestDataset(root, "development", SMALL)
+    item = ds[3]
+    assert set(item) == {"raster", "ground_truth", "has_ground_truth", "history", "history_mask", "velocity",
+                         "acceleration", "scene_id", "track_id", "is_ood"}
+    assert item["raster"].dtype == torch.float32 and item["raster"].shape == (17, 32, 32)
+    for key, shape in (("ground_truth", (25, 2)), ("history", (25, 2)), ("velocity", (2,)), ("acceleration", (2,))):
+        assert item[key].dtype == torch.float32 and item[key].shape == shape
+    assert item["history_mask"].dtype == torch.bool and item["history_mask"].shape == (25,)
+    assert item["has_ground_truth"] is True and item["is_ood"] is False
+    assert isinstance(item["scene_id"], str) and isinstance(item["track_id"], int)
+    index = ds.index
+    s = int(index.request_scene[3])
+    arrays = scene_to_arrays(read_scene(index.scene_path(s)))
+    expected = SceneRenderer(arrays, SMALL).render(latest_state(arrays, item["track_id"]))
+    np.testing.assert_array_equal(item["raster"].numpy(), expected)
+    assert "raster" not in RequestDataset(index, raster_config=None)[3]
+    with pytest.raises(IndexError):
+        ds[len(ds)]
+
+
+def test_scene_without_future_has_zero_ground_truth_flagged(root):
+    item = RequestDataset(root, "evaluation", SMALL)[0]
+    assert item["has_ground_truth"] is False and not item["ground_truth"].any()
+
+
+def test_collate_stacks_tensors_and_keeps_ids_as_lists(root):
+    ds = RequestDataset(root, "development", SMALL)
+    batch = collate([ds[0], ds[1], ds[2]])
+    assert batch["raster"].shape == (3, 17, 32, 32) and batch["ground_truth"].shape == (3, 25, 2)
+    assert batch["history_mask"].shape == (3, 25) and batch["is_ood"].dtype == torch.bool
+    assert batch["has_ground_truth"].tolist() == [True] * 3
+    assert batch["scene_id"] == [ds[i]["scene_id"] for i in range(3)]
+    assert batch["track_id"] == [ds[i]["track_id"] for i in range(3)]
+
+
+def test_order_is_deterministic_under_a_seed(root):
+    index = open_split(root, "development")
+    a, b, c = request_order(index, 1), request_order(index, 1), request_order(index, 2)
+    assert a.tolist() == b.tolist() and a.tolist() != c.tolist() and sorted(a.tolist()) == list(range(index.n))
+    scenes = index.request_scene[a]
+    assert (np.diff(scenes) != 0).sum() == len(set(scenes.tolist())) - 1  # each scene's requests stay together
+    ds = RequestDataset(index, raster_config=None)
+    first = [b["track_id"] for b in make_loader(ds, 4, shuffle=True, seed=5)]
+    again = [b["track_id"] for b in make_loader(ds, 4, shuffle=True, seed=5)]
+    assert first == again
+
+
+def test_workers_give_the_same_batches_as_one_process(root):
+    ds = RequestDataset(root, "development", SMALL)
+    one = list(make_loader(ds, 5, shuffle=True, seed=3))
+    two = list(make_loader(ds, 5, shuffle=True, seed=3, num_workers=2))
+    assert [b["track_id"] for b in one] == [b["track_id"] for b in two]
+    assert all(torch.equal(x["raster"], y["raster"]) for x, y in zip(one, two))
+    state = pickle.loads(pickle.dumps(ds)).__dict__
+    assert state["_rasters"] is None and len(state["_reader"]._scenes) == 0
+
+
+def test_raster_cache(root, tmp_path):
+    index = open_split(root, "development")
+    path = build_raster_cache(index, SMALL, tmp_path / "rasters.npy", workers=1)
+    assert cache_bytes(index.n, SMALL) == index.n * 17 * 32 * 32 * 2
+    assert path.stat().st_size == cache_bytes(index.n, SMALL) + 128  # .npy header
+    mtime = path.stat().st_mtime_ns
+    assert build_raster_cache(index, SMALL, path, workers=1) == path and path.stat().st_mtime_ns == mtime
+    cached = RequestDataset(index, raster_config=SMALL, raster_cache=path)
+    drawn = RequestDataset(index, raster_config=SMALL)
+    for i in (0, index.n - 1):
+        np.testing.assert_allclose(cached[i]["raster"].numpy(), drawn[i]["raster"].numpy(), rtol=1e-3, atol=1e-3)
+        assert cached[i]["raster"].dtype == torch.float32
+    with pytest.raises(BenchmarkError, match=r"rasters\.npy is missing or was built for other data"):
+        RequestDataset(index, raster_config=RasterConfig(height_px=16, width_px=16), raster_cache=path)
