@@ -1,5 +1,167 @@
-"""``bench evaluate``, ``bench validate``, ``bench convert``."""
+"""``bench evaluate``, ``bench validate``, ``bench convert``.
+
+Each command parses its options, calls one library function and renders the result. Invalid input
+raises from the library; the commands print it as ``error: ...`` (long lines unwrapped, so that one
+problem stays one line) and exit with 2, as :func:`benchmark.cli.main` does for other commands.
+"""
 
 from __future__ import annotations
 
-from benchmark.cli import app  # noqa: F401  (commands are added here)
+import enum
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from benchmark.cli import EXIT_INVALID_INPUT, app, err_console
+from benchmark.errors import BenchmarkError, InvalidInputError
+
+MAX_LISTED = 1000  # problems printed in full before the report summarises the rest (counts stay exact)
+
+console = Console(highlight=False)
+TABLE_WIDTH = 160  # the aggregates table is printed this wide even when stdout is not a terminal
+
+
+class Normalization(str, enum.Enum):
+    """Opt-in rules for weights that are not probabilities."""
+
+    sum = "sum"
+    softmax = "softmax"
+
+
+class Kind(str, enum.Enum):
+    """What a file to convert holds."""
+
+    auto = "auto"
+    submission = "submission"
+    ground_truth = "ground_truth"
+
+
+def _fail(error: BenchmarkError) -> None:
+    """Print ``error: ...`` (every problem up to MAX_LISTED, one line each) and exit with 2."""
+    if type(error) is InvalidInputError:
+        error = InvalidInputError(error.source, error.problems, max_listed=MAX_LISTED)
+    err_console.print(f"error: {error}", markup=False, soft_wrap=True)
+    raise typer.Exit(EXIT_INVALID_INPUT)
+
+
+def _say(message: str, *, to_stderr: bool = False) -> None:
+    (err_console if to_stderr else console).print(message, markup=False, soft_wrap=True)
+
+
+@app.command()
+def validate(
+    file: Path = typer.Argument(..., help="Submission file (.npz or .pb)."),
+    ground_truth: Path = typer.Option(..., "--ground-truth", "-g", help="Ground truth (.npz or .pb)."),
+    normalize_weights: Normalization | None = typer.Option(
+        None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
+    ),
+) -> None:
+    """Check a submission against ground truth; print "ok: N requests, K modes" or every problem."""
+    from benchmark.formats import load_ground_truth, validate_submission
+
+    try:
+        gt = load_ground_truth(ground_truth)
+        report = validate_submission(file, gt, normalize_weights=normalize_weights.value if normalize_weights else None)
+    except BenchmarkError as error:
+        _fail(error)
+    for warning in report.warnings:
+        _say(f"warning: {warning.message}", to_stderr=True)
+    if not report.ok:
+        _fail(report.error())
+    _say(report.summary())
+
+
+@app.command()
+def convert(
+    src: Path = typer.Argument(..., help="File to read (.npz or .pb)."),
+    dst: Path = typer.Argument(..., help="File to write (.npz or .pb); written atomically."),
+    kind: Kind = typer.Option(Kind.auto, "--kind", help="What SRC holds; auto tells by its content."),
+) -> None:
+    """Convert a submission or ground truth between .npz and the Shifts .pb format."""
+    from benchmark.formats import convert as convert_file
+
+    try:
+        report = convert_file(src, dst, kind=kind.value)
+    except BenchmarkError as error:
+        _fail(error)
+    for what in report.dropped:
+        _say(f"note: {what} dropped: the {dst.suffix} format has no place for it", to_stderr=True)
+    _say(f"wrote {dst} ({report.kind.replace('_', ' ')}, {report.n} requests)")
+
+
+@app.command()
+def evaluate(
+    submission: Path = typer.Argument(..., help="Submission file (.npz or .pb)."),
+    ground_truth: Path = typer.Option(..., "--ground-truth", "-g", help="Ground truth (.npz or .pb)."),
+    json_out: Path | None = typer.Option(None, "--json", help="Write the result as JSON here."),
+    per_request: Path | None = typer.Option(None, "--per-request", help="Write per-request metrics (.parquet or .csv)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the bootstrap resampling."),
+    resamples: int = typer.Option(1000, "--resamples", min=0, help="Scene bootstrap resamples (0: no intervals)."),
+    normalize_weights: Normalization | None = typer.Option(
+        None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
+    ),
+) -> None:
+    """Score a submission: aggregates for full / in-distribution / shifted with 95% intervals."""
+    from benchmark.evaluate import check_output_path, evaluate_files
+
+    try:
+        for path, suffixes in ((json_out, (".json",)), (per_request, (".parquet", ".csv"))):
+            if path is not None:
+                check_output_path(path, suffixes)
+        result = evaluate_files(
+            submission,
+            ground_truth,
+            normalize_weights=normalize_weights.value if normalize_weights else None,
+            n_resamples=resamples,
+            seed=seed,
+        )
+    except BenchmarkError as error:
+        _fail(error)
+    for warning in result.warnings:
+        _say(f"warning: {warning}", to_stderr=True)
+    if json_out is not None:
+        result.save_json(json_out)
+    if per_request is not None:
+        result.save_per_request(per_request)
+    console.print(_table(result), width=max(console.width, TABLE_WIDTH))
+
+
+def _number(value: float | None, digits: int = 4) -> str:
+    return "-" if value is None else f"{value:.{digits}g}"
+
+
+def _table(result) -> Table:
+    from benchmark.evaluate import CORE_METRICS
+
+    subsets = list(result.subsets.values())
+    table = Table(
+        title=f"{result.submission_source} vs {result.ground_truth_source}",
+        caption=(
+            f"mean [{result.config.confidence:.0%} scene-bootstrap interval, {result.config.n_resamples} resamples, "
+            f"seed {result.config.seed}]; R-AUC of the retention curve by uncertainty; "
+            f"OOD ROC-AUC of uncertainty: {_number(result.subsets['full'].ood_roc_auc)}"
+        ),
+    )
+    table.add_column("metric")
+    table.add_column("better")
+    for subset in subsets:
+        table.add_column(f"{subset.name} (n={subset.n}) mean", justify="right")
+        table.add_column("R-AUC", justify="right")
+    for name in CORE_METRICS:
+        first = subsets[0].metrics[name]
+        cells = [name, "lower" if first.lower_is_better else "higher"]
+        for subset in subsets:
+            m = subset.metrics[name]
+            interval = "" if m.ci95 is None else f" [{_number(m.ci95.low)}, {_number(m.ci95.high)}]"
+            cells += [_number(m.mean) + interval, _number(m.r_auc)]
+        table.add_row(*cells)
+    for name in result.config.f_metrics:
+        cells = [f"F1-AUC / F1@95 of {name}", "higher"]
+        for subset in subsets:
+            m = subset.metrics[name]
+            cells += [f"{_number(m.f_auc)} / {_number(m.f95)}", ""]
+        table.add_row(*cells)
+    return table
+
