@@ -50,12 +50,12 @@ WEATHERS: dict[str, Weather] = {
     for w in (
         Weather("kNoPrecipitation", 1.0, 1.0, 1.0, 0.0, 0.05, 0.10, 0.01, 0.002,
                 (("kWinter", 0.15), ("kSpring", 0.25), ("kSummer", 0.35), ("kAutumn", 0.25))),
-        Weather("kRain", 0.88, 0.80, 1.30, 0.15, 0.15, 0.35, 0.04, 0.008,
+        Weather("kRain", 0.92, 0.85, 1.30, 0.15, 0.20, 0.50, 0.04, 0.008,
                 (("kSpring", 0.35), ("kSummer", 0.25), ("kAutumn", 0.40))),
         # sleet is a valid tag; the canonical partition excludes it, so no preset generates it
-        Weather("kSleet", 0.82, 0.70, 1.45, 0.20, 0.20, 0.45, 0.05, 0.012,
+        Weather("kSleet", 0.88, 0.75, 1.45, 0.20, 0.25, 0.65, 0.05, 0.012,
                 (("kWinter", 0.40), ("kSpring", 0.25), ("kAutumn", 0.35))),
-        Weather("kSnow", 0.75, 0.60, 1.60, 0.25, 0.25, 0.55, 0.06, 0.015,
+        Weather("kSnow", 0.85, 0.70, 1.60, 0.25, 0.30, 0.80, 0.06, 0.015,
                 (("kWinter", 0.85), ("kSpring", 0.05), ("kAutumn", 0.10))),
     )
 }

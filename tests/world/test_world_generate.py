@@ -1,0 +1,117 @@
+"""End to end on the tiny preset: layout, parsing, requests, determinism, resumption."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from benchmark.errors import BenchmarkError
+from benchmark.formats import shifts_pb2 as pb
+from benchmark.world.generate import GenerationInterrupted, generate, plan_runs
+from benchmark.world.presets import preset
+from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_city
+
+SPLITS = ("train", "development", "evaluation")
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    out = {}
+    for split in SPLITS:
+        for f in sorted((root / f"{split}_pb").glob("*/*.pb")):
+            out[str(f.relative_to(root))] = f.read_bytes()
+        out[f"{split}_tags.txt"] = (root / f"{split}_tags.txt").read_bytes()
+    return out
+
+
+def test_layout_and_scenes_parse(tiny_root: Path):
+    total_requests = 0
+    for split in SPLITS:
+        files = sorted((tiny_root / f"{split}_pb").glob("*/*.pb"))
+        lines = (tiny_root / f"{split}_tags.txt").read_text().splitlines()
+        assert len(files) == len(lines) > 0, split
+        for f, line in zip(files, lines):
+            scene = pb.Scene.FromString(f.read_bytes())
+            assert scene.id == f.stem
+            assert len(scene.past_vehicle_tracks) == 25 and len(scene.future_vehicle_tracks) == 25
+            assert len(scene.past_ego_track) == 25 and len(scene.future_ego_track) == 25
+            assert len(scene.traffic_lights) == 25
+            assert all(t.track_id == 0 for t in scene.past_ego_track)
+            ids_t0 = {t.track_id for t in scene.past_vehicle_tracks[-1].tracks}
+            assert 0 not in ids_t0
+            for r in scene.prediction_requests:
+                assert r.track_id in ids_t0
+                assert all(r.track_id in {t.track_id for t in step.tracks} for step in scene.future_vehicle_tracks)
+            assert len(scene.prediction_requests) > 0 and len(scene.path_graph.lanes) > 0
+            assert len(scene.path_graph.road_polygons) > 0
+            tags = json.loads(line)
+            assert tags["track"] == pb.Track.Name(scene.scene_tags.track)
+            assert tags["precipitation"] == pb.Precipitation.Name(scene.scene_tags.precipitation)
+            assert tags["day_time"] == pb.DayTimeTag.Name(scene.scene_tags.day_time)
+            total_requests += len(scene.prediction_requests)
+    manifest = json.loads((tiny_root / "manifest.json").read_text())
+    assert sum(c["requests"] for c in manifest["splits"].values()) == total_requests
+    assert total_requests >= 20  # "a few dozen"
+
+
+def test_canonical_partition(tiny_root: Path):
+    def tracks(split):
+        return {json.loads(line)["track"] for line in (tiny_root / f"{split}_tags.txt").read_text().splitlines()}
+
+    train = [json.loads(line) for line in (tiny_root / "train_tags.txt").read_text().splitlines()]
+    assert {(t["track"], t["precipitation"]) for t in train} == {("Moscow", "kNoPrecipitation")}
+    assert "Moscow" in tracks("development") and tracks("development") <= {"Moscow", "Skolkovo", "Innopolis", "Modiin"}
+    assert "Moscow" in tracks("evaluation") and tracks("evaluation") <= {"Moscow", "AnnArbor", "TelAviv"}
+    assert len(tracks("development")) >= 3 and len(tracks("evaluation")) >= 2
+
+
+def test_interrupted_and_resumed_equals_uninterrupted(tiny_root: Path, tmp_path: Path):
+    root = tmp_path / "resumed"
+    with pytest.raises(GenerationInterrupted, match="stopped after 3 of"):
+        generate("tiny", root, seed=0, workers=1, stop_after_runs=3)
+    assert not (root / "manifest.json").exists()
+    # a run killed half-way leaves a partial folder behind; it must be redone, not trusted
+    specs = plan_runs(preset("tiny"), 0)
+    junk = root / ".staging" / "runs" / f"{specs[5].key}.partial"
+    junk.mkdir(parents=True)
+    (junk / "scenes.jsonl").write_text("garbage\n")
+    generate("tiny", root, seed=0, workers=2)
+    assert _files(root) == _files(tiny_root)
+    assert not (root / ".staging").exists()
+
+
+def test_other_seed_other_scenes_and_same_seed_same_bytes(tiny_root: Path, tmp_path: Path):
+    p = preset("tiny")
+    spec0 = plan_runs(p, 0)[0]
+    staging = tmp_path / "staging"
+    prepare_city(spec0.track, derive_seed(0, "net", spec0.track), staging)
+    again = execute_run(spec0, p, staging)
+    run_dir = staging / "runs" / spec0.key
+    ids = sorted(f.stem for f in (run_dir / "scenes").glob("*.pb"))
+    assert again["scenes"] == len(ids) > 0
+    for sid in ids:  # the same run again reproduces the published scene bytes
+        published = next(tiny_root.glob(f"train_pb/*/{sid}.pb"))
+        assert (run_dir / "scenes" / f"{sid}.pb").read_bytes() == published.read_bytes()
+    other = RunSpec(spec0.split, spec0.track, spec0.precipitation, spec0.index, derive_seed(1, "run", spec0.key))
+    staging_other = tmp_path / "other"
+    shutil.copytree(staging / "cities", staging_other / "cities")
+    execute_run(other, p, staging_other)
+
+    def egos(folder: Path) -> set[tuple[float, float]]:
+        scenes = [pb.Scene.FromString(f.read_bytes()) for f in folder.glob("*.pb")]
+        return {(s.past_ego_track[-1].position.x, s.past_ego_track[-1].position.y) for s in scenes}
+
+    other_egos = egos(staging_other / "runs" / other.key / "scenes")
+    assert other_egos and other_egos != egos(run_dir / "scenes")
+
+
+def test_folder_of_another_seed_is_refused(tiny_root: Path):
+    with pytest.raises(BenchmarkError, match="already holds preset 'tiny' seed 0; asked for preset 'tiny' seed 5"):
+        generate("tiny", tiny_root, seed=5)
+
+
+def test_unknown_preset():
+    with pytest.raises(BenchmarkError, match="unknown preset 'huge'; known: tiny, small, default"):
+        generate("huge", "/nonexistent")
