@@ -17,19 +17,6 @@ import torch
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
 
-def collate(items: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Collate request items: the data layer's ``collate`` when it is installed, else torch's default.
-
-    Both stack arrays into tensors and keep ``scene_id`` as a list of str; ``track_id`` and ``is_ood``
-    may come out as lists or tensors, and everything below accepts both.
-    """
-    try:
-        from benchmark.data.torch_dataset import collate as data_collate
-    except ImportError:
-        return torch.utils.data.default_collate(list(items))
-    return data_collate(items)
-
-
 class ModelInputs(NamedTuple):
     """What a learned baseline's ``forward`` takes.
 

@@ -105,4 +105,5 @@ SPEC = BaselineSpec(
     default_preset="default",
     factory=lambda config, seed: ConstantVelocity(config),
     trains=False,
+    needs_raster=False,
 )

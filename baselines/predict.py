@@ -21,10 +21,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from baselines.batch import collate, model_inputs
+from baselines.batch import model_inputs
 from baselines.registry import Prediction, Predictor
 from baselines.rip import EnsembleConfig, rip_combine
-from benchmark.formats.types import Submission
+from benchmark.data.torch_dataset import collate
+from benchmark.errors import BenchmarkError
+from benchmark.formats import Submission, validate_submission
 
 EVAL_SALT = 0  # noise salt at evaluation; training uses 1 + epoch
 
@@ -78,7 +80,7 @@ class SplitPrediction:
     """Predictions of a whole split, with what the scorer and the training loop need beside them.
 
     Attributes:
-        submission: the predictions as a :class:`~benchmark.formats.types.Submission`.
+        submission: the predictions, checked by :func:`benchmark.formats.validate_submission`.
         ground_truth: (N, T, 2) float32 futures (zeros where ``has_ground_truth`` is False).
         has_ground_truth: (N,) bool.
         seconds: wall time of the prediction loop, data loading included.
@@ -106,6 +108,8 @@ def predict_dataset(predictor: Predictor, dataset: Any, batch_size: int = 256, n
         num_workers: DataLoader workers.
         metadata: stored in the submission (team, method, ...).
     """
+    if len(dataset) == 0:
+        raise BenchmarkError("the split to predict has no requests")
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False,
                                          num_workers=num_workers, collate_fn=collate)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("scene_id", "track_id", "is_ood", "trajectories",
@@ -121,27 +125,20 @@ def predict_dataset(predictor: Predictor, dataset: Any, batch_size: int = 256, n
                           ("has_gt", "has_ground_truth")):
             parts[key].append(_numpy(batch[name]))
     seconds = time.perf_counter() - start
-    arrays = {k: np.concatenate(v) for k, v in parts.items()} if len(dataset) else _empty()
-    submission = Submission(
-        scene_id=arrays["scene_id"].astype(str),
-        track_id=arrays["track_id"].astype(np.int64),
-        trajectories=arrays["trajectories"].astype(np.float32),
-        weights=arrays["weights"].astype(np.float32),
-        uncertainty=arrays["uncertainty"].astype(np.float32),
-        mode_mask=np.ones(arrays["weights"].shape, dtype=bool),
-        is_ood=arrays["is_ood"].astype(bool),
-        metadata=dict(metadata or {}),
-    )
+    arrays = {k: np.concatenate(v) for k, v in parts.items()}
+    report = validate_submission({
+        "scene_id": arrays["scene_id"].astype(str),
+        "track_id": arrays["track_id"].astype(np.int64),
+        "trajectories": arrays["trajectories"].astype(np.float32),
+        "weights": arrays["weights"].astype(np.float32),
+        "uncertainty": arrays["uncertainty"].astype(np.float32),
+        "is_ood": arrays["is_ood"].astype(bool),
+        "metadata": dict(metadata or {}),
+    })
+    submission = report.raise_if_invalid()
     return SplitPrediction(submission, arrays["ground_truth"].astype(np.float32),
                            arrays["has_gt"].astype(bool), seconds)
 
 
 def _numpy(x: Any) -> np.ndarray:
     return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
-
-
-def _empty() -> dict[str, np.ndarray]:
-    return {"scene_id": np.zeros(0, str), "track_id": np.zeros(0, np.int64), "is_ood": np.zeros(0, bool),
-            "trajectories": np.zeros((0, 1, 25, 2), np.float32), "weights": np.zeros((0, 1), np.float32),
-            "uncertainty": np.zeros(0, np.float32), "ground_truth": np.zeros((0, 25, 2), np.float32),
-            "has_gt": np.zeros(0, bool)}

@@ -55,6 +55,7 @@ class BaselineSpec:
             freshly initialised ``torch.nn.Module`` (one ensemble member) with the interface of
             :mod:`baselines.predict`.
         trains: whether the baseline has to be trained before it predicts.
+        needs_raster: whether it reads the raster (False skips drawing them).
     """
 
     name: str
@@ -64,6 +65,7 @@ class BaselineSpec:
     default_preset: str
     factory: Callable[[Any, int], Any]
     trains: bool
+    needs_raster: bool = True
 
     def __repr__(self) -> str:  # short: it appears in registry messages
         return f"BaselineSpec({self.name!r})"

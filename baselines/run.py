@@ -22,48 +22,41 @@ from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset
 from baselines.registry import BaselineSpec, Predictor, config_from_dict, config_to_dict, get_baseline
 from baselines.train import EpochRecord, dev_metrics, init_distributed, load_checkpoint, train
 from benchmark.errors import BenchmarkError
+from benchmark.formats import save_submission
 from benchmark.provenance import package_version
 
-SPLITS = ("train", "dev", "eval")
 
 
-def open_split(data_dir: str | os.PathLike[str], split: str) -> Any:
-    """The torch dataset of one split of a dataset folder (the data layer's ``RequestDataset``)."""
-    try:
-        from benchmark.data.torch_dataset import RequestDataset
-    except ImportError as error:
-        raise BenchmarkError(
-            "reading a dataset folder needs the data layer (benchmark.data.torch_dataset), which is not "
-            "installed in this tree"
-        ) from error
-    return RequestDataset(Path(data_dir), split=split)
+def open_split(data_dir: str | os.PathLike[str], split: str, raster: bool = True) -> Any:
+    """The torch dataset of a named split (``train``, ``dev``, ``eval``, ``dev_in``, ...) of a dataset folder.
+
+    Args:
+        raster: draw the 17 x 128 x 128 rasters (the data layer's default ``RasterConfig``); False for
+            baselines that do not look at them.
+    """
+    from benchmark.data.render import RasterConfig
+    from benchmark.data.torch_dataset import RequestDataset
+
+    return RequestDataset(Path(data_dir), split=split, raster_config=RasterConfig() if raster else None)
 
 
 def default_data_dir() -> Path:
-    """The embedded default benchmark, generated on first use."""
-    try:
-        from benchmark.world import ensure_benchmark
-    except ImportError as error:
-        raise BenchmarkError("no --data given and the simulated benchmark (benchmark.world) is not installed") from error
+    """The embedded default benchmark (simulated with SUMO on first use, then cached)."""
+    from benchmark.world.generate import ensure_benchmark
+
     return Path(ensure_benchmark("default"))
 
 
-def data_fingerprint(source: str | os.PathLike[str] | Any) -> str:
-    """A short hash identifying training data: a dataset's own ``fingerprint``, or a folder's file list.
-
-    For a folder it hashes every file's relative path and size (not contents, which can be large),
-    skipping dot-folders such as render caches.
-    """
-    if not isinstance(source, (str, os.PathLike)):
-        own = getattr(source, "fingerprint", None)
-        return str(own) if own is not None else f"{type(source).__name__}:{len(source)}"
-    root = Path(source)
-    digest = hashlib.sha256()
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
-        relative = path.relative_to(root)
-        if not any(part.startswith(".") for part in relative.parts):
-            digest.update(f"{relative.as_posix()}\0{path.stat().st_size}\n".encode())
-    return digest.hexdigest()[:16]
+def data_fingerprint(dataset: Any) -> str:
+    """Identifies training data: the split and the folder index's fingerprint of a ``RequestDataset``
+    (which changes when any scene file or the tags file does), or a dataset's own ``fingerprint``."""
+    index = getattr(dataset, "index", None)
+    if index is not None and getattr(index, "fingerprint", ""):
+        return f"{index.split}:{index.n}:{index.fingerprint}"
+    own = getattr(dataset, "fingerprint", None)
+    if own is None:
+        raise BenchmarkError(f"cannot tell which data a {type(dataset).__name__} holds: it has no fingerprint")
+    return str(own)
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,13 +129,13 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
     splits = _splits(data_dir, datasets, ("train", "dev"))
     ctx = init_distributed(device)
     run_info = {"baseline": name, "preset": preset, "config": config_to_dict(config), "seed": seed,
-                "data": data_fingerprint(datasets["train"] if datasets else splits["train"].source)}
+                "data": data_fingerprint(splits["train"])}
     key = hashlib.sha256(json.dumps(run_info, sort_keys=True).encode()).hexdigest()[:12]
     run_dir = Path(runs_dir) / name / f"{preset}-seed{seed}-{key}"
     members, histories, seconds, reused = [], [], 0.0, True
     for m in range(config.ensemble.size):
         model = spec.factory(config, seed + m)
-        result = train(model, config.train, splits["train"].dataset, splits["dev"].dataset,
+        result = train(model, config.train, splits["train"], splits["dev"],
                        out_dir=run_dir / f"member-{m}", seed=seed + m, run_info={**run_info, "member": m},
                        device=ctx.device, resume=True, progress=progress)
         model.load_state_dict(load_checkpoint(result.best_path, ctx.device)["model"])
@@ -153,20 +146,14 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
     return TrainedBaseline(spec, preset, config, seed, members, run_dir, seconds, reused, histories)
 
 
-@dataclass(frozen=True)
-class _Split:
-    dataset: Any
-    source: Any
-
-
-def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...]) -> dict[str, _Split]:
+def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...], raster: bool = True) -> dict[str, Any]:
     if datasets is not None:
         missing = [n for n in names if n not in datasets]
         if missing:
             raise BenchmarkError(f"datasets must have the splits {', '.join(names)}; missing {', '.join(missing)}")
-        return {n: _Split(datasets[n], datasets[n]) for n in names}
+        return {n: datasets[n] for n in names}
     root = Path(data_dir) if data_dir is not None else default_data_dir()
-    return {n: _Split(open_split(root, n), root) for n in names}
+    return {n: open_split(root, n, raster) for n in names}
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,20 +191,18 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     Returns:
         The result on rank 0; None on the other ranks of a torchrun job.
     """
-    resolve_config(get_baseline(name), preset, epochs)  # unknown names fail first
-    if out is not None:
-        _submission_writer()  # fail before training, not after
+    resolve_config(get_baseline(name), preset, epochs)  # unknown names and presets fail before any work
     trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
                              seed=seed, runs_dir=runs_dir, progress=progress)
     if torch.distributed.is_initialized() and torch.distributed.get_rank() != 0:
         return None
-    splits = _splits(data_dir, datasets, ("dev", "eval"))
+    splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster)
     predictor = trained.predictor(device)
     metadata = {"team": team, "method": name, "preset": trained.preset, "seed": seed,
                 "training_seconds": round(trained.train_seconds, 3), "package_version": package_version(),
                 "description": trained.spec.description, "config": config_to_dict(trained.config)}
-    dev = predict_dataset(predictor, splits["dev"].dataset, batch_size=batch_size, metadata=metadata)
-    ev = predict_dataset(predictor, splits["eval"].dataset, batch_size=batch_size, metadata=metadata)
+    dev = predict_dataset(predictor, splits["dev"], batch_size=batch_size, metadata=metadata)
+    ev = predict_dataset(predictor, splits["eval"], batch_size=batch_size, metadata=metadata)
     path = None
     if out is not None:
         path = write_submission(ev, out, pb=pb)
@@ -229,22 +214,12 @@ def _metrics(split: SplitPrediction) -> dict[str, float]:
     return dev_metrics(sub.trajectories, sub.weights, split.ground_truth, split.has_ground_truth, sub.is_ood)
 
 
-def _submission_writer():
-    try:
-        from benchmark.formats import save_submission
-    except ImportError as error:
-        raise BenchmarkError("writing a submission needs benchmark.formats.save_submission, which is not "
-                             "installed in this tree") from error
-    return save_submission
-
-
 def write_submission(split: SplitPrediction, out: str | os.PathLike[str], pb: bool = False) -> Path:
     """Write a split's submission to ``out`` (and ``out`` with suffix ``.pb`` when ``pb``)."""
-    save = _submission_writer()
     path = Path(out)
-    save(split.submission, path)
+    save_submission(split.submission, path)
     if pb:
-        save(split.submission, path.with_suffix(".pb"))
+        save_submission(split.submission, path.with_suffix(".pb"))
     return path
 
 
@@ -286,13 +261,9 @@ def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str], *, data_di
                        dataset: Any | None = None, split: str = "eval", out: str | os.PathLike[str] | None = None,
                        pb: bool = False, device: str = "cpu", batch_size: int = 256) -> PredictResult:
     """Inference only: predict one split with a trained checkpoint (and write its submission)."""
-    if split not in SPLITS:
-        raise BenchmarkError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
-    get_baseline(name)
-    if out is not None:
-        _submission_writer()
     trained = load_trained(name, checkpoint, device)
-    data = dataset if dataset is not None else open_split(data_dir if data_dir is not None else default_data_dir(), split)
+    data = dataset if dataset is not None else open_split(data_dir if data_dir is not None else default_data_dir(), split,
+                                                          trained.spec.needs_raster)
     metadata = {"method": name, "preset": trained.preset, "seed": trained.seed, "package_version": package_version(),
                 "checkpoint": str(checkpoint)}
     prediction = predict_dataset(trained.predictor(device), data, batch_size=batch_size, metadata=metadata)

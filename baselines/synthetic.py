@@ -1,8 +1,8 @@
 """A small synthetic request dataset with exactly the item contract of the data layer.
 
-It stands in for ``benchmark.data.torch_dataset.RequestDataset`` in tests and speed benchmarks: every
-item is generated from ``(seed, index)`` alone, so the dataset is deterministic, needs no files and
-costs no memory. Agents follow a unicycle with constant acceleration and yaw rate; the raster shows the
+It stands in for ``benchmark.data.torch_dataset.RequestDataset`` in tests and speed benchmarks (arrays
+as torch tensors, like its items, so that its ``collate`` applies): every item is generated from
+``(seed, index)`` alone, so the dataset is deterministic, needs no files and costs no memory. Agents follow a unicycle with constant acceleration and yaw rate; the raster shows the
 agent's past positions (channel 0), the lane the future follows (channel 1) and a few other vehicles
 (channel 2), so that a model can learn something from it. Shifted (``is_ood``) requests drive faster
 and turn harder.
@@ -14,6 +14,7 @@ import zlib
 from typing import Any
 
 import numpy as np
+import torch
 
 from baselines.kinematics import HISTORY_STEPS, HORIZON_STEPS, STEP_S, unicycle_positions
 
@@ -62,18 +63,16 @@ class SyntheticRequests:
         history_mask[: rng.integers(0, 4)] = False  # a track seen for less than 5 s
         history[~history_mask] = 0.0
         ground_truth = (future + rng.normal(0.0, 0.1, future.shape)).astype(np.float32)
-        return {
+        arrays = {
             "raster": self._raster(rng, history[history_mask], future),
             "ground_truth": ground_truth,
-            "has_ground_truth": True,
             "history": history,
             "history_mask": history_mask,
             "velocity": np.array([speed, 0.0], dtype=np.float32),
             "acceleration": np.array([accel, speed * yaw_rate], dtype=np.float32),
-            "scene_id": f"{self.scene_prefix}-{index // 4}",
-            "track_id": int(index),
-            "is_ood": is_ood,
         }
+        return {**{k: torch.from_numpy(v) for k, v in arrays.items()}, "has_ground_truth": True,
+                "scene_id": f"{self.scene_prefix}-{index // 4}", "track_id": int(index), "is_ood": is_ood}
 
     def _raster(self, rng: np.random.Generator, history: np.ndarray, future: np.ndarray) -> np.ndarray:
         size = self.raster_size

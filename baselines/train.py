@@ -4,7 +4,7 @@ Schedule (the winning Shifts entry's): AdamW with linear warm-up and cosine deca
 ``adamw_epochs``, then SGD with momentum and cosine warm restarts for ``sgd_epochs``. The learning rate
 is a pure function of the step, so a checkpoint needs only the step to resume it.
 
-Reproducibility: the epoch's order is a permutation seeded by ``(seed, epoch)`` (DistributedSampler),
+Reproducibility: the epoch's order is a permutation seeded by ``(seed, epoch)`` (:class:`RankSampler`),
 the decoder noise is keyed by ``(seed, epoch, request)`` (:mod:`baselines.batch`), and a checkpoint
 carries weights, optimiser state, step and torch RNG state; an interrupted run resumed from its last
 checkpoint continues exactly as if it had not stopped. The global batch is fixed; each of W ranks
@@ -33,11 +33,12 @@ import torch
 import torch.distributed as dist
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
-from torch.utils.data import DataLoader, DistributedSampler
+from torch.utils.data import DataLoader, Sampler
 
-from baselines.batch import collate, model_inputs
+from baselines.batch import model_inputs
 from baselines.losses import displacement_errors, mixture_nll, motion_loss
 from baselines.registry import config_to_dict
+from benchmark.data.torch_dataset import collate, request_order
 from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_path
 from benchmark.provenance import provenance
@@ -65,6 +66,7 @@ class TrainConfig:
     uncertainty_weight: float = 1.0  # factor of the RMSE(U, cNLL) term
     bf16: bool = True  # bf16 autocast, on CUDA only; CPU always runs float32
     num_workers: int = 0  # DataLoader workers per rank
+    grouped_shuffle: bool = True  # keep a scene's requests together: each scene is read once per epoch
     eval_batch_size: int = 256
 
     @property
@@ -157,6 +159,39 @@ def init_distributed(device: str = "cpu") -> DistributedContext:
     return DistributedContext(dist.get_rank(), dist.get_world_size(), target)
 
 
+def epoch_order(dataset: Any, seed: int, grouped: bool = True) -> np.ndarray:
+    """(N,) the order of one epoch: the data layer's seeded order for a ``RequestDataset`` (scenes
+    shuffled, and requests within them, scenes kept together when ``grouped``), else a seeded permutation."""
+    index = getattr(dataset, "index", None)
+    if index is not None and hasattr(index, "request_scene"):
+        return request_order(index, seed, grouped=grouped)
+    return np.random.default_rng(seed).permutation(len(dataset))
+
+
+class RankSampler(Sampler[int]):
+    """This rank's share of an epoch: ``order[rank : N - N % W : W]`` for W ranks.
+
+    With per-rank batches of ``B / W``, step j of the W ranks together covers ``order[j B : (j + 1) B]``,
+    exactly the requests of step j of a single process with batch B.
+    """
+
+    def __init__(self, dataset: Any, seed: int, rank: int = 0, world_size: int = 1, grouped: bool = True) -> None:
+        self.dataset, self.seed, self.rank, self.world_size, self.grouped = dataset, seed, rank, world_size, grouped
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Use the order of ``epoch``."""
+        self.epoch = epoch
+
+    def __iter__(self):
+        order = epoch_order(self.dataset, self.seed * 1_000_003 + self.epoch, self.grouped)
+        usable = len(order) - len(order) % self.world_size
+        return iter(order[self.rank : usable : self.world_size].tolist())
+
+    def __len__(self) -> int:
+        return len(self.dataset) // self.world_size
+
+
 def _context(device: str | torch.device) -> DistributedContext:
     device = torch.device(device)
     if dist.is_available() and dist.is_initialized():
@@ -183,9 +218,9 @@ def dev_metrics(trajectories: np.ndarray, weights: np.ndarray, ground_truth: np.
     Returns:
         ``{"cnll_in", "cnll_shifted", "cnll_all", "min_ade_in", ...}``; a subset without requests is left out.
     """
-    traj = torch.from_numpy(trajectories).double()
-    gt = torch.from_numpy(ground_truth).double()
-    cnll = mixture_nll(traj, torch.from_numpy(weights).double().log(), gt).numpy()
+    traj = torch.from_numpy(np.array(trajectories, dtype=np.float64))  # a copy: submissions are read-only
+    gt = torch.from_numpy(np.array(ground_truth, dtype=np.float64))
+    cnll = mixture_nll(traj, torch.from_numpy(np.array(weights, dtype=np.float64)).log(), gt).numpy()
     ade, fde = (e.numpy() for e in displacement_errors(traj, gt))
     out = {}
     for subset, mask in (("in", ~is_ood), ("shifted", is_ood), ("all", np.ones_like(is_ood))):
@@ -235,8 +270,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
     if config.global_batch_size % ctx.world_size:
         raise BenchmarkError(f"global_batch_size {config.global_batch_size} does not split over {ctx.world_size} ranks")
     per_rank = config.global_batch_size // ctx.world_size
-    sampler = DistributedSampler(train_set, num_replicas=ctx.world_size, rank=ctx.rank, shuffle=True, seed=seed,
-                                 drop_last=True)
+    sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle)
     loader = DataLoader(train_set, batch_size=per_rank, sampler=sampler, drop_last=True, collate_fn=collate,
                         num_workers=config.num_workers, pin_memory=ctx.device.type == "cuda")
     steps_per_epoch = len(loader)

@@ -7,7 +7,7 @@ untrained (fresh weights from the seed); training is covered by test_training.py
 import numpy as np
 import pytest
 
-from baselines.batch import collate
+from benchmark.data.torch_dataset import collate
 from baselines.predict import predict_dataset
 from baselines.registry import BASELINES, get_baseline
 

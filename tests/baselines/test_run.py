@@ -86,12 +86,6 @@ def test_missing_split_is_named(datasets, tmp_path):
         run_baseline("constant_velocity", datasets={k: v for k, v in datasets.items() if k != "eval"})
 
 
-def test_data_fingerprint_follows_file_names_and_sizes(tmp_path):
-    (tmp_path / "train").mkdir()
-    (tmp_path / "train" / "a.pb").write_bytes(b"123")
-    (tmp_path / ".cache").mkdir()
-    first = run_module.data_fingerprint(tmp_path)
-    (tmp_path / ".cache" / "render.npy").write_bytes(b"xx")  # caches do not count
-    assert run_module.data_fingerprint(tmp_path) == first
-    (tmp_path / "train" / "a.pb").write_bytes(b"1234")
-    assert run_module.data_fingerprint(tmp_path) != first
+def test_data_fingerprint_of_a_dataset_without_one_is_an_error():
+    with pytest.raises(BenchmarkError, match="cannot tell which data a list holds"):
+        run_module.data_fingerprint([1, 2, 3])

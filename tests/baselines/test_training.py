@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.batch import collate, model_inputs
+from baselines.batch import model_inputs
+from benchmark.data.torch_dataset import collate
 from baselines.losses import motion_loss
 from baselines.registry import config_from_dict, get_baseline
 from baselines.train import TrainConfig, load_checkpoint, train
