@@ -26,7 +26,6 @@ from benchmark.formats import save_submission
 from benchmark.provenance import package_version
 
 
-
 def open_split(data_dir: str | os.PathLike[str], split: str, raster: bool = True) -> Any:
     """The torch dataset of a named split (``train``, ``dev``, ``eval``, ``dev_in``, ...) of a dataset folder.
 

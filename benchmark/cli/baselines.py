@@ -63,8 +63,12 @@ def run_baseline(
     _check_device(device)
     from baselines.run import run_baseline as run
 
+    import torch.distributed as dist
+
     result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out or Path("submissions") / f"{name}.npz",
                  pb=pb, seed=seed, runs_dir=runs_dir, team=team, progress=True)
+    if dist.is_initialized():
+        dist.destroy_process_group()
     if result is None:  # a non-zero rank of a torchrun job
         return
     trained = result.trained
@@ -96,8 +100,11 @@ def train_baseline(
 
     trained = train(name, preset, data_dir=data, epochs=epochs, device=device, seed=seed, runs_dir=runs_dir,
                     progress=True)
-    if dist.is_initialized() and dist.get_rank() != 0:
-        return
+    if dist.is_initialized():
+        rank = dist.get_rank()
+        dist.destroy_process_group()
+        if rank != 0:
+            return
     for m, history in enumerate(trained.history):
         best = min(history, key=lambda r: r.dev.get("cnll_in", r.dev.get("cnll_all", r.loss)), default=None)
         if best is not None:

@@ -1,32 +1,15 @@
-"""Shared helpers of the baseline tests: tiny synthetic splits and shrunken configs."""
+"""Fixtures of the baseline tests."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import pytest
 import torch
 
-from baselines.synthetic import SyntheticRequests
-
-RASTER = 64  # pixels per side in tests; presets use 128
-
 
 @pytest.fixture(autouse=True)
 def _one_thread():
+    """One torch thread per test: the CI machines are shared and the models are tiny."""
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
-
-
-def small(config, raster_size: int = RASTER):
-    """A learned baseline's config with a smaller raster (ViT positions follow the raster size)."""
-    model = config.model
-    if hasattr(model, "raster_size"):
-        model = dataclasses.replace(model, raster_size=raster_size)
-    return dataclasses.replace(config, model=model)
-
-
-def split(n: int, name: str, ood_fraction: float = 0.5, raster_size: int = RASTER) -> SyntheticRequests:
-    return SyntheticRequests(n, seed=1, raster_size=raster_size, ood_fraction=ood_fraction, scene_prefix=name)

@@ -13,7 +13,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from conftest import small, split  # noqa: E402
+from baseline_helpers import small, split  # noqa: E402
 
 
 def job():

@@ -11,7 +11,7 @@ from benchmark.data.torch_dataset import collate
 from baselines.predict import predict_dataset
 from baselines.registry import BASELINES, get_baseline
 
-from conftest import small, split
+from baseline_helpers import small, split
 
 CASES = [
     pytest.param(name, preset, id=f"{name}-{preset}",

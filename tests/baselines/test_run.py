@@ -7,7 +7,7 @@ from baselines import run as run_module
 from baselines.run import load_trained, predict_checkpoint, run_baseline, train_baseline
 from benchmark.errors import BenchmarkError
 
-from conftest import split
+from baseline_helpers import small, split
 
 
 @pytest.fixture
@@ -18,8 +18,6 @@ def datasets():
 @pytest.fixture
 def small_tiny(monkeypatch):
     """Make the learned baselines' tiny presets use the 64-pixel test rasters."""
-    from conftest import small
-
     from baselines.registry import get_baseline
 
     for name in ("cnn", "vit_transformer"):

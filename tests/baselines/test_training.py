@@ -12,7 +12,7 @@ from baselines.train import TrainConfig, load_checkpoint, train
 from benchmark.errors import BenchmarkError
 from benchmark.provenance import package_version
 
-from conftest import small, split
+from baseline_helpers import small, split
 
 LEARNED = ["cnn", "vit_transformer"]
 

@@ -1,0 +1,160 @@
+"""Speed and size of the baselines: parameters, training samples/s and inference requests/s.
+
+CPU (default): every preset of every registered baseline, on synthetic 17 x 128 x 128 requests
+(:mod:`baselines.synthetic`), batches made once beforehand so that only the model is timed::
+
+    python benchmarks/bench_baselines.py [--threads 2] [--steps 5]
+
+GPU (``--paper-gpu-step``): a few training steps of a paper preset (bf16 autocast, AdamW) at the
+largest batch that fits, starting from the paper's global batch and halving on out-of-memory; inputs
+are random tensors made on the GPU, so nothing but the model and optimiser is timed::
+
+    python benchmarks/bench_baselines.py --paper-gpu-step [--baseline vit_transformer] [--batch 1024] [--steps 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from baselines.batch import model_inputs
+from baselines.losses import motion_loss
+from baselines.registry import BASELINES, get_baseline
+from baselines.synthetic import SyntheticRequests
+from benchmark.data.torch_dataset import collate
+
+
+def count_parameters(spec, config) -> int:
+    """Parameters of all members, counted on the meta device (nothing is allocated)."""
+    if not spec.trains:
+        return 0
+    with torch.device("meta"):
+        member = spec.factory(config, 0)
+    return sum(p.numel() for p in member.parameters()) * config.ensemble.size
+
+
+def _batch(n: int) -> dict:
+    data = SyntheticRequests(n, seed=0, ood_fraction=0.5)
+    return collate([data[i] for i in range(n)])
+
+
+def train_speed(spec, config, batch_size: int, steps: int, device: torch.device) -> float:
+    """Training samples/s of one member: forward, loss, backward, AdamW step (2 warm-up steps untimed)."""
+    model = spec.factory(config, 0).to(device).train()
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    batch = _batch(batch_size)
+    gt = batch["ground_truth"].to(device)
+    inputs = model_inputs(batch, device, model.noise_shape, (0, 1))
+    for i in range(steps + 2):
+        if i == 2:
+            start = time.perf_counter()
+        out = model(*inputs)
+        loss = motion_loss(out.trajectories, out.logits, out.uncertainty, gt, batch["has_ground_truth"])
+        optimizer.zero_grad(set_to_none=True)
+        loss.total.backward()
+        optimizer.step()
+    return steps * batch_size / (time.perf_counter() - start)
+
+
+def predict_speed(spec, config, batch_size: int, repeats: int) -> float:
+    """Inference requests/s of the whole predictor (all ensemble members, RIP) on CPU (1 warm-up call)."""
+    predictor = spec.predictor(config, seed=0)
+    batch = _batch(batch_size)
+    predictor.predict(batch)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        predictor.predict(batch)
+    return repeats * batch_size / (time.perf_counter() - start)
+
+
+def cpu_report(steps: int) -> None:
+    print(f"CPU, {torch.get_num_threads()} threads, torch {torch.__version__}; synthetic 17 x 128 x 128 requests")
+    print(f"{'baseline':<18} {'preset':<10} {'members':>7} {'params':>13} {'train batch':>11} {'train samples/s':>15} "
+          f"{'predict requests/s':>18}")
+    for name in BASELINES:
+        spec = get_baseline(name)
+        for preset, config in spec.presets.items():
+            params = count_parameters(spec, config)
+            big = preset == "paper"
+            if spec.trains:
+                batch = 8 if big else config.train.global_batch_size  # the paper batch does not fit a CPU step
+                train = f"{train_speed(spec, config, batch, 2 if big else steps, torch.device('cpu')):15.1f}"
+                members = config.ensemble.size
+            else:
+                batch, train, members = "-", f"{'-':>15}", 1
+            predict = predict_speed(spec, config, 16 if big else 256, 2 if big else 5)
+            print(f"{name:<18} {preset:<10} {members:>7} {params:>13,} {batch!s:>11} {train} {predict:18.1f}")
+
+
+def paper_gpu_step(baseline: str, batch: int, steps: int, compile_model: bool) -> None:
+    if not torch.cuda.is_available():
+        raise SystemExit("--paper-gpu-step needs a CUDA device")
+    device = torch.device("cuda")
+    spec = get_baseline(baseline)
+    config = spec.config("paper")
+    torch.backends.cuda.matmul.allow_tf32 = True
+    torch.backends.cudnn.allow_tf32 = True
+    print(f"{torch.cuda.get_device_name()}, torch {torch.__version__}; {baseline} paper, "
+          f"{count_parameters(spec, config) // config.ensemble.size:,} parameters per member, bf16 autocast, AdamW")
+    model = spec.factory(config, 0).to(device).train()
+    net = torch.compile(model) if compile_model else model
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4, weight_decay=1e-2, fused=True)
+    c = getattr(config.model, "in_channels", 17)
+    size = getattr(config.model, "raster_size", 128)
+    while batch >= 1:
+        try:
+            raster = (torch.rand(batch, c, size, size, device=device) > 0.9).float()  # sparse like real rasters
+            kinematics = torch.randn(batch, 4, device=device) * 5
+            noise = torch.randn(batch, *model.noise_shape, device=device) if model.noise_shape else None
+            gt = torch.randn(batch, 25, 2, device=device).cumsum(dim=1)
+            has_gt = torch.ones(batch, dtype=torch.bool, device=device)
+            torch.cuda.reset_peak_memory_stats()
+            times = []
+            for i in range(steps + 2):  # two untimed warm-up steps
+                torch.cuda.synchronize()
+                start = time.perf_counter()
+                with torch.autocast("cuda", dtype=torch.bfloat16):
+                    out = net(raster, kinematics, noise)
+                loss = motion_loss(out.trajectories, out.logits, out.uncertainty, gt, has_gt)
+                optimizer.zero_grad(set_to_none=True)
+                loss.total.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+                optimizer.step()
+                torch.cuda.synchronize()
+                if i >= 2:
+                    times.append(time.perf_counter() - start)
+            median = sorted(times)[len(times) // 2]
+            print(f"batch {batch}: {batch / median:,.0f} samples/s (median step {median * 1e3:.1f} ms over {steps}), "
+                  f"peak memory {torch.cuda.max_memory_allocated() / 2**30:.1f} GiB, loss {loss.total.item():.1f}")
+            return
+        except torch.cuda.OutOfMemoryError:
+            print(f"batch {batch}: out of memory")
+            del raster, kinematics, noise, gt, has_gt
+            optimizer.zero_grad(set_to_none=True)
+            torch.cuda.empty_cache()
+            batch //= 2
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--steps", type=int, default=5, help="timed training steps per preset")
+    parser.add_argument("--paper-gpu-step", action="store_true", help="GPU training steps of a paper preset")
+    parser.add_argument("--baseline", default="vit_transformer", help="with --paper-gpu-step: which baseline")
+    parser.add_argument("--batch", type=int, default=None, help="with --paper-gpu-step: first batch to try "
+                        "(default: the preset's global batch)")
+    parser.add_argument("--compile", action="store_true", help="with --paper-gpu-step: torch.compile the model")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.paper_gpu_step:
+        batch = args.batch or get_baseline(args.baseline).config("paper").train.global_batch_size
+        paper_gpu_step(args.baseline, batch, max(args.steps, 3), args.compile)
+    else:
+        cpu_report(args.steps)
+
+
+if __name__ == "__main__":
+    main()
