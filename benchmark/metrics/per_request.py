@@ -1,0 +1,287 @@
+"""Every per-request metric of a submission in one chunked, vectorised pass.
+
+Official metrics (METRICS.md "Per-request metrics", the Shifts devkit ``ysdc_dataset_api/evaluation``),
+with ADE_k, FDE_k as in :mod:`benchmark.metrics.displacement` and only valid (unmasked) modes taking part:
+
+    min_ade, min_fde            min_k ADE_k, min_k FDE_k                                  metres, lower better
+    avg_ade, avg_fde            plain mean over the valid modes (zero-weight modes count)  metres, lower better
+    top1_ade, top1_fde          the mode of largest weight; on a tie the lowest mode index metres, lower better
+    weighted_ade, weighted_fde  sum_k w_k ADE_k (resp. FDE_k), weights as submitted        metres, lower better
+    log_likelihood              logsumexp_k [log w_k - sum_t (log(2 pi) + d_kt^2 / 2)]    nats, HIGHER better
+    cnll                        -log sum_k w_k exp(-1/2 sum_t d_kt^2) = -LL - T log(2 pi)  nats, lower better
+
+(sigma = 1; the likelihood sums, not averages, over the T steps.) Extensions, not part of the official
+scorer:
+
+    miss_rate_2m                1.0 where min_fde > 2.0 m, else 0.0 (its mean is the miss rate)
+    brier_min_fde               min_fde + (1 - w_j)^2, j the valid mode of least FDE (lowest index on a tie)
+    min_ade_{h}s, min_fde_{h}s  minADE over the first 5h steps and minFDE at step 5h, h = 1 .. 5 seconds
+
+Weights are used exactly as given: no softmax, no renormalisation. A weight of zero is legal; its mode then
+adds ``log 0 = -inf`` inside the logsumexp, which is handled without floating-point warnings.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from types import MappingProxyType
+
+import numpy as np
+
+from benchmark.metrics._checks import MetricInputError
+from benchmark.metrics.displacement import HORIZONS_S, check_shapes, horizon_steps
+
+OFFICIAL_METRICS = (
+    "min_ade",
+    "min_fde",
+    "avg_ade",
+    "avg_fde",
+    "top1_ade",
+    "top1_fde",
+    "weighted_ade",
+    "weighted_fde",
+    "log_likelihood",
+    "cnll",
+)
+MISS_THRESHOLD_M = 2.0  # the extension's miss radius
+EXTENSION_METRICS = (
+    "miss_rate_2m",
+    "brier_min_fde",
+    *(f"min_ade_{h}s" for h in HORIZONS_S),
+    *(f"min_fde_{h}s" for h in HORIZONS_S),
+)
+LOWER_IS_BETTER = MappingProxyType({name: name != "log_likelihood" for name in OFFICIAL_METRICS + EXTENSION_METRICS})
+"""Direction of every metric: True where a smaller value is better (all but ``log_likelihood``)."""
+
+LOG_2PI = math.log(2.0 * math.pi)  # log(2 pi sigma^2) with sigma = 1: one 2-D Gaussian step
+
+
+def metric_names(num_steps: int) -> tuple[str, ...]:
+    """The keys :func:`per_request_metrics` returns for trajectories of ``num_steps`` steps.
+
+    All official metrics, ``miss_rate_2m``, ``brier_min_fde``, and the per-horizon metrics of the
+    horizons that fit (all five for T = 25).
+    """
+    hs = horizon_steps(num_steps)
+    return (
+        OFFICIAL_METRICS
+        + ("miss_rate_2m", "brier_min_fde")
+        + tuple(f"min_ade_{h}s" for h in hs)
+        + tuple(f"min_fde_{h}s" for h in hs)
+    )
+
+
+def per_request_metrics(
+    trajectories: np.ndarray,
+    weights: np.ndarray,
+    ground_truth: np.ndarray,
+    mode_mask: np.ndarray | None = None,
+    *,
+    chunk_size: int = 2048,
+    workers: int = 1,
+) -> dict[str, np.ndarray]:
+    """Scores every request: one value per request for every official and extension metric.
+
+    Requests are processed ``chunk_size`` at a time in float64 (inputs may be float32), mode-major so
+    that every reduction over modes is vectorised across the chunk; no Python loop runs per request.
+    Sums over steps are plain left-to-right sums, so results are bitwise the same for every
+    ``chunk_size`` and ``workers``.
+
+    Args:
+        trajectories: (N, K, T, 2) predicted positions, metres, agent frame. Padded modes may hold anything.
+        weights: (N, K) mode weights, non-negative and summing to 1 over the valid modes (not checked).
+        ground_truth: (N, T, 2) observed positions, metres.
+        mode_mask: (N, K) bool, True for real modes; None means all K are real. A masked mode never
+            counts: not in a min, an average, top1, weighted sums nor the likelihood.
+        chunk_size: requests per chunk; working memory is about ``60 * K * T * chunk_size`` bytes per
+            worker (about 15 MB for K = 5, T = 25 at the default, chosen to stay in cache).
+        workers: threads scoring chunks in parallel (NumPy releases the GIL in its loops); the result does
+            not depend on it.
+
+    Returns:
+        dict of (N,) float64 arrays keyed by :func:`metric_names` ``(T)``, in that order. Directions are in
+        :data:`LOWER_IS_BETTER`.
+
+    Raises:
+        MetricInputError: shapes disagree, ``chunk_size``/``workers`` < 1, or a request has no valid mode.
+    """
+    traj = np.asarray(trajectories)
+    w = np.asarray(weights)
+    gt = np.asarray(ground_truth)
+    mask = None if mode_mask is None else np.asarray(mode_mask)
+    n, k, t = check_shapes(traj, gt, w, mask)
+    for name, value in (("chunk_size", chunk_size), ("workers", workers)):
+        if int(value) != value or value < 1:
+            raise MetricInputError(f"{name} must be a positive integer; got {value!r}")
+    if mask is not None:
+        empty = ~mask.any(axis=1)
+        if empty.any():
+            rows = np.flatnonzero(empty)
+            shown = ", ".join(str(i) for i in rows[:5]) + (", ..." if rows.size > 5 else "")
+            raise MetricInputError(f"every request needs at least one valid mode; {rows.size} have none (index {shown})")
+        if mask.all():
+            mask = None
+
+    hsteps = horizon_steps(t)
+    steps = sorted(set(hsteps.values()) | {t})  # step counts whose ADE and FDE are needed, ending with T
+    out = {name: np.empty(n, dtype=np.float64) for name in metric_names(t)}
+    starts = list(range(0, n, chunk_size))
+    workers = min(int(workers), max(1, len(starts)))
+
+    def work(first: int) -> None:
+        bufs = _Buffers(min(chunk_size, n), k, t, len(steps), traj.dtype, gt.dtype)
+        for s in starts[first::workers]:
+            e = s + chunk_size
+            chunk_mask = None if mask is None else mask[s:e]
+            values = _score_chunk(traj[s:e], w[s:e], gt[s:e], chunk_mask, bufs, steps)
+            for h, step in hsteps.items():
+                values[f"min_ade_{h}s"] = values["_min_ade_steps"][steps.index(step)]
+                values[f"min_fde_{h}s"] = values["_min_fde_steps"][steps.index(step)]
+            for name, arr in out.items():
+                arr[s:e] = values[name]
+
+    if workers == 1:
+        work(0)
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(work, range(workers)))
+    return out
+
+
+_CAST_BLOCK = 256  # requests per staged transposing copy: keeps its strided accesses inside L2
+
+
+class _Buffers:
+    """Scratch space of one worker, reused for every chunk (flat, so any chunk length is contiguous)."""
+
+    def __init__(self, capacity: int, k: int, t: int, n_steps: int, p_dtype: np.dtype, g_dtype: np.dtype) -> None:
+        self.diff = np.empty(2 * k * t * capacity)
+        self.dist = np.empty(k * t * capacity)
+        self.truth = np.empty(2 * t * capacity)
+        self.per_mode = np.empty((2 * n_steps + 1) * k * capacity)
+        block = min(capacity, _CAST_BLOCK)
+        self.stage_p = np.empty(block * k * t * 2, dtype=p_dtype)
+        self.stage_g = np.empty(block * t * 2, dtype=g_dtype)
+
+
+def _transposed_copy(dst: np.ndarray, src: np.ndarray, stage: np.ndarray) -> None:
+    """``dst[...] = src`` for a transposed view ``dst``, through a small contiguous staging copy.
+
+    Reading ``src`` in ``dst``'s order straight from main memory touches a new cache line per element;
+    copying a block contiguously first keeps those strided reads in cache.
+    """
+    for a in range(0, src.shape[0], _CAST_BLOCK):
+        block = src[a : a + _CAST_BLOCK]
+        staged = stage[: block.size].reshape(block.shape)
+        np.copyto(staged, block)
+        np.copyto(dst[a : a + _CAST_BLOCK], staged)
+
+
+def _segments(t: int, steps: list[int]) -> list[tuple[int, int]]:
+    """Step ranges [a, b) of at most 5 steps whose ends include every count in ``steps``.
+
+    NumPy sums fewer than 8 terms strictly left to right whatever the memory layout, so summing each
+    segment and then adding the segment sums in order gives the same bits for every chunk length.
+    """
+    ends = sorted(set(range(5, t, 5)) | set(steps) | {t})
+    return list(zip([0, *ends[:-1]], ends))
+
+
+def _score_chunk(
+    p: np.ndarray,
+    w: np.ndarray,
+    g: np.ndarray,
+    mask: np.ndarray | None,
+    bufs: _Buffers,
+    steps: list[int],
+) -> dict[str, np.ndarray]:
+    """All metrics of one chunk of c requests; see :func:`per_request_metrics`."""
+    c, k, t, _ = p.shape
+    n_steps = len(steps)
+    # Layout (xy, K, T, c): requests innermost, so every sum over steps or modes is a vectorised
+    # operation across the chunk.
+    diff = bufs.diff[: 2 * k * t * c].reshape(2, k, t, c)
+    _transposed_copy(diff.transpose(3, 1, 2, 0), p, bufs.stage_p)  # also casts to float64
+    truth = bufs.truth[: 2 * t * c].reshape(2, t, c)
+    _transposed_copy(truth.transpose(2, 1, 0), g, bufs.stage_g)
+    np.subtract(diff, truth[:, None], out=diff)
+    invalid = None if mask is None else ~np.ascontiguousarray(mask.T)  # (K, c)
+    if invalid is not None:
+        diff.transpose(0, 1, 3, 2)[:, invalid] = 0.0  # padded modes: no warnings from what they hold
+    np.multiply(diff, diff, out=diff)
+    dist = bufs.dist[: k * t * c].reshape(k, t, c)
+    np.add(diff[0], diff[1], out=dist)  # squared distance d^2
+
+    pm = bufs.per_mode[: (2 * n_steps + 1) * k * c].reshape(2 * n_steps + 1, k, c)
+    ade, fde, sq_sum = pm[:n_steps], pm[n_steps : 2 * n_steps], pm[2 * n_steps]
+    segments = _segments(t, steps)
+    for i, (a, b) in enumerate(segments):
+        if i == 0:
+            dist[:, a:b].sum(axis=1, out=sq_sum)
+        else:
+            sq_sum += dist[:, a:b].sum(axis=1)
+    np.sqrt(dist, out=dist)  # now d, metres: the same rounding as np.linalg.norm
+    total = np.empty((k, c))
+    si = 0
+    for i, (a, b) in enumerate(segments):
+        if i == 0:
+            dist[:, a:b].sum(axis=1, out=total)
+        else:
+            total += dist[:, a:b].sum(axis=1)
+        if b == steps[si]:
+            np.divide(total, b, out=ade[si])
+            np.copyto(fde[si], dist[:, b - 1])
+            si += 1
+
+    wt = np.array(w.T, dtype=np.float64)  # (K, c)
+    if invalid is not None:
+        wt[invalid] = 0.0  # padded modes then add exactly 0 to every sum below
+        n_valid = k - invalid.sum(axis=0)
+        min_ade_steps = np.where(invalid, np.inf, ade).min(axis=1)
+        fde_for_min = np.where(invalid, np.inf, fde)
+        min_fde_steps = fde_for_min.min(axis=1)
+        weight_for_max = np.where(invalid, -np.inf, wt)
+        fde_for_min = fde_for_min[-1]
+    else:
+        n_valid = k
+        min_ade_steps = ade.min(axis=1)
+        min_fde_steps = fde.min(axis=1)
+        weight_for_max = wt
+        fde_for_min = fde[-1]
+    ade_t, fde_t = ade[-1], fde[-1]  # whole horizon, (K, c)
+    cols = np.arange(c)
+    top1 = weight_for_max.argmax(axis=0)  # argmax/argmin return the first index on a tie
+    best_fde = fde_for_min.argmin(axis=0)
+    min_fde = min_fde_steps[-1]
+
+    log_w = np.log(wt, out=np.full_like(wt, -np.inf), where=wt > 0)
+    log_w -= 0.5 * sq_sum  # a_k = log w_k - 1/2 sum_t d_kt^2
+    lse = _logsumexp_over_modes(log_w)
+    w_best = wt[best_fde, cols]
+    return {
+        "min_ade": min_ade_steps[-1],
+        "min_fde": min_fde,
+        "avg_ade": ade_t.sum(axis=0) / n_valid,
+        "avg_fde": fde_t.sum(axis=0) / n_valid,
+        "top1_ade": ade_t[top1, cols],
+        "top1_fde": fde_t[top1, cols],
+        "weighted_ade": (wt * ade_t).sum(axis=0),
+        "weighted_fde": (wt * fde_t).sum(axis=0),
+        "log_likelihood": lse - t * LOG_2PI,
+        "cnll": 0.0 - lse,  # 0.0 - x keeps an exact zero positive
+        "miss_rate_2m": (min_fde > MISS_THRESHOLD_M).astype(np.float64),
+        "brier_min_fde": min_fde + (1.0 - w_best) ** 2,
+        "_min_ade_steps": min_ade_steps,
+        "_min_fde_steps": min_fde_steps,
+    }
+
+
+def _logsumexp_over_modes(a: np.ndarray) -> np.ndarray:
+    """``log sum_k exp(a[k])`` per column of (K, c) ``a``, shifted by the column maximum as
+    ``scipy.special.logsumexp`` is; a column of only ``-inf`` gives ``-inf`` without a warning."""
+    top = a.max(axis=0)
+    shift = np.where(np.isfinite(top), top, 0.0)
+    total = np.exp(a - shift).sum(axis=0)
+    log_total = np.log(total, out=np.full_like(total, -np.inf), where=total > 0)
+    return log_total + shift
