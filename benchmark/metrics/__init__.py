@@ -7,12 +7,16 @@ extension and is named as one where it is defined.
 Typical use::
 
     values = per_request_metrics(trajectories, weights, ground_truth, mode_mask)   # (N,) per metric
+    headline = r_auc(values["cnll"], uncertainty)                                # lower is better
+    aucs = r_auc_many(values, uncertainty)                                       # one sort of U for all
 """
 
 from __future__ import annotations
 
 from benchmark.metrics._checks import MetricInputError
 from benchmark.metrics.displacement import HORIZONS_S, ade, displacement_errors, fde, horizon_steps
+from benchmark.metrics.fbeta import FBetaResult, f_beta_retention
+from benchmark.metrics.ood import ood_roc_auc
 from benchmark.metrics.per_request import (
     EXTENSION_METRICS,
     LOG_2PI,
@@ -22,6 +26,19 @@ from benchmark.metrics.per_request import (
     metric_names,
     per_request_metrics,
 )
+from benchmark.metrics.ranking import UncertaintyOrder, sort_uncertainty
+from benchmark.metrics.retention import (
+    prediction_rejection_ratio,
+    r_auc,
+    r_auc_many,
+    r_auc_optimal,
+    r_auc_random,
+    r_auc_weighted,
+    CountsLayout,
+    counts_layout,
+    r_auc_of_counts,
+    retention_curve,
+)
 
 __all__ = [
     "EXTENSION_METRICS",
@@ -30,11 +47,26 @@ __all__ = [
     "LOWER_IS_BETTER",
     "MISS_THRESHOLD_M",
     "OFFICIAL_METRICS",
+    "FBetaResult",
     "MetricInputError",
+    "UncertaintyOrder",
     "ade",
     "displacement_errors",
+    "f_beta_retention",
     "fde",
     "horizon_steps",
     "metric_names",
+    "ood_roc_auc",
     "per_request_metrics",
+    "prediction_rejection_ratio",
+    "r_auc",
+    "r_auc_many",
+    "r_auc_optimal",
+    "r_auc_random",
+    "r_auc_weighted",
+    "CountsLayout",
+    "counts_layout",
+    "r_auc_of_counts",
+    "retention_curve",
+    "sort_uncertainty",
 ]
