@@ -14,6 +14,16 @@ Typical use::
 from __future__ import annotations
 
 from benchmark.metrics._checks import MetricInputError
+from benchmark.metrics.bootstrap import (
+    BootstrapEstimate,
+    Interval,
+    PairedBootstrapResult,
+    SceneBootstrapResult,
+    iter_resample_counts,
+    paired_bootstrap,
+    scene_bootstrap,
+    scene_codes,
+)
 from benchmark.metrics.displacement import HORIZONS_S, ade, displacement_errors, fde, horizon_steps
 from benchmark.metrics.fbeta import FBetaResult, f_beta_retention
 from benchmark.metrics.ood import ood_roc_auc
@@ -47,16 +57,22 @@ __all__ = [
     "LOWER_IS_BETTER",
     "MISS_THRESHOLD_M",
     "OFFICIAL_METRICS",
+    "BootstrapEstimate",
     "FBetaResult",
+    "Interval",
     "MetricInputError",
+    "PairedBootstrapResult",
+    "SceneBootstrapResult",
     "UncertaintyOrder",
     "ade",
     "displacement_errors",
     "f_beta_retention",
     "fde",
     "horizon_steps",
+    "iter_resample_counts",
     "metric_names",
     "ood_roc_auc",
+    "paired_bootstrap",
     "per_request_metrics",
     "prediction_rejection_ratio",
     "r_auc",
@@ -68,5 +84,7 @@ __all__ = [
     "counts_layout",
     "r_auc_of_counts",
     "retention_curve",
+    "scene_bootstrap",
+    "scene_codes",
     "sort_uncertainty",
 ]
