@@ -78,15 +78,15 @@ def per_request_metrics(
     ground_truth: np.ndarray,
     mode_mask: np.ndarray | None = None,
     *,
-    chunk_size: int = 2048,
+    chunk_size: int = 1024,
     workers: int = 1,
 ) -> dict[str, np.ndarray]:
     """Scores every request: one value per request for every official and extension metric.
 
-    Requests are processed ``chunk_size`` at a time in float64 (inputs may be float32), mode-major so
-    that every reduction over modes is vectorised across the chunk; no Python loop runs per request.
-    Sums over steps are plain left-to-right sums, so results are bitwise the same for every
-    ``chunk_size`` and ``workers``.
+    Requests are processed ``chunk_size`` at a time in float64 (inputs may be float32), laid out with the
+    requests innermost so that every sum or minimum over steps and modes is one vectorised operation
+    across the chunk; no Python loop runs per request. Every sum runs left to right (over steps, then
+    over modes), so results are bitwise the same for every ``chunk_size`` and ``workers``.
 
     Args:
         trajectories: (N, K, T, 2) predicted positions, metres, agent frame. Padded modes may hold anything.
@@ -94,8 +94,9 @@ def per_request_metrics(
         ground_truth: (N, T, 2) observed positions, metres.
         mode_mask: (N, K) bool, True for real modes; None means all K are real. A masked mode never
             counts: not in a min, an average, top1, weighted sums nor the likelihood.
-        chunk_size: requests per chunk; working memory is about ``60 * K * T * chunk_size`` bytes per
-            worker (about 15 MB for K = 5, T = 25 at the default, chosen to stay in cache).
+        chunk_size: requests per chunk; the float64 working memory is about ``24 * K * T * chunk_size``
+            bytes per worker (3 MB for K = 5, T = 25 at the default, which keeps a chunk in cache and
+            measured fastest among 512 .. 4096 with benchmarks/bench_metrics.py).
         workers: threads scoring chunks in parallel (NumPy releases the GIL in its loops); the result does
             not depend on it.
 
@@ -178,14 +179,16 @@ def _transposed_copy(dst: np.ndarray, src: np.ndarray, stage: np.ndarray) -> Non
         np.copyto(dst[a : a + _CAST_BLOCK], staged)
 
 
-def _segments(t: int, steps: list[int]) -> list[tuple[int, int]]:
-    """Step ranges [a, b) of at most 5 steps whose ends include every count in ``steps``.
+def _sum_rows(x: np.ndarray) -> np.ndarray:
+    """``x[0] + x[1] + ...`` strictly left to right, by elementwise additions only.
 
-    NumPy sums fewer than 8 terms strictly left to right whatever the memory layout, so summing each
-    segment and then adding the segment sums in order gives the same bits for every chunk length.
+    ``ndarray.sum`` switches to pairwise summation when the reduced axis ends up innermost (e.g. in a
+    chunk of one request), which would make the last bits depend on the chunk length.
     """
-    ends = sorted(set(range(5, t, 5)) | set(steps) | {t})
-    return list(zip([0, *ends[:-1]], ends))
+    total = x[0].copy()
+    for row in x[1:]:
+        total += row
+    return total
 
 
 def _score_chunk(
@@ -199,8 +202,8 @@ def _score_chunk(
     """All metrics of one chunk of c requests; see :func:`per_request_metrics`."""
     c, k, t, _ = p.shape
     n_steps = len(steps)
-    # Layout (xy, K, T, c): requests innermost, so every sum over steps or modes is a vectorised
-    # operation across the chunk.
+    # Layout (xy, K, T, c): requests innermost, so every operation over steps or modes is vectorised
+    # across the chunk.
     diff = bufs.diff[: 2 * k * t * c].reshape(2, k, t, c)
     _transposed_copy(diff.transpose(3, 1, 2, 0), p, bufs.stage_p)  # also casts to float64
     truth = bufs.truth[: 2 * t * c].reshape(2, t, c)
@@ -215,23 +218,18 @@ def _score_chunk(
 
     pm = bufs.per_mode[: (2 * n_steps + 1) * k * c].reshape(2 * n_steps + 1, k, c)
     ade, fde, sq_sum = pm[:n_steps], pm[n_steps : 2 * n_steps], pm[2 * n_steps]
-    segments = _segments(t, steps)
-    for i, (a, b) in enumerate(segments):
-        if i == 0:
-            dist[:, a:b].sum(axis=1, out=sq_sum)
-        else:
-            sq_sum += dist[:, a:b].sum(axis=1)
+    np.copyto(sq_sum, dist[:, 0])
+    for j in range(1, t):
+        np.add(sq_sum, dist[:, j], out=sq_sum)  # sum_t d^2, left to right like every sum here
     np.sqrt(dist, out=dist)  # now d, metres: the same rounding as np.linalg.norm
-    total = np.empty((k, c))
+    total = dist[:, 0].copy()  # sum of d over the first j + 1 steps
     si = 0
-    for i, (a, b) in enumerate(segments):
-        if i == 0:
-            dist[:, a:b].sum(axis=1, out=total)
-        else:
-            total += dist[:, a:b].sum(axis=1)
-        if b == steps[si]:
-            np.divide(total, b, out=ade[si])
-            np.copyto(fde[si], dist[:, b - 1])
+    for j in range(t):
+        if j:
+            total += dist[:, j]
+        if j + 1 == steps[si]:
+            np.divide(total, j + 1, out=ade[si])
+            np.copyto(fde[si], dist[:, j])
             si += 1
 
     wt = np.array(w.T, dtype=np.float64)  # (K, c)
@@ -262,12 +260,12 @@ def _score_chunk(
     return {
         "min_ade": min_ade_steps[-1],
         "min_fde": min_fde,
-        "avg_ade": ade_t.sum(axis=0) / n_valid,
-        "avg_fde": fde_t.sum(axis=0) / n_valid,
+        "avg_ade": _sum_rows(ade_t) / n_valid,
+        "avg_fde": _sum_rows(fde_t) / n_valid,
         "top1_ade": ade_t[top1, cols],
         "top1_fde": fde_t[top1, cols],
-        "weighted_ade": (wt * ade_t).sum(axis=0),
-        "weighted_fde": (wt * fde_t).sum(axis=0),
+        "weighted_ade": _sum_rows(wt * ade_t),
+        "weighted_fde": _sum_rows(wt * fde_t),
         "log_likelihood": lse - t * LOG_2PI,
         "cnll": 0.0 - lse,  # 0.0 - x keeps an exact zero positive
         "miss_rate_2m": (min_fde > MISS_THRESHOLD_M).astype(np.float64),
@@ -282,6 +280,6 @@ def _logsumexp_over_modes(a: np.ndarray) -> np.ndarray:
     ``scipy.special.logsumexp`` is; a column of only ``-inf`` gives ``-inf`` without a warning."""
     top = a.max(axis=0)
     shift = np.where(np.isfinite(top), top, 0.0)
-    total = np.exp(a - shift).sum(axis=0)
+    total = _sum_rows(np.exp(a - shift))
     log_total = np.log(total, out=np.full_like(total, -np.inf), where=total > 0)
     return log_total + shift

@@ -237,10 +237,11 @@ def test_mode_order_does_not_matter_when_weights_move_with_modes():
         np.testing.assert_allclose(a[name], b[name], rtol=1e-13, atol=1e-13, err_msg=name)
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_chunked_equals_whole_bit_for_bit(workers):
+@pytest.mark.parametrize(("k", "workers"), [(5, 1), (5, 2), (12, 1), (25, 2)])
+def test_chunked_equals_whole_bit_for_bit(k, workers):
     rng = np.random.default_rng(12)
-    traj, weights, truth = random_inputs(rng, n=53)
+    traj, weights, truth = random_inputs(rng, n=50, k=k)  # 50 = 7 * 7 + 1: the last chunk holds one request
+    traj += rng.normal(scale=0.01, size=traj.shape).astype(traj.dtype)  # errors no longer on a grid
     mask = rng.random(weights.shape) < 0.8
     mask[:, 0] = True
     whole = scored(traj, weights, truth, mask, chunk_size=1_000_000)
