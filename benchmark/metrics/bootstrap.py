@@ -17,14 +17,16 @@ the replicates (``numpy.quantile``, linear interpolation).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 from types import MappingProxyType
 
 import numpy as np
 
 from benchmark.metrics._checks import MetricInputError, as_finite_vector, as_vector
 from benchmark.metrics.ranking import UncertaintyOrder, sort_uncertainty
-from benchmark.metrics.retention import counts_layout, r_auc, r_auc_of_counts
+from benchmark.metrics.retention import CountsLayout, counts_layout, r_auc, r_auc_of_counts
 
 _BATCH_ELEMENTS = 1 << 21  # resamples x scenes per count matrix: bounds memory at about 16 MB
 
@@ -139,6 +141,7 @@ def scene_bootstrap(
     n_resamples: int = 1000,
     confidence: float = 0.95,
     seed: int | np.random.Generator = 0,
+    workers: int = 1,
 ) -> SceneBootstrapResult:
     """Scene-bootstrap intervals of the means of per-request arrays and of R-AUCs under one U.
 
@@ -151,6 +154,7 @@ def scene_bootstrap(
         n_resamples: number of scene resamples.
         confidence: interval coverage in (0, 1).
         seed: an integer seed (recorded in the result) or a ``numpy.random.Generator`` (consumed).
+        workers: threads sharing the R-AUC resamples; the result does not depend on it.
 
     Returns:
         A :class:`SceneBootstrapResult`; the same seed and inputs give the same result.
@@ -160,7 +164,7 @@ def scene_bootstrap(
             or a bad ``n_resamples``/``confidence``.
     """
     rng, recorded_seed = _generator(seed)
-    _check_settings(n_resamples, confidence)
+    _check_settings(n_resamples, confidence, workers)
     codes, n_scenes = scene_codes(groups)
     n = codes.shape[0]
     mean_items = {name: as_finite_vector(v, f"means[{name!r}]", n) for name, v in (means or {}).items()}
@@ -172,7 +176,7 @@ def scene_bootstrap(
         order = sort_uncertainty(as_finite_vector(uncertainty, "uncertainty", n))
     mean_reps, rauc_reps = _replicates(
         codes, n_scenes, rng, n_resamples, list(mean_items.values()),
-        [(order, list(rauc_items.values()))] if rauc_items else [],
+        [(order, list(rauc_items.values()))] if rauc_items else [], workers,
     )
     mean_out = {
         name: _estimate(float(np.mean(v)), mean_reps[i], confidence) for i, (name, v) in enumerate(mean_items.items())
@@ -202,6 +206,7 @@ def paired_bootstrap(
     n_resamples: int = 1000,
     confidence: float = 0.95,
     seed: int | np.random.Generator = 0,
+    workers: int = 1,
 ) -> PairedBootstrapResult:
     """Difference a - b of a statistic between two submissions, both scored on the same scene resamples.
 
@@ -212,7 +217,7 @@ def paired_bootstrap(
             submission's own U).
         uncertainty_a: (N,) U of submission a; required for ``"r_auc"``.
         uncertainty_b: (N,) U of submission b; defaults to ``uncertainty_a``.
-        n_resamples, confidence, seed: as in :func:`scene_bootstrap`.
+        n_resamples, confidence, seed, workers: as in :func:`scene_bootstrap`.
 
     Returns:
         A :class:`PairedBootstrapResult` (its ``p_value`` is defined there). A submission compared with
@@ -224,20 +229,20 @@ def paired_bootstrap(
     if statistic not in ("mean", "r_auc"):
         raise MetricInputError(f"statistic must be 'mean' or 'r_auc'; got {statistic!r}")
     rng, recorded_seed = _generator(seed)
-    _check_settings(n_resamples, confidence)
+    _check_settings(n_resamples, confidence, workers)
     codes, n_scenes = scene_codes(groups)
     n = codes.shape[0]
     a = as_finite_vector(values_a, "values_a", n)
     b = as_finite_vector(values_b, "values_b", n)
     if statistic == "mean":
-        reps, _ = _replicates(codes, n_scenes, rng, n_resamples, [a, b], [])
+        reps, _ = _replicates(codes, n_scenes, rng, n_resamples, [a, b], [], workers)
         est_a, est_b = float(np.mean(a)), float(np.mean(b))
     else:
         if uncertainty_a is None:
             raise MetricInputError("statistic 'r_auc' needs uncertainty_a (and uncertainty_b if it differs)")
         order_a = sort_uncertainty(as_finite_vector(uncertainty_a, "uncertainty_a", n))
         order_b = order_a if uncertainty_b is None else sort_uncertainty(as_finite_vector(uncertainty_b, "uncertainty_b", n))
-        _, per_order = _replicates(codes, n_scenes, rng, n_resamples, [], [(order_a, [a]), (order_b, [b])])
+        _, per_order = _replicates(codes, n_scenes, rng, n_resamples, [], [(order_a, [a]), (order_b, [b])], workers)
         reps = np.vstack([per_order[0][0], per_order[1][0]])
         est_a, est_b = r_auc(a, order=order_a), r_auc(b, order=order_b)
     diffs = reps[0] - reps[1]
@@ -266,13 +271,15 @@ def _replicates(
     n_resamples: int,
     mean_values: Sequence[np.ndarray],
     rauc_specs: Sequence[tuple[UncertaintyOrder, Sequence[np.ndarray]]],
+    workers: int,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """Statistics on every resample: (len(mean_values), B) means, and per spec (len(errors), B) R-AUCs.
 
     Everything linear in the scene counts (sums, request counts, and the R-AUC terms ``sum e c`` and
     ``sum e c^2``) is one matrix product per batch of resamples; only the rank term of an R-AUC walks the
-    N requests of each resample.
+    N requests of each resample, the batch split over ``workers`` threads.
     """
+
     def per_scene(values: Sequence[np.ndarray]) -> np.ndarray:  # (G, len(values)) sums over each scene
         return np.column_stack([np.bincount(codes, weights=v, minlength=n_scenes) for v in values])
 
@@ -281,22 +288,33 @@ def _replicates(
     specs = [(counts_layout(order, errors, codes, n_scenes), per_scene(errors)) for order, errors in rauc_specs]
     mean_reps = np.empty((len(mean_values), n_resamples))
     rauc_reps = [np.empty((len(errors), n_resamples)) for _, errors in rauc_specs]
-    done = 0
-    for counts in iter_resample_counts(n_scenes, n_resamples, rng):
-        weights = counts.astype(np.float64)  # (B, G)
-        stop = done + weights.shape[0]
-        if mean_values:
-            sums = weights @ scene_sums  # (B, m + 1): resampled sums, then request counts
-            mean_reps[:, done:stop] = (sums[:, :-1] / sums[:, -1:]).T
-        for (layout, errors_per_scene), out in zip(specs, rauc_reps):
-            sum_ec = weights @ errors_per_scene  # (B, m)
-            sum_ec2 = (weights * weights) @ errors_per_scene
-            for j, row in enumerate(weights):
-                out[:, done + j] = r_auc_of_counts(layout, row, sum_ec=sum_ec[j], sum_ec2=sum_ec2[j])
-        done = stop
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        done = 0
+        for counts in iter_resample_counts(n_scenes, n_resamples, rng):
+            weights = counts.astype(np.float64)  # (B, G)
+            stop = done + weights.shape[0]
+            if mean_values:
+                sums = weights @ scene_sums  # (B, m + 1): resampled sums, then request counts
+                mean_reps[:, done:stop] = (sums[:, :-1] / sums[:, -1:]).T
+            for (layout, errors_per_scene), out in zip(specs, rauc_reps):
+                sum_ec = weights @ errors_per_scene  # (B, m)
+                sum_ec2 = (weights * weights) @ errors_per_scene
+                parts = np.array_split(np.arange(weights.shape[0]), min(workers, weights.shape[0]))
+                scored = pool.map(
+                    partial(_r_auc_rows, layout),
+                    [weights[rows] for rows in parts],
+                    [sum_ec[rows] for rows in parts],
+                    [sum_ec2[rows] for rows in parts],
+                )
+                out[:, done:stop] = np.concatenate(list(scored), axis=1)
+            done = stop
     for arr in (mean_reps, *rauc_reps):
         arr.flags.writeable = False
     return mean_reps, rauc_reps
+
+
+def _r_auc_rows(layout: CountsLayout, weights: np.ndarray, sum_ec: np.ndarray, sum_ec2: np.ndarray) -> np.ndarray:
+    return r_auc_of_counts(layout, weights, sum_ec=sum_ec, sum_ec2=sum_ec2)
 
 
 def _percentile_interval(replicates: np.ndarray, confidence: float) -> Interval:
@@ -317,8 +335,9 @@ def _generator(seed: int | np.random.Generator) -> tuple[np.random.Generator, in
     return np.random.default_rng(int(seed)), int(seed)
 
 
-def _check_settings(n_resamples: int, confidence: float) -> None:
-    if not isinstance(n_resamples, (int, np.integer)) or n_resamples < 1:
-        raise MetricInputError(f"n_resamples must be a positive integer; got {n_resamples!r}")
+def _check_settings(n_resamples: int, confidence: float, workers: int) -> None:
+    for name, value in (("n_resamples", n_resamples), ("workers", workers)):
+        if not isinstance(value, (int, np.integer)) or value < 1:
+            raise MetricInputError(f"{name} must be a positive integer; got {value!r}")
     if not 0.0 < confidence < 1.0:
         raise MetricInputError(f"confidence must lie strictly between 0 and 1; got {confidence!r}")

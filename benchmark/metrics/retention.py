@@ -260,40 +260,49 @@ def r_auc_of_counts(
 
     Args:
         layout: from :func:`counts_layout`.
-        table_counts: (table_size,) non-negative integer counts, as float64.
-        sum_ec, sum_ec2: optional (m,) ``sum_i e_i c_i`` and ``sum_i e_i c_i^2`` when the caller has them
+        table_counts: (B, table_size) float64 non-negative integer counts, one row per count vector
+            (a bootstrap resample); a single (table_size,) vector is accepted too.
+        sum_ec, sum_ec2: optional (B, m) ``sum_i e_i c_i`` and ``sum_i e_i c_i^2`` when the caller has them
             cheaper (the bootstrap gets them per scene); computed here otherwise.
 
     Returns:
-        (m,) float64 R-AUC; NaN where every count is 0.
+        (m, B) float64 R-AUC, or (m,) for a single vector; NaN where every count is 0.
     """
-    table = np.append(table_counts, 0.0)
-    c = table[layout.table_index]  # (P, L) multiplicity of each sorted position
-    column_totals = c.sum(axis=0)
-    m = float(column_totals.sum())
-    if m == 0:
-        return np.full(layout.errors.shape[0], np.nan)
-    s = np.empty_like(c)
-    offsets = np.cumsum(column_totals)
-    offsets -= column_totals
-    np.add(offsets, c[0], out=s[0])
-    for p in range(1, c.shape[0]):
-        np.add(s[p - 1], c[p], out=s[p])  # s: copies up to and including each position
-    if layout.group_of_cell is not None:
-        flat_s, flat_c = s.ravel(), c.ravel()
-        # 2 S_g - C_g = S at the group's end + S just before its start
-        v = flat_s[layout.end_cells] + (flat_s[layout.start_cells] - flat_c[layout.start_cells])
-        v_cells = v[layout.group_of_cell]
-    out = np.empty(layout.errors.shape[0])
-    for k, e in enumerate(layout.errors):
-        ec = np.einsum("pl,pl->", e, c) if sum_ec is None else sum_ec[k]
+    counts = np.asarray(table_counts, dtype=np.float64)
+    single = counts.ndim == 1
+    counts = counts.reshape(-1, layout.table_size)
+    table = np.zeros(layout.table_size + 1)  # the extra entry is the padding cells' count, always 0
+    index = layout.table_index.ravel()
+    c = np.empty(layout.table_index.shape)  # (P, L) multiplicity of each sorted position
+    s = np.empty_like(c)  # copies up to and including each position
+    out = np.empty((layout.errors.shape[0], counts.shape[0]))
+    for b, row in enumerate(counts):
+        table[:-1] = row
+        np.take(table, index, out=c.reshape(-1), mode="clip")  # 'clip' keeps take's fast path with out=
+        column_totals = c.sum(axis=0)
+        m = float(column_totals.sum())
+        if m == 0:
+            out[:, b] = np.nan
+            continue
+        offsets = np.cumsum(column_totals)
+        offsets -= column_totals
+        np.add(offsets, c[0], out=s[0])
+        for p in range(1, c.shape[0]):
+            np.add(s[p - 1], c[p], out=s[p])
         if layout.group_of_cell is not None:
-            half_ecv = 0.5 * np.einsum("pl,pl,pl->", e, c, v_cells)
-        else:
-            ec2 = np.einsum("pl,pl,pl->", e, c, c) if sum_ec2 is None else sum_ec2[k]
-            half_ecv = np.einsum("pl,pl,pl->", e, c, s) - 0.5 * ec2
-        out[k] = ((m + 0.5) * ec - half_ecv) / (m * (m + 1.0))
-    return out
+            flat_s, flat_c = s.reshape(-1), c.reshape(-1)
+            # 2 S_g - C_g = S at the group's end + S just before its start
+            v = flat_s[layout.end_cells] + (flat_s[layout.start_cells] - flat_c[layout.start_cells])
+            v_cells = v[layout.group_of_cell]
+        for k, e in enumerate(layout.errors):
+            ec = np.einsum("pl,pl->", e, c) if sum_ec is None else sum_ec[b, k]
+            if layout.group_of_cell is not None:
+                half_ecv = 0.5 * np.einsum("pl,pl,pl->", e, c, v_cells)
+            else:
+                ec2 = np.einsum("pl,pl,pl->", e, c, c) if sum_ec2 is None else sum_ec2[b, k]
+                half_ecv = np.einsum("pl,pl,pl->", e, c, s) - 0.5 * ec2
+            out[k, b] = ((m + 0.5) * ec - half_ecv) / (m * (m + 1.0))
+    return out[:, 0] if single else out
 
 
 def r_auc_weighted(

@@ -47,6 +47,14 @@ def test_replicates_equal_explicitly_duplicated_resamples(tied_u):
     np.testing.assert_allclose(result.r_auc["e"].replicates, aucs, rtol=1e-12)
 
 
+def test_threads_do_not_change_the_replicates():
+    ids, errors, uncertainty = scenes(np.random.default_rng(10))
+    kwargs = dict(r_auc_errors={"e": errors}, uncertainty=uncertainty, n_resamples=40, seed=2)
+    one = scene_bootstrap(ids, workers=1, **kwargs).r_auc["e"].replicates
+    two = scene_bootstrap(ids, workers=2, **kwargs).r_auc["e"].replicates
+    np.testing.assert_array_equal(one, two)
+
+
 def test_a_resample_draws_whole_scenes():
     codes, n_scenes = scene_codes(np.array(["b", "a", "b", "c"]))
     np.testing.assert_array_equal(codes, [1, 0, 1, 2])
