@@ -16,7 +16,7 @@ the replicates (``numpy.quantile``, linear interpolation).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import partial
@@ -118,7 +118,7 @@ def scene_codes(groups: np.ndarray) -> tuple[np.ndarray, int]:
     return codes.reshape(-1).astype(np.intp), int(uniques.shape[0])
 
 
-def iter_resample_counts(n_scenes: int, n_resamples: int, rng: np.random.Generator):
+def iter_resample_counts(n_scenes: int, n_resamples: int, rng: np.random.Generator) -> Iterator[np.ndarray]:
     """Yields (B, G) int64 arrays: how often each scene is drawn in each resample, in batches.
 
     Resample j draws ``rng.integers(0, G, size=G)``; a batch holds at most ``2**21 // G`` resamples.

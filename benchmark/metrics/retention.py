@@ -32,16 +32,20 @@ from benchmark.metrics.fbeta import FBetaResult, f_beta_retention
 from benchmark.metrics.ranking import UncertaintyOrder, sort_uncertainty
 
 __all__ = [
+    "CountsLayout",
     "FBetaResult",
     "UncertaintyOrder",
+    "counts_layout",
     "f_beta_retention",
     "prediction_rejection_ratio",
     "r_auc",
     "r_auc_many",
+    "r_auc_of_counts",
     "r_auc_optimal",
     "r_auc_random",
     "r_auc_weighted",
     "retention_curve",
+    "row_dots",
     "sort_uncertainty",
 ]
 

@@ -1,0 +1,135 @@
+"""Prints the speed of the metrics library: scoring throughput and scene-bootstrap time.
+
+    PYTHONPATH=. python benchmarks/bench_metrics.py                 # N = 1,000,000, K = 5, T = 25
+    PYTHONPATH=. python benchmarks/bench_metrics.py --n 200000      # smaller
+
+Scoring = every per-request metric (official and extensions) plus the R-AUC of each of them under one U,
+on float32 trajectories, weights and U (ground truth float64, as the loaders produce it). A plain loop
+over requests in the style of the Shifts devkit is timed on a subset for comparison. Timings are the best
+of ``--repeats`` runs; the machine's other load is not controlled, so the load average is printed too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from scipy.special import logsumexp
+
+from benchmark.metrics import per_request_metrics, r_auc_many, scene_bootstrap
+
+
+def devkit_style_loop(trajectories, weights, ground_truth) -> dict[str, list[float]]:
+    """One request at a time with NumPy, as ``ysdc_dataset_api.evaluation`` scores a submission."""
+    out: dict[str, list[float]] = {}
+    t_steps = ground_truth.shape[1]
+    for pred, w, truth in zip(trajectories, weights, ground_truth):
+        pred = pred.astype(np.float64)
+        w = w.astype(np.float64)
+        dist = np.linalg.norm(truth - pred, axis=-1)  # (K, T)
+        ade, fde = dist.mean(axis=-1), dist[:, -1]
+        top = np.argmax(w)
+        with np.errstate(divide="ignore"):
+            ll = logsumexp(np.log(w) - t_steps * np.log(2 * np.pi) - 0.5 * np.sum(dist**2, axis=-1))
+        row = {
+            "min_ade": ade.min(), "min_fde": fde.min(), "avg_ade": ade.mean(), "avg_fde": fde.mean(),
+            "top1_ade": ade[top], "top1_fde": fde[top], "weighted_ade": w @ ade, "weighted_fde": w @ fde,
+            "log_likelihood": ll, "cnll": -ll - t_steps * np.log(2 * np.pi),
+        }
+        for name, value in row.items():
+            out.setdefault(name, []).append(float(value))
+    return out
+
+
+def best_of(repeats: int, fn) -> tuple[float, object]:
+    best, result = float("inf"), None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--n", type=int, default=1_000_000, help="requests to score")
+    parser.add_argument("--k", type=int, default=5, help="modes per request")
+    parser.add_argument("--t", type=int, default=25, help="future steps")
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts to time")
+    parser.add_argument("--chunk-sizes", type=int, nargs="*", default=[512, 1024, 2048, 4096],
+                        help="chunk sizes to compare (one worker, on at most 200,000 requests)")
+    parser.add_argument("--loop-n", type=int, default=2000, help="requests for the devkit-style loop")
+    parser.add_argument("--boot-n", type=int, default=500_000, help="requests in the bootstrap timing")
+    parser.add_argument("--boot-scenes", type=int, default=40_000, help="scenes in the bootstrap timing")
+    parser.add_argument("--boot-resamples", type=int, default=1000)
+    parser.add_argument("--boot-workers", type=int, default=2, help="threads for the bootstrap R-AUC")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    rng = np.random.default_rng(args.seed)
+    n, k, t = args.n, args.k, args.t
+    truth = np.cumsum(rng.normal(scale=0.5, size=(n, t, 2)), axis=1)
+    trajectories = rng.standard_normal((n, k, t, 2), dtype=np.float32)
+    trajectories += truth[:, None].astype(np.float32)
+    weights = rng.dirichlet(np.ones(k), size=n).astype(np.float32)
+    uncertainty = rng.random(n, dtype=np.float32)
+    print(f"cpus {os.cpu_count()}, load average {os.getloadavg()[0]:.2f} at start")
+    print(f"scoring N = {n:,} requests, K = {k}, T = {t}: {trajectories.nbytes / 2**30:.2f} GiB of float32 modes")
+
+    def score(workers: int):
+        values = per_request_metrics(trajectories, weights, truth, workers=workers)
+        return values, r_auc_many(values, uncertainty)
+
+    for workers in args.workers:
+        seconds, (values, _) = best_of(args.repeats, lambda w=workers: score(w))
+        per_request_s, _ = best_of(1, lambda w=workers: per_request_metrics(trajectories, weights, truth, workers=w))
+        print(
+            f"  workers={workers}: {n / seconds:,.0f} requests/s for all {len(values)} metrics + their R-AUC "
+            f"({seconds:.2f} s; per-request metrics alone {per_request_s:.2f} s)"
+        )
+    sweep_n = min(n, 200_000)
+    for chunk_size in args.chunk_sizes:
+        chunk_s, _ = best_of(
+            args.repeats,
+            lambda c=chunk_size: per_request_metrics(
+                trajectories[:sweep_n], weights[:sweep_n], truth[:sweep_n], chunk_size=c
+            ),
+        )
+        print(f"  chunk_size={chunk_size}: {sweep_n / chunk_s:,.0f} requests/s, per-request metrics, one worker")
+    m = min(args.loop_n, n)
+    loop_s, loop = best_of(1, lambda: devkit_style_loop(trajectories[:m], weights[:m], truth[:m]))
+    fast_s, fast = best_of(args.repeats, lambda: per_request_metrics(trajectories[:m], weights[:m], truth[:m]))
+    worst = max(float(np.max(np.abs(np.array(loop[name]) - fast[name]))) for name in loop)
+    print(
+        f"  devkit-style loop: {m / loop_s:,.0f} requests/s for the 10 official metrics alone; all metrics + "
+        f"R-AUC at workers={args.workers[-1]} are {n / seconds / (m / loop_s):,.0f}x faster "
+        f"(largest difference {worst:.1e} on those {m} requests)"
+    )
+
+    nb, g = args.boot_n, args.boot_scenes
+    groups = np.sort(rng.integers(0, g, size=nb))
+    means = {f"metric_{i}": rng.gamma(2.0, size=nb) for i in range(10)}
+    cnll = rng.gamma(3.0, size=nb)
+    u = cnll + rng.normal(size=nb)
+    boot_s, result = best_of(
+        1,
+        lambda: scene_bootstrap(
+            groups, means=means, r_auc_errors={"cnll": cnll}, uncertainty=u, n_resamples=args.boot_resamples,
+            seed=1, workers=args.boot_workers,
+        ),
+    )
+    means_s, _ = best_of(
+        1, lambda: scene_bootstrap(groups, means=means, n_resamples=args.boot_resamples, seed=1)
+    )
+    print(
+        f"scene bootstrap, N = {nb:,}, {result.n_scenes:,} scenes, {args.boot_resamples} resamples: "
+        f"10 means + cNLL R-AUC {boot_s:.2f} s with workers={args.boot_workers} (10 means alone {means_s:.2f} s)"
+    )
+    print(f"load average {os.getloadavg()[0]:.2f} at end")
+
+
+if __name__ == "__main__":
+    main()
