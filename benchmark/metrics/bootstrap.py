@@ -160,8 +160,8 @@ def scene_bootstrap(
         A :class:`SceneBootstrapResult`; the same seed and inputs give the same result.
 
     Raises:
-        MetricInputError: lengths differ, a value is not finite, ``r_auc_errors`` without ``uncertainty``,
-            or a bad ``n_resamples``/``confidence``.
+        MetricInputError: nothing to bootstrap, lengths differ, a value is not finite, ``r_auc_errors``
+            without ``uncertainty``, or a bad ``n_resamples``/``confidence``/``workers``.
     """
     rng, recorded_seed = _generator(seed)
     _check_settings(n_resamples, confidence, workers)
@@ -169,6 +169,8 @@ def scene_bootstrap(
     n = codes.shape[0]
     mean_items = {name: as_finite_vector(v, f"means[{name!r}]", n) for name, v in (means or {}).items()}
     rauc_items = {name: as_finite_vector(v, f"r_auc_errors[{name!r}]", n) for name, v in (r_auc_errors or {}).items()}
+    if not mean_items and not rauc_items:
+        raise MetricInputError("nothing to bootstrap: pass means and/or r_auc_errors")
     order = None
     if rauc_items:
         if uncertainty is None:
@@ -241,7 +243,9 @@ def paired_bootstrap(
         if uncertainty_a is None:
             raise MetricInputError("statistic 'r_auc' needs uncertainty_a (and uncertainty_b if it differs)")
         order_a = sort_uncertainty(as_finite_vector(uncertainty_a, "uncertainty_a", n))
-        order_b = order_a if uncertainty_b is None else sort_uncertainty(as_finite_vector(uncertainty_b, "uncertainty_b", n))
+        order_b = order_a
+        if uncertainty_b is not None:
+            order_b = sort_uncertainty(as_finite_vector(uncertainty_b, "uncertainty_b", n))
         _, per_order = _replicates(codes, n_scenes, rng, n_resamples, [], [(order_a, [a]), (order_b, [b])], workers)
         reps = np.vstack([per_order[0][0], per_order[1][0]])
         est_a, est_b = r_auc(a, order=order_a), r_auc(b, order=order_b)

@@ -44,7 +44,8 @@ def check_shapes(
         )
     n, k, t, _ = trajectories.shape
     if k < 1 or t < 1:
-        raise MetricInputError(f"trajectories need K >= 1 modes and T >= 1 steps; got {shape_str(trajectories.shape)}")
+        shape = shape_str(trajectories.shape)
+        raise MetricInputError(f"trajectories need K >= 1 modes and T >= 1 steps; got {shape}")
     if ground_truth.shape != (n, t, 2):
         raise MetricInputError(
             f"ground_truth must have shape (N, T, 2) = {shape_str((n, t, 2))} to match trajectories "

@@ -36,7 +36,9 @@ def ood_roc_auc(uncertainty: np.ndarray, is_ood: np.ndarray, *, order: Uncertain
     if order is None:
         order = sort_uncertainty(uncertainty)
     if order.n != labels.shape[0]:
-        raise MetricInputError(f"uncertainty and is_ood must have the same length N; got {order.n} and {labels.shape[0]}")
+        raise MetricInputError(
+            f"uncertainty and is_ood must have the same length N; got {order.n} and {labels.shape[0]}"
+        )
     n_pos = int(labels.sum())
     n_neg = labels.shape[0] - n_pos
     if n_pos == 0 or n_neg == 0:

@@ -120,7 +120,9 @@ def per_request_metrics(
         if empty.any():
             rows = np.flatnonzero(empty)
             shown = ", ".join(str(i) for i in rows[:5]) + (", ..." if rows.size > 5 else "")
-            raise MetricInputError(f"every request needs at least one valid mode; {rows.size} have none (index {shown})")
+            raise MetricInputError(
+                f"every request needs at least one valid mode; {rows.size} have none (index {shown})"
+            )
         if mask.all():
             mask = None
 
@@ -135,10 +137,7 @@ def per_request_metrics(
         for s in starts[first::workers]:
             e = s + chunk_size
             chunk_mask = None if mask is None else mask[s:e]
-            values = _score_chunk(traj[s:e], w[s:e], gt[s:e], chunk_mask, bufs, steps)
-            for h, step in hsteps.items():
-                values[f"min_ade_{h}s"] = values["_min_ade_steps"][steps.index(step)]
-                values[f"min_fde_{h}s"] = values["_min_fde_steps"][steps.index(step)]
+            values = _score_chunk(traj[s:e], w[s:e], gt[s:e], chunk_mask, bufs, steps, hsteps)
             for name, arr in out.items():
                 arr[s:e] = values[name]
 
@@ -198,8 +197,13 @@ def _score_chunk(
     mask: np.ndarray | None,
     bufs: _Buffers,
     steps: list[int],
+    horizons: dict[int, int],
 ) -> dict[str, np.ndarray]:
-    """All metrics of one chunk of c requests; see :func:`per_request_metrics`."""
+    """All metrics of one chunk of c requests; see :func:`per_request_metrics`.
+
+    ``steps`` are the step counts, ending with T, at which ADE and FDE are taken; ``horizons`` maps each
+    per-horizon extension (seconds) to its entry of ``steps``.
+    """
     c, k, t, _ = p.shape
     n_steps = len(steps)
     # Layout (xy, K, T, c): requests innermost, so every operation over steps or modes is vectorised
@@ -257,7 +261,7 @@ def _score_chunk(
     log_w -= 0.5 * sq_sum  # a_k = log w_k - 1/2 sum_t d_kt^2
     lse = _logsumexp_over_modes(log_w)
     w_best = wt[best_fde, cols]
-    return {
+    values = {
         "min_ade": min_ade_steps[-1],
         "min_fde": min_fde,
         "avg_ade": _sum_rows(ade_t) / n_valid,
@@ -270,9 +274,11 @@ def _score_chunk(
         "cnll": 0.0 - lse,  # 0.0 - x keeps an exact zero positive
         "miss_rate_2m": (min_fde > MISS_THRESHOLD_M).astype(np.float64),
         "brier_min_fde": min_fde + (1.0 - w_best) ** 2,
-        "_min_ade_steps": min_ade_steps,
-        "_min_fde_steps": min_fde_steps,
     }
+    for h, step in horizons.items():
+        values[f"min_ade_{h}s"] = min_ade_steps[steps.index(step)]
+        values[f"min_fde_{h}s"] = min_fde_steps[steps.index(step)]
+    return values
 
 
 def _logsumexp_over_modes(a: np.ndarray) -> np.ndarray:

@@ -98,7 +98,9 @@ def retention_curve(
     return curve
 
 
-def r_auc(errors: np.ndarray, uncertainty: np.ndarray | None = None, *, order: UncertaintyOrder | None = None) -> float:
+def r_auc(
+    errors: np.ndarray, uncertainty: np.ndarray | None = None, *, order: UncertaintyOrder | None = None
+) -> float:
     """Area under the retention curve: the mean of its N + 1 points. Lower is better.
 
     Args:
@@ -140,7 +142,9 @@ def r_auc_many(
             if e.shape[0] != o.n:
                 raise MetricInputError(f"errors[{name!r}] must have length N = {o.n}; got {e.shape[0]}")
         scale = o.n * (o.n + 1.0)
-        return {name: (float(row_dots(e, o.rank_weight)) / scale if o.n else float("nan")) for name, e in items.items()}
+        if o.n == 0:
+            return {name: float("nan") for name in items}
+        return {name: float(row_dots(e, o.rank_weight)) / scale for name, e in items.items()}
     matrix = np.asarray(errors, dtype=np.float64)
     if matrix.ndim != 2:
         raise MetricInputError(f"errors must be a mapping or an (M, N) array; got {matrix.ndim} dimension(s)")

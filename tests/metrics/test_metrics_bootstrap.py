@@ -141,6 +141,8 @@ def test_a_clear_improvement_is_significant_and_noise_is_not():
 
 def test_bad_settings_are_named():
     ids, errors, uncertainty = scenes(np.random.default_rng(9))
+    with pytest.raises(MetricInputError, match="nothing to bootstrap"):
+        scene_bootstrap(ids)
     with pytest.raises(MetricInputError, match="r_auc_errors needs the uncertainty"):
         scene_bootstrap(ids, r_auc_errors={"e": errors})
     with pytest.raises(MetricInputError, match="confidence must lie strictly between 0 and 1; got 95"):
