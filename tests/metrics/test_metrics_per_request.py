@@ -15,6 +15,7 @@ from benchmark.metrics import (
     fde,
     metric_names,
     per_request_metrics,
+    r_auc_many,
 )
 
 T = 25
@@ -214,14 +215,18 @@ def test_per_mode_pieces_match_numpy_norm():
 # ---------------------------------------------------------------- properties
 
 
-def test_request_order_does_not_matter():
+def test_request_order_does_not_matter_for_any_value_or_aggregate():
     rng = np.random.default_rng(10)
     traj, weights, truth = random_inputs(rng, n=50)
+    uncertainty = rng.integers(0, 6, size=50).astype(float)  # tied U
     perm = rng.permutation(50)
     a = scored(traj, weights, truth)
     b = scored(traj[perm], weights[perm], truth[perm])
+    aucs_a, aucs_b = r_auc_many(a, uncertainty), r_auc_many(b, uncertainty[perm])
     for name in a:
         np.testing.assert_array_equal(a[name][perm], b[name])
+        assert np.mean(a[name]) == pytest.approx(np.mean(b[name]), rel=1e-14)
+        assert aucs_a[name] == pytest.approx(aucs_b[name], rel=1e-13)
 
 
 def test_mode_order_does_not_matter_when_weights_move_with_modes():
