@@ -6,7 +6,9 @@
 Scoring = every per-request metric (official and extensions) plus the R-AUC of each of them under one U,
 on float32 trajectories, weights and U (ground truth float64, as the loaders produce it). A plain loop
 over requests in the style of the Shifts devkit is timed on a subset for comparison. Timings are the best
-of ``--repeats`` runs; the machine's other load is not controlled, so the load average is printed too.
+of ``--repeats`` runs. The machine's other load is not controlled, so the load average is printed, and
+so is the CPU time the run used (all its threads): requests per CPU-second is what one otherwise idle
+core would deliver.
 """
 
 from __future__ import annotations
@@ -43,13 +45,15 @@ def devkit_style_loop(trajectories, weights, ground_truth) -> dict[str, list[flo
     return out
 
 
-def best_of(repeats: int, fn) -> tuple[float, object]:
-    best, result = float("inf"), None
+def best_of(repeats: int, fn) -> tuple[float, float, object]:
+    """Best wall-clock seconds of ``repeats`` calls, the least CPU seconds (all threads), the last result."""
+    best, best_cpu, result = float("inf"), float("inf"), None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = fn()
         best = min(best, time.perf_counter() - start)
-    return best, result
+        best_cpu = min(best_cpu, time.process_time() - start_cpu)
+    return best, best_cpu, result
 
 
 def main() -> None:
@@ -84,29 +88,34 @@ def main() -> None:
         return values, r_auc_many(values, uncertainty)
 
     for workers in args.workers:
-        seconds, (values, _) = best_of(args.repeats, lambda w=workers: score(w))
-        per_request_s, _ = best_of(1, lambda w=workers: per_request_metrics(trajectories, weights, truth, workers=w))
+        seconds, cpu_s, (values, _) = best_of(args.repeats, lambda w=workers: score(w))
+        per_request_s, _, _ = best_of(1, lambda w=workers: per_request_metrics(trajectories, weights, truth, workers=w))
         print(
             f"  workers={workers}: {n / seconds:,.0f} requests/s for all {len(values)} metrics + their R-AUC "
-            f"({seconds:.2f} s; per-request metrics alone {per_request_s:.2f} s)"
+            f"({seconds:.2f} s wall, per-request metrics alone {per_request_s:.2f} s; "
+            f"{n / cpu_s:,.0f} requests per CPU-second)"
         )
     sweep_n = min(n, 200_000)
     for chunk_size in args.chunk_sizes:
-        chunk_s, _ = best_of(
+        chunk_s, chunk_cpu, _ = best_of(
             args.repeats,
             lambda c=chunk_size: per_request_metrics(
                 trajectories[:sweep_n], weights[:sweep_n], truth[:sweep_n], chunk_size=c
             ),
         )
-        print(f"  chunk_size={chunk_size}: {sweep_n / chunk_s:,.0f} requests/s, per-request metrics, one worker")
+        print(
+            f"  chunk_size={chunk_size}: {sweep_n / chunk_s:,.0f} requests/s "
+            f"({sweep_n / chunk_cpu:,.0f} per CPU-second), per-request metrics, one worker"
+        )
     m = min(args.loop_n, n)
-    loop_s, loop = best_of(1, lambda: devkit_style_loop(trajectories[:m], weights[:m], truth[:m]))
-    fast_s, fast = best_of(args.repeats, lambda: per_request_metrics(trajectories[:m], weights[:m], truth[:m]))
+    loop_s, loop_cpu, loop = best_of(1, lambda: devkit_style_loop(trajectories[:m], weights[:m], truth[:m]))
+    _, _, fast = best_of(1, lambda: per_request_metrics(trajectories[:m], weights[:m], truth[:m]))
     worst = max(float(np.max(np.abs(np.array(loop[name]) - fast[name]))) for name in loop)
     print(
-        f"  devkit-style loop: {m / loop_s:,.0f} requests/s for the 10 official metrics alone; all metrics + "
-        f"R-AUC at workers={args.workers[-1]} are {n / seconds / (m / loop_s):,.0f}x faster "
-        f"(largest difference {worst:.1e} on those {m} requests)"
+        f"  devkit-style loop: {m / loop_s:,.0f} requests/s ({m / loop_cpu:,.0f} per CPU-second) for the 10 "
+        f"official metrics alone; all metrics + R-AUC at workers={args.workers[-1]} are "
+        f"{n / seconds / (m / loop_s):,.0f}x faster in wall time, {(n / cpu_s) / (m / loop_cpu):,.0f}x "
+        f"per CPU-second (largest difference {worst:.1e} on those {m} requests)"
     )
 
     nb, g = args.boot_n, args.boot_scenes
@@ -114,19 +123,20 @@ def main() -> None:
     means = {f"metric_{i}": rng.gamma(2.0, size=nb) for i in range(10)}
     cnll = rng.gamma(3.0, size=nb)
     u = cnll + rng.normal(size=nb)
-    boot_s, result = best_of(
+    boot_s, boot_cpu, result = best_of(
         1,
         lambda: scene_bootstrap(
             groups, means=means, r_auc_errors={"cnll": cnll}, uncertainty=u, n_resamples=args.boot_resamples,
             seed=1, workers=args.boot_workers,
         ),
     )
-    means_s, _ = best_of(
+    means_s, means_cpu, _ = best_of(
         1, lambda: scene_bootstrap(groups, means=means, n_resamples=args.boot_resamples, seed=1)
     )
     print(
         f"scene bootstrap, N = {nb:,}, {result.n_scenes:,} scenes, {args.boot_resamples} resamples: "
-        f"10 means + cNLL R-AUC {boot_s:.2f} s with workers={args.boot_workers} (10 means alone {means_s:.2f} s)"
+        f"10 means + cNLL R-AUC {boot_s:.2f} s wall / {boot_cpu:.2f} CPU-s with workers={args.boot_workers} "
+        f"(10 means alone {means_s:.2f} s / {means_cpu:.2f} CPU-s)"
     )
     print(f"load average {os.getloadavg()[0]:.2f} at end")
 

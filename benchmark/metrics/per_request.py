@@ -216,9 +216,8 @@ def _score_chunk(
     invalid = None if mask is None else ~np.ascontiguousarray(mask.T)  # (K, c)
     if invalid is not None:
         diff.transpose(0, 1, 3, 2)[:, invalid] = 0.0  # padded modes: no warnings from what they hold
-    np.multiply(diff, diff, out=diff)
     dist = bufs.dist[: k * t * c].reshape(k, t, c)
-    np.add(diff[0], diff[1], out=dist)  # squared distance d^2
+    np.einsum("xktc,xktc->ktc", diff, diff, out=dist)  # d^2 = dx*dx + dy*dy, one pass
 
     pm = bufs.per_mode[: (2 * n_steps + 1) * k * c].reshape(2 * n_steps + 1, k, c)
     ade, fde, sq_sum = pm[:n_steps], pm[n_steps : 2 * n_steps], pm[2 * n_steps]

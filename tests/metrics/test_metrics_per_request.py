@@ -204,6 +204,15 @@ def test_other_horizon_lengths_keep_only_the_horizons_that_fit(t):
         np.testing.assert_allclose(got[name], want[name], rtol=1e-12, atol=1e-12, err_msg=name)
 
 
+def test_distances_round_exactly_as_numpy_norm():
+    traj, weights, truth = random_inputs(np.random.default_rng(16), n=200, k=1)
+    traj = traj + np.random.default_rng(17).normal(size=traj.shape).astype(np.float32)
+    d = np.linalg.norm(traj[:, 0].astype(np.float64) - truth.astype(np.float64), axis=-1)  # (N, T)
+    got = scored(traj, weights, truth)
+    np.testing.assert_array_equal(got["min_fde"], d[:, -1])
+    np.testing.assert_array_equal(got["min_fde_1s"], d[:, 4])
+
+
 def test_per_mode_pieces_match_numpy_norm():
     traj, _, truth = random_inputs(np.random.default_rng(9), n=7, k=4)
     d = np.linalg.norm(traj.astype(np.float64) - truth.astype(np.float64)[:, None], axis=-1)
