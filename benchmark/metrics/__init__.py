@@ -1,0 +1,90 @@
+"""Pure NumPy metrics: displacement, likelihood, retention, OOD detection, scene bootstrap. No I/O.
+
+Conventions follow the official Shifts scorer exactly as written down in ``spec/METRICS.md``; everything
+beyond it (miss rate, Brier-minFDE, per-horizon errors, tie-grouped F-beta, bootstrap intervals) is an
+extension and is named as one where it is defined.
+
+Typical use::
+
+    values = per_request_metrics(trajectories, weights, ground_truth, mode_mask)   # (N,) per metric
+    headline = r_auc(values["cnll"], uncertainty)                                # lower is better
+    aucs = r_auc_many(values, uncertainty)                                       # one sort of U for all
+"""
+
+from __future__ import annotations
+
+from benchmark.metrics._checks import MetricInputError
+from benchmark.metrics.bootstrap import (
+    BootstrapEstimate,
+    Interval,
+    PairedBootstrapResult,
+    SceneBootstrapResult,
+    iter_resample_counts,
+    paired_bootstrap,
+    scene_bootstrap,
+    scene_codes,
+)
+from benchmark.metrics.displacement import HORIZONS_S, ade, displacement_errors, fde, horizon_steps
+from benchmark.metrics.fbeta import FBetaResult, f_beta_retention
+from benchmark.metrics.ood import ood_roc_auc
+from benchmark.metrics.per_request import (
+    EXTENSION_METRICS,
+    LOG_2PI,
+    LOWER_IS_BETTER,
+    MISS_THRESHOLD_M,
+    OFFICIAL_METRICS,
+    metric_names,
+    per_request_metrics,
+)
+from benchmark.metrics.ranking import UncertaintyOrder, sort_uncertainty
+from benchmark.metrics.retention import (
+    prediction_rejection_ratio,
+    r_auc,
+    r_auc_many,
+    r_auc_optimal,
+    r_auc_random,
+    r_auc_weighted,
+    CountsLayout,
+    counts_layout,
+    r_auc_of_counts,
+    retention_curve,
+)
+
+__all__ = [
+    "EXTENSION_METRICS",
+    "HORIZONS_S",
+    "LOG_2PI",
+    "LOWER_IS_BETTER",
+    "MISS_THRESHOLD_M",
+    "OFFICIAL_METRICS",
+    "BootstrapEstimate",
+    "FBetaResult",
+    "Interval",
+    "MetricInputError",
+    "PairedBootstrapResult",
+    "SceneBootstrapResult",
+    "UncertaintyOrder",
+    "ade",
+    "displacement_errors",
+    "f_beta_retention",
+    "fde",
+    "horizon_steps",
+    "iter_resample_counts",
+    "metric_names",
+    "ood_roc_auc",
+    "paired_bootstrap",
+    "per_request_metrics",
+    "prediction_rejection_ratio",
+    "r_auc",
+    "r_auc_many",
+    "r_auc_optimal",
+    "r_auc_random",
+    "r_auc_weighted",
+    "CountsLayout",
+    "counts_layout",
+    "r_auc_of_counts",
+    "retention_curve",
+    "scene_bootstrap",
+    "scene_codes",
+    "sort_uncertainty",
+]
