@@ -13,7 +13,13 @@ from benchmark.formats.types import HORIZON_STEPS, STEP_S
 
 
 def synthetic_arrays(
-    n: int, k: int = 5, *, n_scenes: int | None = None, ood_fraction: float = 0.3, seed: int = 0
+    n: int,
+    k: int = 5,
+    *,
+    n_scenes: int | None = None,
+    ood_fraction: float = 0.3,
+    seed: int = 0,
+    first_scene: int = 0,
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Submission and ground-truth arrays under their ``.npz`` names.
 
@@ -23,6 +29,7 @@ def synthetic_arrays(
         n_scenes: number of scenes (requests are spread evenly, in order); default ``ceil(n / 12)``.
         ood_fraction: share of scenes marked shifted (``is_ood``) in the ground truth.
         seed: seed of the generator.
+        first_scene: number of the first scene (``scene_<first_scene>``), to build large sets in slices.
 
     Returns:
         ``(submission, ground_truth)``: dicts of arrays; trajectories (N, K, 25, 2) float32, weights
@@ -32,7 +39,7 @@ def synthetic_arrays(
     rng = np.random.default_rng(seed)
     n_scenes = n_scenes or max(1, -(-n // 12))
     scene_of = np.arange(n) * n_scenes // n
-    scene_id = np.char.add("scene_", scene_of.astype(str))
+    scene_id = np.char.add("scene_", (scene_of + first_scene).astype(str))
     track_id = (np.arange(n) - np.searchsorted(scene_of, scene_of)).astype(np.int64) + 1
     is_ood = (rng.random(n_scenes) < ood_fraction)[scene_of]
 

@@ -21,6 +21,7 @@ real modes (negative values allowed); the rule is recorded on the Submission.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Mapping
@@ -113,7 +114,12 @@ def validate_submission(
             raw.source,
             [Problem("option", f"normalize_weights must be one of {NORMALIZATIONS} or None; got {normalize_weights!r}")],
         )
-    return _check(raw, ground_truth, normalize_weights)
+    report = _check(raw, ground_truth, normalize_weights)
+    if isinstance(sub_or_raw, Submission) and report.submission is not None and normalize_weights is None:
+        # checked again as given: its weights are still the product of the rule it was loaded with
+        kept = dataclasses.replace(report.submission, weight_normalization=sub_or_raw.weight_normalization)
+        report = dataclasses.replace(report, submission=kept)
+    return report
 
 
 def as_raw(sub_or_raw: Submission | RawArrays | Mapping[str, Any] | str | os.PathLike[str]) -> RawArrays:
@@ -177,16 +183,19 @@ def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | No
     if "weights" in good and k is not None:
         weights = _weights(a["weights"], mask, normalize, key, found)
 
-    warnings = []
-    if "uncertainty" in good and n is not None and n > 1 and np.all(a["uncertainty"] == a["uncertainty"][0]):
-        warnings.append(
-            Problem(
-                "constant_uncertainty",
-                f"uncertainty is {float(a['uncertainty'][0])!r} for all {n} requests in {src}: every R-AUC will "
-                "equal its random baseline (an omitted uncertainty_measure in a .pb reads as 0.0)",
-            )
-        )
-    return _report(raw, found, n, k, tuple(warnings), weights, mask, metadata, normalize)
+    warning = constant_uncertainty(a["uncertainty"], src) if "uncertainty" in good and n == len(a["uncertainty"]) else None
+    return _report(raw, found, n, k, (warning,) if warning else (), weights, mask, metadata, normalize)
+
+
+def constant_uncertainty(uncertainty: np.ndarray, source: str) -> Problem | None:
+    """The warning for a (N,) uncertainty that is the same for every request (N >= 2), else None."""
+    if uncertainty.shape[0] < 2 or not np.all(uncertainty == uncertainty[0]):
+        return None
+    return Problem(
+        "constant_uncertainty",
+        f"uncertainty is {float(uncertainty[0])!r} for all {uncertainty.shape[0]} requests in {source}: every R-AUC "
+        "will equal its random baseline (an omitted uncertainty_measure in a .pb reads as 0.0)",
+    )
 
 
 def _report(raw, found, n, k, warnings, weights, mask, metadata, normalize) -> ValidationReport:
@@ -341,6 +350,18 @@ def _weights(w: np.ndarray, mask: np.ndarray | None, normalize: str | None, key,
         for i in np.flatnonzero(negative.any(axis=1)):
             modes = np.flatnonzero(negative[i])
             found.add(Problem("negative_weight", f"weights must be >= 0; got {float(w[i, modes[0]])!r} at mode {int(modes[0])}", key(i)))
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # non-finite rows are reported above
+        w64 = _normalized(w, real, finite, normalize, key, found)
+    if normalize is None:
+        total = w64.sum(axis=1)
+        for i in np.flatnonzero(~np.isclose(total, 1.0) & finite):
+            found.add(Problem("weight_sum", f"weights must sum to 1 (|sum - 1| <= 1e-8 + 1e-5); got {float(total[i])!r}", key(i)))
+        return w
+    return w64.astype(np.float32)
+
+
+def _normalized(w, real, finite, normalize, key, found: ProblemList) -> np.ndarray:
+    """(N, K) float64 weights of the real modes (0 elsewhere), after the opt-in rule when one is given."""
     w64 = np.where(real, w.astype(np.float64), 0.0)
     if normalize == "sum":
         total = w64.sum(axis=1)
@@ -352,9 +373,4 @@ def _weights(w: np.ndarray, mask: np.ndarray | None, normalize: str | None, key,
         logits -= np.where(finite, logits.max(axis=1, initial=-np.inf), 0.0)[:, None]
         w64 = np.where(real, np.exp(logits), 0.0)
         w64 /= np.where(w64.sum(axis=1) > 0, w64.sum(axis=1), 1.0)[:, None]
-    out = w64.astype(np.float32) if normalize else w
-    if normalize is None:
-        total = w64.sum(axis=1)
-        for i in np.flatnonzero(~np.isclose(total, 1.0) & finite):
-            found.add(Problem("weight_sum", f"weights must sum to 1 (|sum - 1| <= 1e-8 + 1e-5); got {float(total[i])!r}", key(i)))
-    return out
+    return w64

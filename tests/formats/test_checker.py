@@ -253,3 +253,16 @@ def test_object_array_is_rejected_never_unpickled(tmp_path, arrays):
     with pytest.raises(InvalidInputError, match=r"scene_id must not be an object array \(dtype=object\) in .*obj.npz") as caught:
         load_submission(path)
     assert caught.value.counts() == {"dtype": 1}  # not also reported missing
+
+
+def test_softmax_of_a_non_finite_row_reports_it_without_numpy_warnings(arrays, recwarn):
+    arrays["weights"][0, 1] = np.nan
+    report = validate_submission(arrays, normalize_weights="softmax")
+    assert report.counts() == {"nonfinite": 1}
+    assert not [w for w in recwarn.list if issubclass(w.category, RuntimeWarning)]
+
+
+def test_checking_a_submission_again_keeps_its_weight_rule(arrays):
+    arrays["weights"] = arrays["weights"] * np.float32(2)
+    sub = validate_submission(arrays, normalize_weights="sum").raise_if_invalid()
+    assert validate_submission(sub).raise_if_invalid().weight_normalization == "sum"
