@@ -125,7 +125,7 @@ def evaluate(
         result.save_json(json_out)
     if per_request is not None:
         result.save_per_request(per_request)
-    console.print(_table(result), width=max(console.width, TABLE_WIDTH))
+    Console(highlight=False, width=max(console.width, TABLE_WIDTH)).print(_table(result))
 
 
 def _number(value: float | None, digits: int = 4) -> str:
@@ -136,11 +136,13 @@ def _table(result) -> Table:
     from benchmark.evaluate import CORE_METRICS
 
     subsets = list(result.subsets.values())
+    config = result.config
     table = Table(
         title=f"{result.submission_source} vs {result.ground_truth_source}",
         caption=(
-            f"mean [{result.config.confidence:.0%} scene-bootstrap interval, {result.config.n_resamples} resamples, "
-            f"seed {result.config.seed}]; R-AUC of the retention curve by uncertainty; "
+            f"mean [{config.confidence:.0%} scene-bootstrap interval, {config.n_resamples} resamples, seed "
+            f"{config.seed}]; R-AUC: area under the retention curve by uncertainty (lower is better); F1-AUC: "
+            f"F-beta retention at {config.f_threshold:g} m, beta {config.f_beta:g} (higher is better); "
             f"OOD ROC-AUC of uncertainty: {_number(result.subsets['full'].ood_roc_auc)}"
         ),
     )
@@ -149,19 +151,12 @@ def _table(result) -> Table:
     for subset in subsets:
         table.add_column(f"{subset.name} (n={subset.n}) mean", justify="right")
         table.add_column("R-AUC", justify="right")
+        table.add_column("F1-AUC", justify="right")
     for name in CORE_METRICS:
-        first = subsets[0].metrics[name]
-        cells = [name, "lower" if first.lower_is_better else "higher"]
+        cells = [name, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
         for subset in subsets:
             m = subset.metrics[name]
             interval = "" if m.ci95 is None else f" [{_number(m.ci95.low)}, {_number(m.ci95.high)}]"
-            cells += [_number(m.mean) + interval, _number(m.r_auc)]
-        table.add_row(*cells)
-    for name in result.config.f_metrics:
-        cells = [f"F1-AUC / F1@95 of {name}", "higher"]
-        for subset in subsets:
-            m = subset.metrics[name]
-            cells += [f"{_number(m.f_auc)} / {_number(m.f95)}", ""]
+            cells += [_number(m.mean) + interval, _number(m.r_auc), _number(m.f_auc) if name in config.f_metrics else ""]
         table.add_row(*cells)
     return table
-

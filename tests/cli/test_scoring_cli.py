@@ -127,3 +127,56 @@ def test_no_traceback_from_the_real_command(files):
     )
     assert run.returncode == 2 and "Traceback" not in run.stderr + run.stdout
     assert "nonfinite: trajectories must be finite; got 1 NaN/inf value(s) [scene 'scene_0', track 3]" in run.stderr
+
+
+class TestEvaluate:
+    def test_table_json_and_per_request(self, capsys, monkeypatch, files):
+        d, _, _ = files
+        code, out, err = bench(
+            capsys, monkeypatch, "evaluate", d / "sub.npz", "-g", d / "gt.npz", "--json", d / "r.json",
+            "--per-request", d / "per.csv", "--resamples", "40", "--seed", "3",
+        )
+        assert (code, err) == (0, "")
+        assert "full (n=60) mean" in out and "in_distribution" in out and "shifted" in out
+        assert "cnll" in out and "lower" in out and "F1-AUC" in out
+        doc = json.loads((d / "r.json").read_text())
+        assert doc["seed"] == 3 and doc["config"]["n_resamples"] == 40
+        assert doc["submission"]["metadata"] == {"team": "cli"}
+        cnll = doc["subsets"]["full"]["metrics"]["cnll"]
+        assert cnll["ci95"]["low"] < cnll["mean"] < cnll["ci95"]["high"]
+        per = pd.read_csv(d / "per.csv")
+        assert list(per.columns[:2]) == ["scene_id", "track_id"] and len(per) == 60
+
+    def test_invalid_submission_exits_2_and_writes_nothing(self, capsys, monkeypatch, files):
+        d, sub, _ = files
+        bad = _write_bad(d, sub, weights=lambda w: w.__setitem__((5, 1), np.nan))
+        code, out, err = bench(capsys, monkeypatch, "evaluate", bad, "-g", d / "gt.npz", "--json", d / "r.json")
+        assert code == 2 and out == "" and "Traceback" not in err
+        assert "nonfinite: weights must be finite; got 1 NaN/inf value(s) [scene 'scene_0', track 6]" in err
+        assert "weight_sum" not in err  # a non-finite row is not also reported for its sum
+        assert not (d / "r.json").exists()
+
+    def test_keys_not_in_ground_truth(self, capsys, monkeypatch, files):
+        d, sub, _ = files
+        bad = _write_bad(d, sub, scene_id=lambda s: s.__setitem__(0, "elsewhere"))
+        code, _, err = bench(capsys, monkeypatch, "evaluate", bad, "-g", d / "gt.npz")
+        assert code == 2 and "2 problem(s) (unknown_key: 1, missing_key: 1)" in err
+
+    def test_bad_output_suffix_fails_before_scoring(self, capsys, monkeypatch, files):
+        d, _, _ = files
+        code, _, err = bench(capsys, monkeypatch, "evaluate", d / "sub.npz", "-g", d / "gt.npz", "--per-request", d / "p.xlsx")
+        assert code == 2 and err.strip().endswith("must end in .parquet or .csv; got '.xlsx'")
+
+    def test_warning_and_opt_in_normalisation(self, capsys, monkeypatch, files):
+        d, sub, _ = files
+        bad = _write_bad(
+            d, sub, uncertainty=lambda u: u.__setitem__(slice(None), 1.0), weights=lambda w: w.__imul__(np.float32(3))
+        )
+        code, _, err = bench(capsys, monkeypatch, "evaluate", bad, "-g", d / "gt.npz", "--resamples", "0")
+        assert code == 2 and "weight_sum: 60" in err
+        code, out, err = bench(
+            capsys, monkeypatch, "evaluate", bad, "-g", d / "gt.npz", "--resamples", "0", "--normalize-weights", "sum",
+            "--json", d / "n.json",
+        )
+        assert code == 0 and err.startswith("warning: uncertainty is 1.0 for all 60 requests")
+        assert json.loads((d / "n.json").read_text())["config"]["normalize_weights"] == "sum"
