@@ -28,8 +28,12 @@ import numpy as np
 GIB = 2**30
 
 
-def measured(command: list[str]) -> tuple[float, float, str]:
-    """Run ``command``; returns (wall seconds, peak resident memory in GiB, stderr)."""
+def measured(command: list[str]) -> tuple[float, float, float, str]:
+    """Run ``command``; returns (wall seconds, CPU seconds, peak resident memory in GiB, stderr).
+
+    CPU time (user + system) is printed too: on a shared machine it moves less with the load than
+    wall time does.
+    """
     start = time.perf_counter()
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _, status, usage = os.wait4(process.pid, 0)
@@ -38,7 +42,7 @@ def measured(command: list[str]) -> tuple[float, float, str]:
     process.stderr.close()
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"{' '.join(command)} failed:\n{stderr}")
-    return wall, usage.ru_maxrss * 1024 / GIB, stderr  # ru_maxrss is in KiB on Linux
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss * 1024 / GIB, stderr  # maxrss: KiB on Linux
 
 
 def make_files(folder: Path, n: int, k: int, n_scenes: int) -> tuple[Path, Path]:
@@ -84,24 +88,29 @@ def main() -> None:
         mb = (sub.stat().st_size + gt.stat().st_size) / 2**20
         print(f"submission + ground truth npz: {mb:.0f} MiB")
 
-        wall, peak, _ = measured([python, "-m", "benchmark", "--help"])
-        print(f"bench --help (start-up):            {wall:6.2f} s  peak {peak:5.2f} GiB")
-        out = folder / "result.json"
-        wall, peak, err = measured([python, "-m", "benchmark", "evaluate", str(sub), "--ground-truth", str(gt), "--json", str(out)])
-        print(f"bench evaluate (end to end):        {wall:6.2f} s  peak {peak:5.2f} GiB  (targets 20 s, 4 GiB)")
-        if err.strip():
-            print(f"  stderr: {err.strip()}")
+        print(f"load average before: {' '.join(f'{x:.1f}' for x in os.getloadavg())} on {os.cpu_count()} CPUs")
+        out, pb = folder / "result.json", folder / "sub.pb"
+        steps = [
+            ("bench --help (start-up)", [python, "-m", "benchmark", "--help"]),
+            (
+                "bench evaluate (end to end)",
+                [python, "-m", "benchmark", "evaluate", str(sub), "--ground-truth", str(gt), "--json", str(out)],
+            ),
+            ("convert npz -> pb (load + write)", _call(f"convert({str(sub)!r}, {str(pb)!r})")),
+            ("load_submission(.pb)", _call(f"load_submission({str(pb)!r})")),
+            ("load_submission(.npz)", _call(f"load_submission({str(sub)!r})")),
+        ]
+        for label, command in steps:
+            wall, cpu, peak, err = measured(command)
+            print(f"{label:34s} wall {wall:6.2f} s  cpu {cpu:6.2f} s  peak {peak:5.2f} GiB")
+            if label.startswith("bench evaluate"):
+                print(f"{'':34s} (targets: 20 s, 4 GiB){'  stderr: ' + err.strip() if err.strip() else ''}")
+        print(f"pb file: {pb.stat().st_size / 2**20:.0f} MiB")
+        print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
-        pb = folder / "sub.pb"
-        code = f"from benchmark.formats import convert; convert({str(sub)!r}, {str(pb)!r})"
-        wall, peak, _ = measured([python, "-c", code])
-        print(f"convert npz -> pb (load + write):   {wall:6.2f} s  peak {peak:5.2f} GiB  ({pb.stat().st_size / 2**20:.0f} MiB)")
-        code = f"from benchmark.formats import load_submission; load_submission({str(pb)!r})"
-        wall, peak, _ = measured([python, "-c", code])
-        print(f"load_submission(.pb):               {wall:6.2f} s  peak {peak:5.2f} GiB")
-        code = f"from benchmark.formats import load_submission; load_submission({str(sub)!r})"
-        wall, peak, _ = measured([python, "-c", code])
-        print(f"load_submission(.npz):              {wall:6.2f} s  peak {peak:5.2f} GiB")
+
+def _call(statement: str) -> list[str]:
+    return [sys.executable, "-c", f"from benchmark.formats import convert, load_submission; {statement}"]
 
 
 if __name__ == "__main__":
