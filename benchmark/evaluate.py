@@ -38,7 +38,7 @@ import os
 import sys
 import types
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -53,15 +53,9 @@ from benchmark.formats.validate import constant_uncertainty
 from benchmark.io import atomic_path, atomic_write_text
 from benchmark.provenance import provenance
 
+# the official metrics every result shows, in the leaderboard's order
 CORE_METRICS = (
-    "min_ade",
-    "min_fde",
-    "avg_ade",
-    "avg_fde",
-    "top1_ade",
-    "top1_fde",
-    "weighted_ade",
-    "weighted_fde",
+    *("min_ade", "min_fde", "avg_ade", "avg_fde", "top1_ade", "top1_fde", "weighted_ade", "weighted_fde"),
     "cnll",
 )
 SUBSETS = ("full", "in_distribution", "shifted")
@@ -137,6 +131,7 @@ class EvaluationResult:
         submission_source, ground_truth_source: the files (or ``"<arrays>"``).
         submission_metadata: the submission's metadata. num_modes: its padded K.
         warnings: messages about the input that did not stop scoring (all-equal uncertainty).
+        metric_names: every per-request metric, in the order of :func:`benchmark.metrics.metric_names`.
     """
 
     subsets: Mapping[str, SubsetResult]
@@ -149,7 +144,7 @@ class EvaluationResult:
     submission_metadata: Mapping[str, Any]
     num_modes: int
     warnings: tuple[str, ...] = ()
-    metric_names: tuple[str, ...] = field(default=())
+    metric_names: tuple[str, ...] = ()
 
     @property
     def seed(self) -> int:
@@ -233,7 +228,8 @@ def check_output_path(path: str | os.PathLike[str], suffixes: tuple[str, ...]) -
     """The suffix of an output path, or a one-line error when it is not one of ``suffixes``."""
     suffix = Path(path).suffix.lower()
     if suffix not in suffixes:
-        raise BenchmarkError(f"output {os.fspath(path)} must end in {' or '.join(suffixes)}; got {suffix or 'no suffix'!r}")
+        wanted = " or ".join(suffixes)
+        raise BenchmarkError(f"output {os.fspath(path)} must end in {wanted}; got {suffix or 'no suffix'!r}")
     return suffix
 
 
@@ -354,7 +350,8 @@ def _check_config(config: EvaluationConfig) -> None:
         problems.append(f"confidence must be in (0, 1); got {config.confidence}")
     for name in (*config.f_metrics, *config.r_auc_intervals):
         if name not in metrics.LOWER_IS_BETTER or not metrics.LOWER_IS_BETTER[name]:
-            problems.append(f"{name!r} is not a lower-is-better per-request metric; choose from {', '.join(CORE_METRICS)}")
+            choices = ", ".join(CORE_METRICS)
+            problems.append(f"{name!r} is not a lower-is-better per-request metric; choose from {choices}")
     if problems:
         raise BenchmarkError("; ".join(problems))
 

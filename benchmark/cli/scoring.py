@@ -96,7 +96,9 @@ def evaluate(
     submission: Path = typer.Argument(..., help="Submission file (.npz or .pb)."),
     ground_truth: Path = typer.Option(..., "--ground-truth", "-g", help="Ground truth (.npz or .pb)."),
     json_out: Path | None = typer.Option(None, "--json", help="Write the result as JSON here."),
-    per_request: Path | None = typer.Option(None, "--per-request", help="Write per-request metrics (.parquet or .csv)."),
+    per_request: Path | None = typer.Option(
+        None, "--per-request", help="Write per-request metrics (.parquet or .csv)."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the bootstrap resampling."),
     resamples: int = typer.Option(1000, "--resamples", min=0, help="Scene bootstrap resamples (0: no intervals)."),
     normalize_weights: Normalization | None = typer.Option(
@@ -157,6 +159,7 @@ def _table(result) -> Table:
         for subset in subsets:
             m = subset.metrics[name]
             interval = "" if m.ci95 is None else f" [{_number(m.ci95.low)}, {_number(m.ci95.high)}]"
-            cells += [_number(m.mean) + interval, _number(m.r_auc), _number(m.f_auc) if name in config.f_metrics else ""]
+            f_auc = _number(m.f_auc) if name in config.f_metrics else ""
+            cells += [_number(m.mean) + interval, _number(m.r_auc), f_auc]
         table.add_row(*cells)
     return table

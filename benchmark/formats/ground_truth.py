@@ -59,7 +59,8 @@ def _from_pb(raw: RawArrays) -> RawArrays:
     one = count == 1
     weight = a["weights"][:, 0] if a["weights"].shape[1] else np.ones(len(count), dtype=np.float32)
     for i in np.flatnonzero(one & (weight != 1)):
-        found.append(Problem("gt_weight", f"ground-truth trajectory must have weight 1; got {float(weight[i])!r}", key(i)))
+        message = f"ground-truth trajectory must have weight 1; got {float(weight[i])!r}"
+        found.append(Problem("gt_weight", message, key(i)))
     k = a["trajectories"].shape[1]
     trajectory = a["trajectories"][:, 0] if k else np.zeros((len(count), HORIZON_STEPS, 2))
     arrays = {"scene_id": a["scene_id"], "track_id": a["track_id"], "trajectory": trajectory, "is_ood": a["is_ood"]}
@@ -94,12 +95,14 @@ def ground_truth_from_arrays(raw: RawArrays | Mapping[str, Any]) -> GroundTruth:
                 "metadata": "a 0-d unicode array holding JSON",
             }[name]
         else:
-            found.array("unknown_array", f"unknown array {name!r} in {src}; ground truth has {', '.join(_ARRAYS)}, tag_<name>")
+            known = ", ".join(_ARRAYS)
+            found.array("unknown_array", f"unknown array {name!r} in {src}; ground truth has {known}, tag_<name>")
             continue
         if kind_ok:
             good.add(name)
         else:
-            found.array("dtype", f"{name} must have {what}; got {getattr(value, 'dtype', type(value).__name__)} in {src}")
+            got = getattr(value, "dtype", type(value).__name__)
+            found.array("dtype", f"{name} must have {what}; got {got} in {src}")
     for name in ("scene_id", "track_id", "trajectory", "is_ood"):
         if name not in a and name not in raw.unusable:
             found.array("missing_array", f"{name} is missing from ground truth {src}")
@@ -111,7 +114,8 @@ def ground_truth_from_arrays(raw: RawArrays | Mapping[str, Any]) -> GroundTruth:
             found.array("shape", f"trajectory must have shape (N, 25, 2) with N = {n}; got {shape} in {src}")
             good.discard("trajectory")
         elif shape[1] != HORIZON_STEPS:
-            found.array("horizon", f"trajectory must have shape (N, 25, 2); got {shape} in {src} (T = {shape[1]} steps)")
+            message = f"trajectory must have shape (N, 25, 2); got {shape} in {src} (T = {shape[1]} steps)"
+            found.array("horizon", message)
             good.discard("trajectory")
     for name in sorted(good - {"trajectory", "metadata"}):
         if a[name].shape != (n,):

@@ -27,7 +27,7 @@ class ProblemList:
         self.add(Problem(kind, message))
 
 
-def check_keys(scene_id: np.ndarray, track_id: np.ndarray, key, found: ProblemList) -> None:
+def check_keys(scene_id: np.ndarray, track_id: np.ndarray, key: KeyOf, found: ProblemList) -> None:
     """Empty scene ids, negative or oversized track ids, duplicate keys: one problem each."""
     for i in np.flatnonzero(scene_id == ""):
         found.add(Problem("empty_scene_id", "scene_id must be a non-empty string", key(i)))
@@ -44,7 +44,9 @@ def check_keys(scene_id: np.ndarray, track_id: np.ndarray, key, found: ProblemLi
             found.add(Problem("duplicate_key", f"request appears {count} times", (str(scene), int(track))))
 
 
-def match_keys(scene_id: np.ndarray, track_id: np.ndarray, ground_truth: GroundTruth, key, found: ProblemList) -> np.ndarray:
+def match_keys(
+    scene_id: np.ndarray, track_id: np.ndarray, ground_truth: GroundTruth, key: KeyOf, found: ProblemList
+) -> np.ndarray:
     """Row of the submission for each ground-truth request (-1 where missing); records problems.
 
     Returns:

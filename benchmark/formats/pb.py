@@ -167,7 +167,8 @@ def _points(
     fast = np.flatnonzero(single & (end - start == width))
     if fast.size:
         block = _windows(buf, width)[start[fast]].reshape(-1, HORIZON_STEPS, _CANONICAL_POINT)
-        ok = ((block[:, :, 0] == 0x0A) & (block[:, :, 1] == 18) & (block[:, :, 2] == 0x09) & (block[:, :, 11] == 0x11)).all(axis=1)
+        ok = (block[:, :, 0] == 0x0A) & (block[:, :, 1] == 18) & (block[:, :, 2] == 0x09) & (block[:, :, 11] == 0x11)
+        ok = ok.all(axis=1)
         fast, block = fast[ok], block[ok]
         xy[owner[fast], :, 0] = np.ascontiguousarray(block[:, :, 3:11]).view("<f8")[..., 0]
         xy[owner[fast], :, 1] = np.ascontiguousarray(block[:, :, 12:20]).view("<f8")[..., 0]
@@ -200,7 +201,9 @@ def _windows(buf: np.ndarray, width: int) -> np.ndarray:
     return np.lib.stride_tricks.as_strided(buf, shape=(rows, width), strides=(1, 1), writeable=buf.flags.writeable)
 
 
-def _decode_strings(data: bytes | mmap.mmap, n: int, owner: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+def _decode_strings(
+    data: bytes | mmap.mmap, n: int, owner: np.ndarray, start: np.ndarray, end: np.ndarray
+) -> np.ndarray:
     """(N,) unicode array of UTF-8 string fields; messages without the field get ``""``."""
     values = [""] * n
     try:

@@ -112,7 +112,7 @@ def validate_submission(
     if normalize_weights not in (None, *NORMALIZATIONS):
         raise InvalidInputError(
             raw.source,
-            [Problem("option", f"normalize_weights must be one of {NORMALIZATIONS} or None; got {normalize_weights!r}")],
+            [Problem("option", f"normalize_weights must be 'sum', 'softmax' or None; got {normalize_weights!r}")],
         )
     report = _check(raw, ground_truth, normalize_weights)
     if isinstance(sub_or_raw, Submission) and report.submission is not None and normalize_weights is None:
@@ -145,7 +145,8 @@ def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | No
     found = ProblemList(raw.problems)
     for name in a:
         if name not in REQUIRED + OPTIONAL:
-            found.array("unknown_array", f"unknown array {name!r} in {src}; a submission has {', '.join(REQUIRED + OPTIONAL)}")
+            known = ", ".join(REQUIRED + OPTIONAL)
+            found.array("unknown_array", f"unknown array {name!r} in {src}; a submission has {known}")
     for name in REQUIRED:
         if name not in a and name not in raw.unusable:
             found.array("missing_array", f"{name} is missing from {src}")
@@ -183,7 +184,9 @@ def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | No
     if "weights" in good and k is not None:
         weights = _weights(a["weights"], mask, normalize, key, found)
 
-    warning = constant_uncertainty(a["uncertainty"], src) if "uncertainty" in good and n == len(a["uncertainty"]) else None
+    warning = None
+    if "uncertainty" in good and n == len(a["uncertainty"]):
+        warning = constant_uncertainty(a["uncertainty"], src)
     return _report(raw, found, n, k, (warning,) if warning else (), weights, mask, metadata, normalize)
 
 
@@ -349,13 +352,15 @@ def _weights(w: np.ndarray, mask: np.ndarray | None, normalize: str | None, key,
         negative = (w < 0) & real
         for i in np.flatnonzero(negative.any(axis=1)):
             modes = np.flatnonzero(negative[i])
-            found.add(Problem("negative_weight", f"weights must be >= 0; got {float(w[i, modes[0]])!r} at mode {int(modes[0])}", key(i)))
+            message = f"weights must be >= 0; got {float(w[i, modes[0]])!r} at mode {int(modes[0])}"
+            found.add(Problem("negative_weight", message, key(i)))
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # non-finite rows are reported above
         w64 = _normalized(w, real, finite, normalize, key, found)
     if normalize is None:
         total = w64.sum(axis=1)
         for i in np.flatnonzero(~np.isclose(total, 1.0) & finite):
-            found.add(Problem("weight_sum", f"weights must sum to 1 (|sum - 1| <= 1e-8 + 1e-5); got {float(total[i])!r}", key(i)))
+            message = f"weights must sum to 1 (|sum - 1| <= 1e-8 + 1e-5); got {float(total[i])!r}"
+            found.add(Problem("weight_sum", message, key(i)))
         return w
     return w64.astype(np.float32)
 

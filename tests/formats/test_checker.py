@@ -242,7 +242,7 @@ class TestNormalizeWeights:
         assert report.counts() == {"negative_weight": 1, "weight_sum": 2}
 
     def test_unknown_rule(self, arrays):
-        with pytest.raises(InvalidInputError, match="normalize_weights must be one of"):
+        with pytest.raises(InvalidInputError, match="normalize_weights must be"):
             validate_submission(arrays, normalize_weights="max")
 
 
