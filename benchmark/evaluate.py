@@ -77,6 +77,7 @@ class EvaluationConfig:
         r_auc_intervals: metrics whose R-AUC also gets a bootstrap interval (each costs one weighted
             R-AUC per resample and subset).
         chunk_size: requests per chunk of the per-request metrics; does not change any result.
+        workers: threads for the per-request metrics and the bootstrap R-AUCs; does not change any result.
         normalize_weights: the opt-in weight rule the submission was loaded with, or None.
     """
 
@@ -88,6 +89,7 @@ class EvaluationConfig:
     f_metrics: tuple[str, ...] = DISPLACEMENT_METRICS
     r_auc_intervals: tuple[str, ...] = ("cnll",)
     chunk_size: int = 2048
+    workers: int = 1
     normalize_weights: str | None = None
 
 
@@ -275,6 +277,7 @@ def evaluate(
     f_metrics: tuple[str, ...] = DISPLACEMENT_METRICS,
     r_auc_intervals: tuple[str, ...] = ("cnll",),
     chunk_size: int = 2048,
+    workers: int = 1,
 ) -> EvaluationResult:
     """Score a validated submission against ground truth.
 
@@ -285,6 +288,7 @@ def evaluate(
         f_threshold, f_beta, f_metrics: F-beta retention settings (metres; F1 at 1 m by default).
         r_auc_intervals: metrics whose R-AUC gets a bootstrap interval too.
         chunk_size: requests per chunk of the per-request metrics.
+        workers: threads for the per-request metrics and the bootstrap (results do not depend on it).
 
     Returns:
         An :class:`EvaluationResult`.
@@ -295,7 +299,7 @@ def evaluate(
     """
     config = EvaluationConfig(
         n_resamples, seed, confidence, f_threshold, f_beta, tuple(f_metrics), tuple(r_auc_intervals), chunk_size,
-        submission.weight_normalization,
+        workers, submission.weight_normalization,
     )
     _check_config(config)
     sub_row = _rows_for_ground_truth(submission, ground_truth)
@@ -309,6 +313,7 @@ def evaluate(
         truth,
         None if submission.mode_mask.all() else submission.mode_mask,
         chunk_size=chunk_size,
+        workers=workers,
     )
     values = {name: v if identity else v[sub_row] for name, v in values.items()}  # ground-truth order
     uncertainty = submission.uncertainty[sub_row].astype(np.float64)
@@ -418,6 +423,7 @@ def _bootstrap(values, u, scene_index, config) -> dict[tuple[str, str], metrics.
         n_resamples=config.n_resamples,
         confidence=config.confidence,
         seed=config.seed,
+        workers=config.workers,
     )
     intervals = {(m, "mean"): e.interval for m, e in result.means.items()}
     intervals.update({(m, "r_auc"): e.interval for m, e in result.r_auc.items()})

@@ -10,7 +10,7 @@ Makes a synthetic submission of 500,000 requests (K = 5, about 40,000 scenes) an
 
 Prints the figures; targets for step 1 are 20 s and 4 GiB. Run from the repository root::
 
-    PYTHONPATH=. python benchmarks/bench_evaluate.py [--requests 500000] [--modes 5] [--scenes 40000]
+    PYTHONPATH=. python benchmarks/bench_evaluate.py [--requests 500000] [--modes 5] [--scenes 40000] [--workers 1]
 """
 
 from __future__ import annotations
@@ -74,6 +74,7 @@ def main() -> None:
     parser.add_argument("--requests", type=int, default=500_000)
     parser.add_argument("--modes", type=int, default=5)
     parser.add_argument("--scenes", type=int, default=40_000)
+    parser.add_argument("--workers", type=int, default=1, help="bench evaluate --workers")
     parser.add_argument("--make", type=Path, help=argparse.SUPPRESS)  # internal: write the files there
     args = parser.parse_args()
     if args.make:
@@ -94,7 +95,8 @@ def main() -> None:
             ("bench --help (start-up)", [python, "-m", "benchmark", "--help"]),
             (
                 "bench evaluate (end to end)",
-                [python, "-m", "benchmark", "evaluate", str(sub), "--ground-truth", str(gt), "--json", str(out)],
+                [python, "-m", "benchmark", "evaluate", str(sub), "--ground-truth", str(gt), "--json", str(out),
+                 "--workers", str(args.workers)],
             ),
             ("convert npz -> pb (load + write)", _call(f"convert({str(sub)!r}, {str(pb)!r})")),
             ("load_submission(.pb)", _call(f"load_submission({str(pb)!r})")),

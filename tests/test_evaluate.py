@@ -210,3 +210,11 @@ def test_callable_from_the_package_top_without_torch():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["24", "True", "False"]
+
+
+def test_workers_do_not_change_the_result():
+    sub, gt = make(n=96, seed=9)
+    one, two = evaluate(sub, gt, n_resamples=30, workers=1), evaluate(sub, gt, n_resamples=30, workers=2)
+    a, b = one.to_json_dict(), two.to_json_dict()
+    assert a["config"].pop("workers") == 1 and b["config"].pop("workers") == 2
+    assert a == b

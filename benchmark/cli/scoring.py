@@ -101,6 +101,7 @@ def evaluate(
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of the bootstrap resampling."),
     resamples: int = typer.Option(1000, "--resamples", min=0, help="Scene bootstrap resamples (0: no intervals)."),
+    workers: int = typer.Option(1, "--workers", min=1, help="Threads for scoring; results do not depend on it."),
     normalize_weights: Normalization | None = typer.Option(
         None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
     ),
@@ -118,6 +119,7 @@ def evaluate(
             normalize_weights=normalize_weights.value if normalize_weights else None,
             n_resamples=resamples,
             seed=seed,
+            workers=workers,
         )
     except BenchmarkError as error:
         _fail(error)
