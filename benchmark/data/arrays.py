@@ -266,14 +266,17 @@ def _offsets(lengths: list[int]) -> np.ndarray:
 def _tracks(entries: Iterable[tuple[int, int, object]], pedestrian: bool, sid: str, single: bool = False) -> TrackArrays:
     keys: list[tuple[int, int, int]] = []
     values: list[tuple[float, ...]] = []
-    for s, k, t in entries:
-        p, v, d = t.position, t.linear_velocity, t.dimensions
-        keys.append((s, k, t.track_id))
-        if pedestrian:
-            values.append((p.x, p.y, v.x, v.y, 0.0, 0.0, math.atan2(v.y, v.x), d.x, d.y))
-        else:
-            a = t.linear_acceleration
-            values.append((p.x, p.y, v.x, v.y, a.x, a.y, t.yaw, d.x, d.y))
+    add_key, add_value, atan2 = keys.append, values.append, math.atan2  # the hot loop of scene conversion
+    if pedestrian:
+        for s, k, t in entries:
+            p, v, d = t.position, t.linear_velocity, t.dimensions
+            add_key((s, k, t.track_id))
+            add_value((p.x, p.y, v.x, v.y, 0.0, 0.0, atan2(v.y, v.x), d.x, d.y))
+    else:
+        for s, k, t in entries:
+            p, v, a, d = t.position, t.linear_velocity, t.linear_acceleration, t.dimensions
+            add_key((s, k, t.track_id))
+            add_value((p.x, p.y, v.x, v.y, a.x, a.y, t.yaw, d.x, d.y))
     key = np.array(keys, dtype=np.int64).reshape(-1, 3)
     val = np.array(values, dtype=np.float64).reshape(-1, 9)
     steps = key[:, 0]

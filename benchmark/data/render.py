@@ -11,9 +11,11 @@ A point maps to ``pixel = round_half_even(p / resolution + size / 2 - 0.5)`` and
 ``[channel, row = y, col = x]``. The official renderer asks OpenCV for ``LINE_AA``; OpenCV draws
 anti-aliased only into 8-bit images and falls back to 8-connected drawing for the float32 maps, so
 the official rasters have hard edges. This module passes the same flags with integer vertices and
-reproduces them pixel for pixel; it only batches the work differently (one transform of all scene
-points per request, boxes drawn once into a label image whose labels then fill all dynamic channels,
-objects wholly outside the image skipped, per-scene light states computed once).
+reproduces them pixel for pixel; it only batches the work differently: one transform of all scene
+points per request; boxes drawn once into a label image whose labels then fill all dynamic
+channels; lane segments rasterised together by :mod:`benchmark.data.lines` (OpenCV's own line rule)
+and each lane channel filled keeping, per pixel, the segment OpenCV would have drawn last; objects
+that cannot reach the image skipped; per-scene light states computed once.
 
 With ``history_steps = h`` the dynamic channels are drawn for the ``h`` earlier past steps too
 (0.2 s apart), in the official layout for a track renderer group of ``h + 1`` steps followed by a
@@ -29,6 +31,7 @@ import numpy as np
 
 from benchmark.data.arrays import NOW, PAST_STEPS, SceneArrays
 from benchmark.data.lights import crosswalk_availability, lane_availability
+from benchmark.data.lines import line8_pixels
 from benchmark.data.requests import AgentState, rotate_to_agent
 
 VEHICLE_CHANNELS = ("vehicle_occupancy", "vehicle_velocity_x", "vehicle_velocity_y",
@@ -51,16 +54,12 @@ class RasterConfig:
         resolution_m: metres per pixel.
         history_steps: earlier past steps drawn for the dynamic channels (0 = the paper's 17 channels;
             at most 24).
-        subpixel_bits: fixed-point fraction bits of vertices passed to OpenCV (its ``shift``); 0 rounds
-            vertices to whole pixels as the official renderer does, more gives finer outlines that
-            no longer match it.
     """
 
     height_px: int = 128
     width_px: int = 128
     resolution_m: float = 1.0
     history_steps: int = 0
-    subpixel_bits: int = 0
 
     def __post_init__(self) -> None:
         problems = []
@@ -70,8 +69,6 @@ class RasterConfig:
             problems.append(f"resolution_m must be > 0; got {self.resolution_m}")
         if not 0 <= self.history_steps <= PAST_STEPS - 1:
             problems.append(f"history_steps must be in 0..{PAST_STEPS - 1}; got {self.history_steps}")
-        if not 0 <= self.subpixel_bits <= 8:
-            problems.append(f"subpixel_bits must be in 0..8; got {self.subpixel_bits}")
         if problems:
             raise ValueError("invalid RasterConfig: " + "; ".join(problems))
 
@@ -110,6 +107,14 @@ def _boxes(position: np.ndarray, yaw: np.ndarray, dimensions: np.ndarray) -> np.
     return np.stack([x, y], axis=-1) + position[:, None, :]
 
 
+def _ranks(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(values, rank of each value's group in first-seen order), both (n,)."""
+    _, first, inverse = np.unique(values, return_index=True, return_inverse=True)
+    rank = np.empty(first.shape[0], dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(first.shape[0])
+    return values, rank[inverse.reshape(-1)]
+
+
 def _groups(values: np.ndarray) -> list[tuple[float, np.ndarray]]:
     """(value, indices) per distinct value, in first-seen order (the official draw order)."""
     uniq, first, inverse = np.unique(values, return_index=True, return_inverse=True)
@@ -130,7 +135,7 @@ class SceneRenderer:
         self.config = config
         frames = range(NOW - config.history_steps, NOW + 1)
         self._vehicles = [self._frame(arrays.vehicles, f, ego=arrays.ego) for f in frames]
-        self._pedestrians = [self._frame(arrays.pedestrians, f) for f in frames]
+        self._pedestrians = [self._frame(arrays.pedestrians, f, ego=None) for f in frames]
 
         lights_now = arrays.lights.row(NOW)
         cw_len = arrays.crosswalks.lengths()
@@ -140,9 +145,11 @@ class SceneRenderer:
 
         lane_len = arrays.lanes.lengths()
         self._lanes = np.flatnonzero(lane_len >= 2)  # shorter lanes draw nothing in OpenCV
-        self._lane_avail_groups = _groups(lane_availability(arrays.lane_sections, lights_now)[self._lanes])
-        self._lane_priority = np.flatnonzero(arrays.lane_gives_way[self._lanes])
-        self._lane_speed_groups = _groups(arrays.lane_max_velocity[self._lanes].astype(np.float64) / SPEED_LIMIT_SCALE)
+        # the official renderer draws lanes grouped by value, groups in first-seen order
+        self._lane_avail, self._lane_avail_rank = _ranks(lane_availability(arrays.lane_sections, lights_now)[self._lanes])
+        self._lane_speed, self._lane_speed_rank = _ranks(
+            arrays.lane_max_velocity[self._lanes].astype(np.float64) / SPEED_LIMIT_SCALE)
+        self._lane_gives_way = arrays.lane_gives_way[self._lanes]
         self._roads = np.flatnonzero(arrays.roads.lengths() > 0)
 
         # one array of every point a request transforms: box corners, crosswalks, lanes, roads
@@ -159,10 +166,17 @@ class SceneRenderer:
         # segments of drawable lanes, in lane order: index of their first point
         seg = [np.arange(self._lane_offsets[i], self._lane_offsets[i + 1] - 1) for i in self._lanes]
         self._segments = np.concatenate(seg) if seg else np.zeros(0, dtype=np.int64)
-        self._lane_segment_starts = np.concatenate([[0], np.cumsum(lane_len[self._lanes] - 1)[:-1]]).astype(np.int64)
+        self._segment_lane = np.repeat(np.arange(self._lanes.shape[0]), lane_len[self._lanes] - 1)
+        # a circle around each segment, to skip far segments before rasterising (exact: the circle
+        # test only drops segments that cannot reach the image)
+        a, b = self._points[self._segments], self._points[self._segments + 1]
+        self._segment_mid = (a + b) / 2
+        self._segment_reach = np.hypot(*(b - a).T) / 2 + config.resolution_m * (0.5 * np.hypot(config.height_px, config.width_px) + 2)
 
     @staticmethod
-    def _frame(tracks, step: int, ego=None) -> dict[str, np.ndarray]:
+    def _frame(tracks, step: int, ego) -> dict[str, np.ndarray]:
+        """Boxes of one step in draw order and their channel values, global frame: vehicles (with the
+        ego) carry (1, vx, vy, ax, ay, yaw), pedestrians (``ego`` None) (1, vx, vy)."""
         rows = np.flatnonzero(tracks.valid[:, step])
         rows = rows[np.argsort(tracks.order[rows, step], kind="stable")]
         pos, vel = tracks.position[rows, step], tracks.velocity[rows, step]
@@ -171,24 +185,24 @@ class SceneRenderer:
             pos, vel = np.vstack([pos, ego.position[0, step]]), np.vstack([vel, ego.velocity[0, step]])
             acc, dim = np.vstack([acc, ego.acceleration[0, step]]), np.vstack([dim, ego.dimensions[0, step]])
             yaw = np.append(yaw, ego.yaw[0, step])
-        return {"corners": _boxes(pos, yaw, dim), "velocity": vel, "acceleration": acc, "yaw": yaw}
+        ones = np.ones((pos.shape[0], 1))
+        values = np.hstack([ones, vel] if ego is None else [ones, vel, acc, yaw[:, None]])
+        return {"corners": _boxes(pos, yaw, dim), "values": values}
 
     def to_pixels(self, points: np.ndarray, state: AgentState) -> np.ndarray:
-        """Global points (n, 2) -> (n, 2) int32 fixed-point pixel coordinates (x = column, y = row)."""
+        """Global points (n, 2) -> (n, 2) int32 pixel coordinates (x = column, y = row)."""
         cfg = self.config
         c, s = np.cos(state.heading), np.sin(state.heading)
         d = points - state.position
-        scale = (1 << cfg.subpixel_bits) / cfg.resolution_m
         px = np.empty_like(d)
-        px[:, 0] = (c * d[:, 0] + s * d[:, 1]) * scale + (cfg.width_px / 2 - 0.5) * (1 << cfg.subpixel_bits)
-        px[:, 1] = (-s * d[:, 0] + c * d[:, 1]) * scale + (cfg.height_px / 2 - 0.5) * (1 << cfg.subpixel_bits)
+        px[:, 0] = (c * d[:, 0] + s * d[:, 1]) / cfg.resolution_m + (cfg.width_px / 2 - 0.5)
+        px[:, 1] = (-s * d[:, 0] + c * d[:, 1]) / cfg.resolution_m + (cfg.height_px / 2 - 0.5)
         return np.rint(px).astype(np.int32)  # rint rounds half to even
 
     def _in_view(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """Bounding boxes (n, 2) min/max in fixed point that may touch the image (a pixel of margin)."""
-        one = 1 << self.config.subpixel_bits
-        limit = np.array([self.config.width_px, self.config.height_px]) * one
-        return np.all((hi >= -one) & (lo <= limit), axis=-1)
+        """Bounding boxes (n, 2) min/max in pixels that may touch the image (a pixel of margin)."""
+        limit = np.array([self.config.width_px, self.config.height_px])
+        return np.all((hi >= -1) & (lo <= limit), axis=-1)
 
     def render(self, state: AgentState, out: np.ndarray | None = None) -> np.ndarray:
         """Draw the raster of the request whose latest state is ``state``.
@@ -207,7 +221,7 @@ class SceneRenderer:
             out = np.zeros(cfg.shape, dtype=np.float32)
         else:
             out[...] = 0.0
-        shift, aa = cfg.subpixel_bits, cv2.LINE_AA
+        aa = cv2.LINE_AA
         px = self.to_pixels(self._points, state)
         label = np.zeros((cfg.height_px, cfg.width_px), dtype=np.int32)
         n_frames = cfg.num_frames
@@ -216,67 +230,64 @@ class SceneRenderer:
             corners = px[self._box_slices[k]].reshape(-1, 4, 2)
             if corners.shape[0] == 0:
                 continue
-            label[...] = 0
+            label.fill(0)
             for i in np.flatnonzero(self._in_view(corners.min(axis=1), corners.max(axis=1))):
-                cv2.fillPoly(label, [corners[i]], int(i) + 1, lineType=aa, shift=shift)
-            hit = label > 0
-            if not hit.any():
+                cv2.fillPoly(label, [corners[i]], int(i) + 1, lineType=aa)
+            flat = np.flatnonzero(label)
+            if flat.size == 0:
                 continue
-            idx = label[hit] - 1
-            vel = rotate_to_agent(frame["velocity"][idx], state.heading)
+            # one value row per box (agent-frame velocity and acceleration), then gathered per pixel
+            table = frame["values"].copy()  # (n, 6) or (n, 3)
+            table[:, 1:3] = rotate_to_agent(table[:, 1:3], state.heading)
             if k < n_frames:
-                dst = out[len(VEHICLE_CHANNELS) * k : len(VEHICLE_CHANNELS) * (k + 1)]
-                acc = rotate_to_agent(frame["acceleration"][idx], state.heading)
-                values = (1.0, vel[:, 0], vel[:, 1], acc[:, 0], acc[:, 1], frame["yaw"][idx])
+                table[:, 3:5] = rotate_to_agent(table[:, 3:5], state.heading)
+                j = len(VEHICLE_CHANNELS) * k
             else:
                 j = ped0 + len(PEDESTRIAN_CHANNELS) * (k - n_frames)
-                dst = out[j : j + len(PEDESTRIAN_CHANNELS)]
-                values = (1.0, vel[:, 0], vel[:, 1])
-            for channel, value in zip(dst, values):
-                channel[hit] = value
+            dst = out[j : j + table.shape[1]].reshape(table.shape[1], -1)
+            dst[:, flat] = table[label.reshape(-1)[flat] - 1].T
 
         m = out[cfg.num_channels - len(MAP_CHANNELS) :]
         crosswalks = [px[self._cw_offsets[i] : self._cw_offsets[i + 1]] for i in self._crosswalks]
         if crosswalks:
-            cv2.fillPoly(m[0], crosswalks, 1.0, lineType=aa, shift=shift)
+            cv2.fillPoly(m[0], crosswalks, 1.0, lineType=aa)
             for value, members in self._crosswalk_groups:
-                cv2.fillPoly(m[1], [crosswalks[i] for i in members], value, lineType=aa, shift=shift)
+                cv2.fillPoly(m[1], [crosswalks[i] for i in members], value, lineType=aa)
 
-        self._render_lanes(m[2:7], px, cv2, shift)
+        self._render_lanes(m[2:7], px, state.position)
         roads = [px[self._road_offsets[i] : self._road_offsets[i + 1]] for i in self._roads]
         if roads:
-            cv2.fillPoly(m[7], roads, 1.0, lineType=aa, shift=shift)
+            cv2.fillPoly(m[7], roads, 1.0, lineType=aa)
         return out
 
-    def _render_lanes(self, m: np.ndarray, px: np.ndarray, cv2, shift: int) -> None:
-        if self._lanes.size == 0:
+    def _render_lanes(self, m: np.ndarray, px: np.ndarray, position: np.ndarray) -> None:
+        """Lane channels 11..15 from one rasterisation of every lane segment (see :mod:`lines`)."""
+        near = np.flatnonzero(np.sum((self._segment_mid - position) ** 2, axis=1) <= self._segment_reach**2)
+        if near.size == 0:
             return
-        offsets = self._lane_offsets
-        a, b = px[self._segments], px[self._segments + 1]
-        seg_visible = self._in_view(np.minimum(a, b), np.maximum(a, b))
-        # a polyline is the union of its segments: it shows when one of them does
-        visible = np.logical_or.reduceat(seg_visible, self._lane_segment_starts)
-        if not visible.any():
+        first = self._segments[near]
+        pixels, x, y = line8_pixels(px[first], px[first + 1], self.config.width_px, self.config.height_px)
+        if pixels.size == 0:
             return
-        lanes = [px[offsets[i] : offsets[i + 1]] if v else None for i, v in zip(self._lanes, visible)]
-        aa = cv2.LINE_AA
+        segment = near[pixels]  # drawing order = global segment order
+        a, b = px[self._segments[segment]], px[self._segments[segment] + 1]
+        flat = y * self.config.width_px + x
+        lane = self._segment_lane[segment]
+        n_seg = self._segments.shape[0]
 
-        def draw(channel: np.ndarray, members, value: float) -> None:
-            chosen = [lanes[i] for i in members if lanes[i] is not None]
-            if chosen:
-                cv2.polylines(channel, chosen, False, value, 1, aa, shift)
+        def last_wins(channel: np.ndarray, key: np.ndarray, values: np.ndarray) -> None:
+            # OpenCV draws in order and later lines overwrite: keep, per pixel, the entry drawn last
+            order = np.lexsort((key, flat))
+            f = flat[order]
+            last = np.append(f[1:] != f[:-1], True)
+            channel.reshape(-1)[f[last]] = values[order][last]
 
-        for value, members in self._lane_avail_groups:
-            draw(m[0], members, value)
-        a, b = a[seg_visible], b[seg_visible]
-        angle = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
-        line, channel = cv2.line, m[1]
-        for x0, y0, x1, y1, value in zip(*a.T.tolist(), *b.T.tolist(), angle.tolist()):
-            line(channel, (x0, y0), (x1, y1), value, 1, aa, shift)
-        draw(m[2], range(len(lanes)), 1.0)
-        draw(m[3], self._lane_priority, 1.0)
-        for value, members in self._lane_speed_groups:
-            draw(m[4], members, value)
+        last_wins(m[0], self._lane_avail_rank[lane] * n_seg + segment, self._lane_avail[lane])
+        d = b - a
+        last_wins(m[1], segment, np.arctan2(d[:, 1], d[:, 0]))  # angle of the segment's pixel end points
+        m[2].reshape(-1)[flat] = 1.0
+        m[3].reshape(-1)[flat[self._lane_gives_way[lane]]] = 1.0
+        last_wins(m[4], self._lane_speed_rank[lane] * n_seg + segment, self._lane_speed[lane])
 
     def agent_mask(self, state: AgentState) -> np.ndarray:
         """(H, W) bool footprint of the agent's own box (for pictures)."""
@@ -284,7 +295,7 @@ class SceneRenderer:
 
         corners = _boxes(state.position[None], np.array([state.yaw]), state.dimensions[None])[0]
         mask = np.zeros((self.config.height_px, self.config.width_px), dtype=np.uint8)
-        cv2.fillPoly(mask, [self.to_pixels(corners, state)], 1, shift=self.config.subpixel_bits)
+        cv2.fillPoly(mask, [self.to_pixels(corners, state)], 1)
         return mask.astype(bool)
 
 

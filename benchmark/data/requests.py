@@ -86,8 +86,7 @@ class Request:
 def to_agent_frame(points: np.ndarray, position: np.ndarray, heading: float) -> np.ndarray:
     """``R(-heading) (x - position)`` for global points (..., 2); returns (..., 2) float64."""
     c, s = np.cos(heading), np.sin(heading)
-    d = np.asarray(points, dtype=np.float64) - position
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+    return (np.asarray(points, dtype=np.float64) - position) @ np.array([[c, -s], [s, c]])
 
 
 def rotate_to_agent(vectors: np.ndarray, heading: float) -> np.ndarray:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import DataLoader, Dataset, Sampler, default_collate, get_worker_info
 
 from benchmark.data.items import ITEM_KEYS, SceneReader
 from benchmark.data.raster_cache import open_raster_cache
@@ -86,15 +86,19 @@ class RequestDataset(Dataset):
 def collate(items: list[dict[str, Any]]) -> dict[str, Any]:
     """Stack a list of items into a batch: tensors stacked along a new dim 0 (B, ...), bools into a
     (B,) bool tensor, ``scene_id`` and ``track_id`` kept as lists of str and int."""
+    in_worker = get_worker_info() is not None
     batch: dict[str, Any] = {}
     for key in items[0]:
         values = [item[key] for item in items]
         if key in _LIST_KEYS:
             batch[key] = values
-        elif isinstance(values[0], torch.Tensor):
-            batch[key] = torch.stack(values)
+        elif in_worker or not isinstance(values[0], torch.Tensor):
+            # in a worker, default_collate stacks straight into shared memory, saving a copy
+            batch[key] = default_collate(values)
         else:
-            batch[key] = torch.tensor(values)
+            # in the main process torch.stack runs on the intra-op threads, which for this memory-bound
+            # copy costs many times the CPU of one numpy copy and competes with training
+            batch[key] = torch.from_numpy(np.stack([v.numpy() for v in values]))
     return batch
 
 
