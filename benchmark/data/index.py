@@ -121,7 +121,8 @@ def _scan(job: tuple[str, str, dict[str, str], int]) -> tuple:
         sid = scene.id
         check_steps(scene, sid)
         own = scene_tags_dict(scene.scene_tags, sid)
-        if own != line_tags:
+        # a scene that carries no tags of its own takes the tags file's; one that does must agree
+        if scene.scene_tags.ByteSize() and own != line_tags:
             differ = ", ".join(f"{k}: {own[k]} vs {line_tags[k]}" for k in SCENE_TAG_FIELDS if own[k] != line_tags[k])
             raise SceneError("tags_mismatch", f"scene_tags differ from line {line_no} of the tags file ({differ})",
                              scene_id=sid)

@@ -13,7 +13,7 @@ from benchmark.data.folders import folder_names
 from benchmark.data.items import SceneReader
 from benchmark.data.render import MAP_CHANNELS, PEDESTRIAN_CHANNELS, VEHICLE_CHANNELS, RasterConfig
 from benchmark.data.requests import Request
-from benchmark.data.splits import open_split
+from benchmark.data.splits import open_folder, open_split
 from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_path
 
@@ -96,7 +96,8 @@ def picture(
     """
     names = [split] if split is not None else folder_names(root)
     for name in names:
-        index = open_split(root, name, skip_invalid=skip_invalid)
+        index = (open_split(root, name, skip_invalid=skip_invalid) if split is not None
+                 else open_folder(root, name, skip_invalid=skip_invalid))
         rows = np.flatnonzero(index.scene_id == scene_id)
         if rows.size == 0:
             continue

@@ -218,8 +218,22 @@ def open_split(
         BenchmarkError: unknown split or malformed folder.
         InvalidInputError: unusable scenes or requests and not ``skip_invalid``.
     """
-    root = Path(root)
-    parts = split_parts(root, split)
+    index = _select(Path(root), split, split_parts(root, split), skip_invalid, cache, workers)
+    return index.filter(scene_filter, trajectory_filter)
+
+
+def open_folder(
+    root: str | os.PathLike[str], folder: str, *, skip_invalid: bool = False, cache: bool = True,
+    workers: int | None = None,
+) -> RequestIndex:
+    """Every usable scene of ``<root>/<folder>_pb`` and its valid requests, unfiltered (is_ood False),
+    even where ``folder`` is also a split name (``train``)."""
+    part = SplitPart(folder, frozenset(), frozenset(), False)
+    return _select(Path(root), folder, (part,), skip_invalid, cache, workers)
+
+
+def _select(root: Path, split: str, parts: tuple[SplitPart, ...], skip_invalid: bool, cache: bool,
+            workers: int | None) -> RequestIndex:
     folder = parts[0].folder  # every split reads one folder; unions are of parts of that folder
     index = load_folder_index(root, folder, skip_invalid=skip_invalid, cache=cache, workers=workers)
     keep = np.zeros(index.files.shape[0], bool)
@@ -228,10 +242,9 @@ def open_split(
         mask = _part_mask(index, part)
         keep |= mask
         ood |= mask & part.is_ood
-    selected = RequestIndex(
+    return RequestIndex(
         root=root, split=split, scene_file=index.files, scene_id=index.scene_id, scene_tags=index.tags,
         scene_is_ood=ood, has_future=index.has_future, request_scene=index.request_scene,
         track_id=index.track_id, trajectory_tags=index.trajectory_tags, skipped=index.skipped,
         fingerprint=index.fingerprint,
     ).select(keep)
-    return selected.filter(scene_filter, trajectory_filter)

@@ -4,7 +4,9 @@ import os
 import numpy as np
 import pytest
 
-from benchmark.data import SceneError, load_folder_index, open_split, read_scene, read_tags_file, write_dataset_split
+from benchmark.data import (
+    SceneError, load_folder_index, open_folder, open_split, read_scene, read_tags_file, write_dataset_split,
+)
 from benchmark.data import index as index_module
 from benchmark.data.folders import list_scene_files
 from benchmark.data.synthetic import random_scene
@@ -181,3 +183,17 @@ def test_scanning_in_worker_processes_equals_serial(tmp_path):
     results = list(index_module.parallel_map(index_module._scan_chunk, jobs, 2, chunk=2))
     assert [r[0] for r in results] == serial.scene_id.tolist()
     assert np.concatenate([r[3] for r in results]).tolist() == serial.track_id.tolist()
+
+
+def test_a_scene_without_tags_of_its_own_takes_the_tags_file(tmp_path):
+    scene = _scene(0)
+    scene.ClearField("scene_tags")
+    write_dataset_split(tmp_path, "train", [scene])
+    (tmp_path / "train_tags.txt").write_text('{"track": "Moscow", "precipitation": "kNoPrecipitation"}\n')
+    assert open_split(tmp_path, "train", workers=1).scene_id.tolist() == ["s000"]
+
+
+def test_a_folder_opens_unfiltered_even_under_a_split_name(tmp_path):
+    write_dataset_split(tmp_path, "train", [_scene(0), _scene(1, "Skolkovo")])
+    assert open_split(tmp_path, "train", workers=1).scene_id.tolist() == ["s000"]
+    assert open_folder(tmp_path, "train", workers=1).scene_id.tolist() == ["s000", "s001"]
