@@ -62,3 +62,21 @@ def test_skip_invalid_counts_what_it_leaves_out(tmp_path):
     out = bench("info", tmp_path, "--skip-invalid")
     assert out.returncode == 0, out.stderr
     assert "corrupt_scene: 1" in out.stdout
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".pb"])
+def test_ground_truth_file_matches_the_library(root, tmp_path, suffix):
+    from benchmark.data import ground_truth_for
+    from benchmark.formats import load_ground_truth
+
+    out = bench("ground-truth", root, "--split", "dev", "-o", tmp_path / f"gt{suffix}")
+    assert out.returncode == 0, out.stderr
+    loaded = load_ground_truth(tmp_path / f"gt{suffix}")
+    expected = ground_truth_for(root, "dev")
+    assert loaded.scene_id.tolist() == expected.scene_id.tolist() and loaded.track_id.tolist() == expected.track_id.tolist()
+    assert loaded.is_ood.tolist() == expected.is_ood.tolist() and loaded.is_ood.any()
+    np.testing.assert_array_equal(loaded.trajectory, expected.trajectory)
+    if suffix == ".npz":
+        assert loaded.tags["track"].tolist() == expected.tags["track"].tolist()
+        assert loaded.tags["kMoveLeft"].tolist() == expected.tags["kMoveLeft"].tolist()
+    assert f"wrote {expected.n} requests" in out.stdout
