@@ -73,7 +73,8 @@ def bench_loading(index, batch_size: int, workers: int) -> None:
         cpu = _cpu_s() - cpu0
         rates[num_workers] = count / (t1 - t0)
         print(f"render + extraction (17x128x128), {num_workers} loader workers, batch {batch_size}: {count} requests "
-              f"in {t1 - t0:.2f} s = {rates[num_workers]:.0f} requests/s wall; {count / cpu:.0f} requests per CPU-second")
+              f"in {t1 - t0:.2f} s = {rates[num_workers]:.0f} requests/s wall; "
+              f"{count / cpu:.0f} requests per CPU-second")
     print(f"  {workers} workers vs single process: x{rates[workers] / rates[0]:.2f} (wall)")
 
 

@@ -65,7 +65,7 @@ def render(
     scene: Annotated[str, typer.Option("--scene", help="scene id")],
     out: Annotated[Optional[Path], typer.Option("--out", help="PNG picture to write")] = None,
     raw: Annotated[Optional[Path], typer.Option("--raw", help=".npy file for the raw (C, H, W) float32 raster")] = None,
-    track: Annotated[Optional[int], typer.Option("--track", help="vehicle track id (default: first valid request)")] = None,
+    track: Annotated[Optional[int], typer.Option("--track", help="vehicle track id (default: first valid one)")] = None,
     split: Annotated[Optional[str], typer.Option("--split", help="split or folder to look in (default: all)")] = None,
     size: Annotated[int, typer.Option("--size", help="raster height and width in pixels")] = 128,
     resolution: Annotated[float, typer.Option("--resolution", help="metres per pixel")] = 1.0,

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from benchmark.data.arrays import FUTURE_STEPS, PAST_STEPS, SCENE_TAG_FIELDS, TRAJECTORY_TAGS, SceneArrays, scene_to_arrays
+from benchmark.data.arrays import (
+    FUTURE_STEPS, PAST_STEPS, SCENE_TAG_FIELDS, TRAJECTORY_TAGS, SceneArrays, scene_to_arrays,
+)
 from benchmark.data.errors import SceneError
 from benchmark.data.folders import read_tags_file, write_dataset_split
 from benchmark.data.ground_truth import ground_truth_for, index_ground_truth
@@ -36,7 +38,7 @@ __all__ = [
     "AgentState", "CHANNELS", "FUTURE_STEPS", "FolderIndex", "ITEM_KEYS", "PAST_STEPS", "RasterConfig", "Request",
     "RequestIndex", "SCENE_TAG_FIELDS", "SPLITS", "SceneArrays", "SceneError", "SceneReader", "SceneRenderer",
     "TRAJECTORY_TAGS", "build_raster_cache", "cache_bytes", "channel_names", "extract_request", "ground_truth_for",
-    "index_ground_truth", "latest_state", "load_folder_index", "open_folder", "open_raster_cache", "open_split", "parse_scene",
-    "read_scene", "read_tags_file", "render_request", "scene_to_arrays", "to_agent_frame", "write_dataset_split",
-    "write_scene", *sorted(_TORCH),
+    "index_ground_truth", "latest_state", "load_folder_index", "open_folder", "open_raster_cache", "open_split",
+    "parse_scene", "read_scene", "read_tags_file", "render_request", "scene_to_arrays", "to_agent_frame",
+    "write_dataset_split", "write_scene", *sorted(_TORCH),
 ]

@@ -263,7 +263,9 @@ def _offsets(lengths: list[int]) -> np.ndarray:
     return offsets
 
 
-def _tracks(entries: Iterable[tuple[int, int, object]], pedestrian: bool, sid: str, single: bool = False) -> TrackArrays:
+def _tracks(
+    entries: Iterable[tuple[int, int, object]], pedestrian: bool, sid: str, single: bool = False
+) -> TrackArrays:
     keys: list[tuple[int, int, int]] = []
     values: list[tuple[float, ...]] = []
     add_key, add_value, atan2 = keys.append, values.append, math.atan2  # the hot loop of scene conversion

@@ -50,8 +50,11 @@ def index_ground_truth(index: RequestIndex, *, skip_invalid: bool = False, worke
     missing = np.flatnonzero(~index.has_future & np.isin(np.arange(index.num_scenes), index.request_scene))
     if missing.size:
         if not skip_invalid:
-            problems = [SceneError(NO_FUTURE, "scene has no future steps, so no ground truth",
-                                   path=index.scene_file[s], scene_id=str(index.scene_id[s])).problem() for s in missing]
+            problems = [
+                SceneError(NO_FUTURE, "scene has no future steps, so no ground truth", path=index.scene_file[s],
+                           scene_id=str(index.scene_id[s])).problem()
+                for s in missing
+            ]
             raise InvalidInputError(f"{index.root} split {index.split!r}", problems)
         skipped[NO_FUTURE] = skipped.get(NO_FUTURE, 0) + int(missing.size)
         index = index.select(index.has_future)

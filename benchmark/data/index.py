@@ -97,7 +97,9 @@ def fingerprint(root: Path, folder: str, files: Sequence[tuple[str, int, int]]) 
     return digest.hexdigest()
 
 
-def parallel_map(fn: Callable[[list[T]], list[R]], items: Sequence[T], workers: int | None, chunk: int = 256) -> Iterator[R]:
+def parallel_map(
+    fn: Callable[[list[T]], list[R]], items: Sequence[T], workers: int | None, chunk: int = 256
+) -> Iterator[R]:
     """``fn`` over chunks of ``items`` in ``workers`` processes (in this one for 0/1); results in order."""
     chunks = [list(items[i : i + chunk]) for i in range(0, len(items), chunk)]
     if workers is None:
@@ -264,5 +266,6 @@ def load_folder_index(
             except OSError as error:
                 log.warning("cannot write index cache %s: %s", path, error)
     if index.problems and not skip_invalid:
-        raise InvalidInputError(f"{root / (folder + '_pb')} (use --skip-invalid to leave these out)", list(index.problems))
+        source = f"{root / (folder + '_pb')} (use --skip-invalid to leave these out)"
+        raise InvalidInputError(source, list(index.problems))
     return index

@@ -107,12 +107,12 @@ def _boxes(position: np.ndarray, yaw: np.ndarray, dimensions: np.ndarray) -> np.
     return np.stack([x, y], axis=-1) + position[:, None, :]
 
 
-def _ranks(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(values, rank of each value's group in first-seen order), both (n,)."""
+def _first_seen_rank(values: np.ndarray) -> np.ndarray:
+    """(n,) int64: for each entry, the rank of its value among the distinct values in first-seen order."""
     _, first, inverse = np.unique(values, return_index=True, return_inverse=True)
     rank = np.empty(first.shape[0], dtype=np.int64)
     rank[np.argsort(first, kind="stable")] = np.arange(first.shape[0])
-    return values, rank[inverse.reshape(-1)]
+    return rank[inverse.reshape(-1)]
 
 
 def _groups(values: np.ndarray) -> list[tuple[float, np.ndarray]]:
@@ -146,9 +146,10 @@ class SceneRenderer:
         lane_len = arrays.lanes.lengths()
         self._lanes = np.flatnonzero(lane_len >= 2)  # shorter lanes draw nothing in OpenCV
         # the official renderer draws lanes grouped by value, groups in first-seen order
-        self._lane_avail, self._lane_avail_rank = _ranks(lane_availability(arrays.lane_sections, lights_now)[self._lanes])
-        self._lane_speed, self._lane_speed_rank = _ranks(
-            arrays.lane_max_velocity[self._lanes].astype(np.float64) / SPEED_LIMIT_SCALE)
+        self._lane_avail = lane_availability(arrays.lane_sections, lights_now)[self._lanes]
+        self._lane_avail_rank = _first_seen_rank(self._lane_avail)
+        self._lane_speed = arrays.lane_max_velocity[self._lanes].astype(np.float64) / SPEED_LIMIT_SCALE
+        self._lane_speed_rank = _first_seen_rank(self._lane_speed)
         self._lane_gives_way = arrays.lane_gives_way[self._lanes]
         self._roads = np.flatnonzero(arrays.roads.lengths() > 0)
 
@@ -171,7 +172,8 @@ class SceneRenderer:
         # test only drops segments that cannot reach the image)
         a, b = self._points[self._segments], self._points[self._segments + 1]
         self._segment_mid = (a + b) / 2
-        self._segment_reach = np.hypot(*(b - a).T) / 2 + config.resolution_m * (0.5 * np.hypot(config.height_px, config.width_px) + 2)
+        half_diagonal_m = config.resolution_m * (np.hypot(config.height_px, config.width_px) / 2 + 2)
+        self._segment_reach = np.hypot(*(b - a).T) / 2 + half_diagonal_m
 
     @staticmethod
     def _frame(tracks, step: int, ego) -> dict[str, np.ndarray]:

@@ -133,7 +133,9 @@ class RequestIndex:
             fingerprint=self.fingerprint,
         )
 
-    def filter(self, scene_filter: SceneFilter | None = None, trajectory_filter: TrajectoryFilter | None = None) -> RequestIndex:
+    def filter(
+        self, scene_filter: SceneFilter | None = None, trajectory_filter: TrajectoryFilter | None = None
+    ) -> RequestIndex:
         """Keep the scenes passing ``scene_filter`` and the requests passing ``trajectory_filter``.
 
         Args:

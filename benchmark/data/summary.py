@@ -56,7 +56,9 @@ class DatasetSummary:
     trajectory_tags: dict[str, int] = field(default_factory=dict)
 
 
-def summarize(root: str | os.PathLike[str], *, skip_invalid: bool = False, workers: int | None = None) -> DatasetSummary:
+def summarize(
+    root: str | os.PathLike[str], *, skip_invalid: bool = False, workers: int | None = None
+) -> DatasetSummary:
     """Index every folder of ``root`` (cached) and count scenes and requests.
 
     Raises:
@@ -84,6 +86,7 @@ def summarize(root: str | os.PathLike[str], *, skip_invalid: bool = False, worke
             splits.append(SplitSummary(split, r.num_scenes, r.n, int(np.sum(r.is_ood))))
     return DatasetSummary(
         root=root, folders=folders, splits=splits,
-        scene_tags={k: {v: (scene_tags[k][v], req_tags[k][v]) for v in sorted(scene_tags[k])} for k in SCENE_TAG_FIELDS},
+        scene_tags={k: {v: (scene_tags[k][v], req_tags[k][v]) for v in sorted(scene_tags[k])}
+                    for k in SCENE_TAG_FIELDS},
         trajectory_tags={t: int(traj[t]) for t in TRAJECTORY_TAGS},
     )

@@ -127,9 +127,9 @@ def random_scene(
     for _ in range(n_crosswalks):
         centre, angle = ORIGIN + rng.uniform(-50, 50, 2), rng.uniform(0, np.pi)
         crosswalk = graph.crosswalks.add()
-        for corner in ((-2, -6), (2, -6), (2, 6), (-2, 6)):
-            c, s = np.cos(angle), np.sin(angle)
-            _set_xy(crosswalk.geometry.points.add(), centre + (c * corner[0] - s * corner[1], s * corner[0] + c * corner[1]))
+        c, s = np.cos(angle), np.sin(angle)
+        for u, v in ((-2, -6), (2, -6), (2, 6), (-2, 6)):
+            _set_xy(crosswalk.geometry.points.add(), centre + (c * u - s * v, s * u + c * v))
         if rng.random() < 0.6:
             rule = crosswalk.control_rules.add(movement_type=int(rng.integers(0, 3)))
             rule.sections.add(id=int(rng.integers(1, 9)), state=int(rng.choice([1, 4])))

@@ -7,7 +7,9 @@ from benchmark.formats import shifts_pb2
 ORIGIN = (10_000.0, 20_000.0)  # global magnitudes as in real scenes; exactly representable offsets
 
 
-def blank_scene(scene_id: str = "scene", *, with_future: bool = True, track: int = 1, precipitation: int = 1) -> shifts_pb2.Scene:
+def blank_scene(
+    scene_id: str = "scene", *, with_future: bool = True, track: int = 1, precipitation: int = 1
+) -> shifts_pb2.Scene:
     """25 past steps (and 25 future steps) with no actors, the ego parked 1 km away, empty lights."""
     scene = shifts_pb2.Scene(id=scene_id)
     scene.scene_tags.track = track

@@ -73,7 +73,8 @@ def test_ground_truth_file_matches_the_library(root, tmp_path, suffix):
     assert out.returncode == 0, out.stderr
     loaded = load_ground_truth(tmp_path / f"gt{suffix}")
     expected = ground_truth_for(root, "dev")
-    assert loaded.scene_id.tolist() == expected.scene_id.tolist() and loaded.track_id.tolist() == expected.track_id.tolist()
+    assert loaded.scene_id.tolist() == expected.scene_id.tolist()
+    assert loaded.track_id.tolist() == expected.track_id.tolist()
     assert loaded.is_ood.tolist() == expected.is_ood.tolist() and loaded.is_ood.any()
     np.testing.assert_array_equal(loaded.trajectory, expected.trajectory)
     if suffix == ".npz":

@@ -48,7 +48,8 @@ def test_ground_truth_of_the_eval_split(tmp_path):
     assert gt.is_ood.tolist() == [False, False, True]
     assert gt.tags["track"].tolist() == ["Moscow", "Moscow", "TelAviv"]
     assert gt.tags["precipitation"].tolist() == ["kNoPrecipitation", "kNoPrecipitation", "kRain"]
-    assert gt.tags["kMoveLeft"].tolist() == [True, False, False] and gt.tags["kStationary"].tolist() == [False, False, True]
+    assert gt.tags["kMoveLeft"].tolist() == [True, False, False]
+    assert gt.tags["kStationary"].tolist() == [False, False, True]
     assert gt.tags["kMoveBack"].dtype == bool and len(gt.tags) == 5 + 10
     assert gt.metadata["split"] == "eval"
 

@@ -71,7 +71,8 @@ def _reference_raster(scene, track_id, size=128, res=1.0, history=0):
         vehicles = list(scene.past_vehicle_tracks[step].tracks) + [scene.past_ego_track[step]]
         for ch in range(6):
             for t in vehicles:
-                vel, acc = rot(t.linear_velocity.x, t.linear_velocity.y), rot(t.linear_acceleration.x, t.linear_acceleration.y)
+                vel = rot(t.linear_velocity.x, t.linear_velocity.y)
+                acc = rot(t.linear_acceleration.x, t.linear_acceleration.y)
                 value = (1.0, vel[0], vel[1], acc[0], acc[1], t.yaw)[ch]
                 cv2.fillPoly(fm[6 * k + ch], [box(t, t.yaw)], value, lineType=cv2.LINE_AA)
         for ch in range(3):
