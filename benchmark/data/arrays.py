@@ -321,15 +321,16 @@ def track_grid(steps: np.ndarray, track_ids: np.ndarray, sid: str, kind: str) ->
         SceneError: kind ``"duplicate_track"`` when a track id appears twice in one step.
     """
     ids, rows = np.unique(track_ids, return_inverse=True)
-    cell = rows * NUM_STEPS + steps
-    unique_cells, counts = np.unique(cell, return_counts=True)
-    if unique_cells.shape[0] != cell.shape[0]:
-        bad = unique_cells[np.argmax(counts > 1)]
+    rows = rows.reshape(-1)
+    cells = np.sort(rows * NUM_STEPS + steps)
+    twice = np.flatnonzero(cells[1:] == cells[:-1])
+    if twice.size:
+        bad = cells[twice[0]]
         step = int(bad % NUM_STEPS)
         when = f"past step {step - PAST_STEPS}" if step < PAST_STEPS else f"future step {step - PAST_STEPS}"
         raise SceneError("duplicate_track", f"{kind} track appears twice at {when}",
                          scene_id=sid, track_id=int(ids[bad // NUM_STEPS]))
-    return ids.astype(np.int64), rows.reshape(-1)
+    return ids.astype(np.int64), rows
 
 
 def request_tags(requests, sid: str) -> np.ndarray:

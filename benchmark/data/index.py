@@ -113,6 +113,13 @@ def parallel_map(
             yield from result
 
 
+def _step_ids(steps: list) -> tuple[np.ndarray, np.ndarray]:
+    """(grid step, track id) of every track in a list of per-step track lists: two (n,) int64 arrays."""
+    counts = [len(step.tracks) for step in steps]
+    ids = [t.track_id for step in steps for t in step.tracks]
+    return np.repeat(np.arange(len(steps), dtype=np.int64), counts), np.array(ids, dtype=np.int64)
+
+
 def _scan(job: tuple[str, str, dict[str, str], int]) -> tuple:
     """Summarise one scene file: (scene id, has future, usable, track ids, tags, incomplete, problems)."""
     root, rel, line_tags, line_no = job
@@ -129,14 +136,12 @@ def _scan(job: tuple[str, str, dict[str, str], int]) -> tuple:
             raise SceneError("tags_mismatch", f"scene_tags differ from line {line_no} of the tags file ({differ})",
                              scene_id=sid)
         has_future = len(scene.future_vehicle_tracks) > 0
-        steps = list(scene.past_vehicle_tracks) + list(scene.future_vehicle_tracks)
-        keys = np.array([(s, t.track_id) for s, step in enumerate(steps) for t in step.tracks], np.int64).reshape(-1, 2)
-        ids, rows = track_grid(keys[:, 0], keys[:, 1], sid, "vehicle")
+        steps, track_ids = _step_ids(list(scene.past_vehicle_tracks) + list(scene.future_vehicle_tracks))
+        ids, rows = track_grid(steps, track_ids, sid, "vehicle")
         valid = np.zeros((ids.shape[0], NUM_STEPS), dtype=bool)
-        valid[rows, keys[:, 0]] = True
-        ped_steps = list(scene.past_pedestrian_tracks) + list(scene.future_pedestrian_tracks)
-        ped = np.array([(s, t.track_id) for s, step in enumerate(ped_steps) for t in step.tracks], np.int64)
-        track_grid(ped.reshape(-1, 2)[:, 0], ped.reshape(-1, 2)[:, 1], sid, "pedestrian")
+        valid[rows, steps] = True
+        track_grid(*_step_ids(list(scene.past_pedestrian_tracks) + list(scene.future_pedestrian_tracks)), sid,
+                   "pedestrian")
         requested = np.array([r.track_id for r in scene.prediction_requests], dtype=np.int64)
         tags = request_tags(scene.prediction_requests, sid)
     except SceneError as error:
