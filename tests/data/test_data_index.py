@@ -5,13 +5,15 @@ import numpy as np
 import pytest
 
 from benchmark.data import (
-    SceneError, load_folder_index, open_folder, open_split, read_scene, read_tags_file, write_dataset_split,
+    SceneError, extract_request, load_folder_index, open_folder, open_split, read_scene, read_tags_file,
+    scene_to_arrays, write_dataset_split,
 )
 from benchmark.data import index as index_module
 from benchmark.data.folders import list_scene_files
 from benchmark.data.synthetic import random_scene
 from benchmark.errors import BenchmarkError, InvalidInputError
-from data_scenes import blank_scene, moving_vehicle
+from benchmark.formats import shifts_pb2 as pb
+from data_scenes import blank_scene, moving_vehicle, put_lane, put_pedestrian, put_polygon, set_light
 
 TRACKS = {"Moscow": 1, "Skolkovo": 2, "Innopolis": 3, "AnnArbor": 4, "Modiin": 5, "TelAviv": 6}
 RAIN = {"none": 1, "rain": 2, "sleet": 3, "snow": 4}
@@ -23,18 +25,46 @@ def _scene(i, track="Moscow", precipitation="none", **kw):
                         tags={"track": TRACKS[track], "precipitation": RAIN[precipitation], "season": 2}, **kw)
 
 
+def _rich_scene():
+    """Vehicles, a reversing one, an occluded one, pedestrians, lanes with lights, crosswalks, roads."""
+    scene = blank_scene("rich", track=1)
+    moving_vehicle(scene, 1, 0.0, 0.0, 5.0, 0.0)
+    moving_vehicle(scene, 2, 10.0, 4.0, -2.0, 0.0, yaw=0.0)  # reversing
+    moving_vehicle(scene, 3, -8.0, -4.0, 0.0, 3.0, steps=[s for s in range(50) if s not in (23, 24)])  # occluded
+    for k in range(3):
+        for step in range(50):
+            put_pedestrian(scene, step, 100 + k, 3.0 * k, 9.0, v=(0.5, 0.5))
+    put_lane(scene, [(-50, 2), (0, 2), (50, 2)], main=1)
+    put_lane(scene, [(-50, -2), (50, -2)], left=2, gives_way=True, max_velocity=8.33)
+    set_light(scene, 1, pb.STATE_RED)
+    set_light(scene, 2, pb.STATE_ENABLED)
+    cw = scene.path_graph.crosswalks.add()
+    put_polygon(cw.geometry, [(5, -8), (8, -8), (8, 8), (5, 8)])
+    cw.control_rules.add(movement_type=1).sections.add(id=1, state=pb.STATE_RED)
+    put_polygon(scene.path_graph.road_polygons.add().geometry, [(-60, -10), (60, -10), (60, 10), (-60, 10)])
+    for track in (1, 2, 3):
+        scene.prediction_requests.add(track_id=track, trajectory_tags=[pb.kMoveForward])
+    return scene
+
+
 def test_folder_round_trip_in_sorted_order(tmp_path):
-    scenes = [_scene(i) for i in range(5)]
+    scenes = [_rich_scene()] + [_scene(i) for i in range(1, 5)]
     assert write_dataset_split(tmp_path, "train", iter(scenes), shard_size=2) == 5
     files = [name for name, _, _ in list_scene_files(tmp_path, "train")]
     assert files == ["train_pb/0000/0000000.pb", "train_pb/0000/0000001.pb", "train_pb/0001/0000002.pb",
                      "train_pb/0001/0000003.pb", "train_pb/0002/0000004.pb"]
     assert [read_scene(tmp_path / f) for f in files] == scenes
     lines = (tmp_path / "train_tags.txt").read_text().splitlines()
-    assert json.loads(lines[0]) == {"season": "kSpring", "track": "Moscow", "precipitation": "kNoPrecipitation"}
-    assert lines[0] == '{"season": "kSpring", "track": "Moscow", "precipitation": "kNoPrecipitation"}'
+    assert lines[0] == '{"track": "Moscow", "precipitation": "kNoPrecipitation"}'
+    assert json.loads(lines[1]) == {"season": "kSpring", "track": "Moscow", "precipitation": "kNoPrecipitation"}
     assert read_tags_file(tmp_path, "train", 5)[0]["day_time"] == "_kUnusedDayTime"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["train_pb", "train_tags.txt"]
+    index = open_split(tmp_path, "train", workers=1)
+    assert index.track_id[index.request_scene == 0].tolist() == [1, 2, 3]
+    arrays = scene_to_arrays(read_scene(tmp_path / files[0]))
+    assert extract_request(arrays, 2).state.heading == pytest.approx(np.pi)  # the reversing vehicle
+    assert extract_request(arrays, 3).state.offset == -3  # the occluded one, interpolated
+    assert arrays.pedestrians.ids.tolist() == [100, 101, 102] and len(arrays.crosswalks) == 1
     with pytest.raises(BenchmarkError, match=r"train_pb already exists"):
         write_dataset_split(tmp_path, "train", [])
 
