@@ -20,7 +20,7 @@ from benchmark.data.items import ITEM_KEYS, SceneReader
 from benchmark.data.raster_cache import build_raster_cache, cache_bytes, open_raster_cache
 from benchmark.data.render import CHANNELS, RasterConfig, SceneRenderer, channel_names, render_request
 from benchmark.data.requests import AgentState, Request, extract_request, latest_state, to_agent_frame
-from benchmark.data.scene_io import parse_scene, read_scene, write_scene
+from benchmark.data.scene_io import parse_scene, read_scene, read_scene_arrays, write_scene
 from benchmark.data.splits import SPLITS, RequestIndex, open_folder, open_split
 
 _TORCH = {"RequestDataset", "collate", "make_loader", "request_order", "SeededSampler"}
@@ -39,6 +39,6 @@ __all__ = [
     "RequestIndex", "SCENE_TAG_FIELDS", "SPLITS", "SceneArrays", "SceneError", "SceneReader", "SceneRenderer",
     "TRAJECTORY_TAGS", "build_raster_cache", "cache_bytes", "channel_names", "extract_request", "ground_truth_for",
     "index_ground_truth", "latest_state", "load_folder_index", "open_folder", "open_raster_cache", "open_split",
-    "parse_scene", "read_scene", "read_tags_file", "render_request", "scene_to_arrays", "to_agent_frame",
+    "parse_scene", "read_scene", "read_scene_arrays", "read_tags_file", "render_request", "scene_to_arrays", "to_agent_frame",
     "write_dataset_split", "write_scene", *sorted(_TORCH),
 ]

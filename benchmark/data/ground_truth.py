@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.data.arrays import FUTURE_STEPS, scene_to_arrays
+from benchmark.data.arrays import FUTURE_STEPS
 from benchmark.data.errors import SceneError
 from benchmark.data.index import parallel_map
 from benchmark.data.requests import extract_request
-from benchmark.data.scene_io import read_scene
+from benchmark.data.scene_io import read_scene_arrays
 from benchmark.data.splits import RequestIndex, open_split
 from benchmark.errors import InvalidInputError
 from benchmark.formats.types import GroundTruth
@@ -22,8 +22,8 @@ NO_FUTURE = "no_future"
 def _futures(jobs: list[tuple[str, np.ndarray]]) -> list[np.ndarray]:
     out = []
     for path, track_ids in jobs:
+        arrays = read_scene_arrays(path)
         try:
-            arrays = scene_to_arrays(read_scene(path))
             out.append(np.stack([extract_request(arrays, int(t)).ground_truth for t in track_ids]))
         except SceneError as error:
             raise error.at(path) from None

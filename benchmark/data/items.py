@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.data.arrays import FUTURE_STEPS, SceneArrays, scene_to_arrays
+from benchmark.data.arrays import FUTURE_STEPS, SceneArrays
 from benchmark.data.errors import SceneError
 from benchmark.data.render import RasterConfig, SceneRenderer
 from benchmark.data.requests import Request, extract_request
-from benchmark.data.scene_io import read_scene
+from benchmark.data.scene_io import read_scene_arrays
 from benchmark.data.splits import RequestIndex
 
 ITEM_KEYS = ("raster", "ground_truth", "has_ground_truth", "history", "history_mask", "velocity",
@@ -50,11 +50,7 @@ class SceneReader:
         if hit is not None:
             self._scenes.move_to_end(s)
             return hit
-        path = self.index.scene_path(s)
-        try:
-            arrays = scene_to_arrays(read_scene(path))
-        except SceneError as error:
-            raise error.at(path) from None
+        arrays = read_scene_arrays(self.index.scene_path(s))
         renderer = SceneRenderer(arrays, self.raster_config) if self.raster_config is not None else None
         self._scenes[s] = (arrays, renderer)
         if len(self._scenes) > self.capacity:

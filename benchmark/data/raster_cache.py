@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.data.arrays import scene_to_arrays
 from benchmark.data.errors import SceneError
 from benchmark.data.index import parallel_map
 from benchmark.data.render import RasterConfig, SceneRenderer
 from benchmark.data.requests import latest_state
-from benchmark.data.scene_io import read_scene
+from benchmark.data.scene_io import read_scene_arrays
 from benchmark.data.splits import RequestIndex
 from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_path, atomic_write_text
@@ -54,8 +53,8 @@ def _fill(jobs: list[tuple[str, RasterConfig, str, np.ndarray, int]]) -> list[in
     done = []
     for tmp, config, scene_path, track_ids, start in jobs:
         out = np.load(tmp, mmap_mode="r+")
+        arrays = read_scene_arrays(scene_path)
         try:
-            arrays = scene_to_arrays(read_scene(scene_path))
             renderer = SceneRenderer(arrays, config)
             for k, track_id in enumerate(track_ids):
                 out[start + k] = renderer.render(latest_state(arrays, int(track_id)))

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from google.protobuf.message import DecodeError
 
+from benchmark.data.arrays import SceneArrays, scene_to_arrays
 from benchmark.data.errors import SceneError
 from benchmark.formats import shifts_pb2
 from benchmark.io import atomic_write_bytes
@@ -51,6 +52,18 @@ def read_scene(path: str | os.PathLike[str]) -> shifts_pb2.Scene:
     except OSError as error:
         raise SceneError("unreadable_scene", f"cannot read scene file: {error.strerror}", path=path) from None
     return parse_scene(data, path)
+
+
+def read_scene_arrays(path: str | os.PathLike[str]) -> SceneArrays:
+    """Read one scene file straight into :class:`~benchmark.data.arrays.SceneArrays`.
+
+    Raises:
+        SceneError: as :func:`read_scene` and :func:`~benchmark.data.arrays.scene_to_arrays`, naming the file.
+    """
+    try:
+        return scene_to_arrays(read_scene(path))
+    except SceneError as error:
+        raise error.at(path) from None
 
 
 def write_scene(scene: shifts_pb2.Scene, path: str | os.PathLike[str]) -> None:
