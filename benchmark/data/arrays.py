@@ -263,17 +263,22 @@ def _offsets(lengths: list[int]) -> np.ndarray:
     return offsets
 
 
-def _tracks(entries: Iterable[tuple[int, int, object]], pedestrian: bool, sid: str, single: bool = False) -> TrackArrays:
+def _tracks(
+    entries: Iterable[tuple[int, int, object]], pedestrian: bool, sid: str, single: bool = False
+) -> TrackArrays:
     keys: list[tuple[int, int, int]] = []
     values: list[tuple[float, ...]] = []
-    for s, k, t in entries:
-        p, v, d = t.position, t.linear_velocity, t.dimensions
-        keys.append((s, k, t.track_id))
-        if pedestrian:
-            values.append((p.x, p.y, v.x, v.y, 0.0, 0.0, math.atan2(v.y, v.x), d.x, d.y))
-        else:
-            a = t.linear_acceleration
-            values.append((p.x, p.y, v.x, v.y, a.x, a.y, t.yaw, d.x, d.y))
+    add_key, add_value, atan2 = keys.append, values.append, math.atan2  # the hot loop of scene conversion
+    if pedestrian:
+        for s, k, t in entries:
+            p, v, d = t.position, t.linear_velocity, t.dimensions
+            add_key((s, k, t.track_id))
+            add_value((p.x, p.y, v.x, v.y, 0.0, 0.0, atan2(v.y, v.x), d.x, d.y))
+    else:
+        for s, k, t in entries:
+            p, v, a, d = t.position, t.linear_velocity, t.linear_acceleration, t.dimensions
+            add_key((s, k, t.track_id))
+            add_value((p.x, p.y, v.x, v.y, a.x, a.y, t.yaw, d.x, d.y))
     key = np.array(keys, dtype=np.int64).reshape(-1, 3)
     val = np.array(values, dtype=np.float64).reshape(-1, 9)
     steps = key[:, 0]
@@ -316,15 +321,16 @@ def track_grid(steps: np.ndarray, track_ids: np.ndarray, sid: str, kind: str) ->
         SceneError: kind ``"duplicate_track"`` when a track id appears twice in one step.
     """
     ids, rows = np.unique(track_ids, return_inverse=True)
-    cell = rows * NUM_STEPS + steps
-    unique_cells, counts = np.unique(cell, return_counts=True)
-    if unique_cells.shape[0] != cell.shape[0]:
-        bad = unique_cells[np.argmax(counts > 1)]
+    rows = rows.reshape(-1)
+    cells = np.sort(rows * NUM_STEPS + steps)
+    twice = np.flatnonzero(cells[1:] == cells[:-1])
+    if twice.size:
+        bad = cells[twice[0]]
         step = int(bad % NUM_STEPS)
         when = f"past step {step - PAST_STEPS}" if step < PAST_STEPS else f"future step {step - PAST_STEPS}"
         raise SceneError("duplicate_track", f"{kind} track appears twice at {when}",
                          scene_id=sid, track_id=int(ids[bad // NUM_STEPS]))
-    return ids.astype(np.int64), rows.reshape(-1)
+    return ids.astype(np.int64), rows
 
 
 def request_tags(requests, sid: str) -> np.ndarray:
