@@ -6,9 +6,8 @@ turning (left or right), stopping and stationary, vehicles per scene at the pred
 error of a constant-velocity extrapolation of each request's current velocity in its agent frame
 (ADE and FDE over 5 s; with one mode minADE equals ADE).
 
-Requests are put into the agent frame as the Shifts dataset code does: the latest past state found
-at index -1 .. -24 (interpolated towards the first future state when older than -1), the yaw flipped
-when it points against the velocity, then x' = R(-yaw) (x - p).
+Requests come from the data layer (:mod:`benchmark.data.requests`): the valid requests of each scene
+in their agent frame, exactly as the evaluation sees them.
 """
 
 from __future__ import annotations
@@ -19,6 +18,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.data.arrays import TRAJECTORY_TAGS, scene_to_arrays
+from benchmark.data.requests import extract_request, valid_request_mask
+from benchmark.data.scene_io import read_scene
 from benchmark.errors import BenchmarkError
 from benchmark.formats import shifts_pb2 as pb
 
@@ -31,62 +33,30 @@ def _scene_files(root: Path, split: str) -> list[Path]:
     return sorted((root / f"{split}_pb").glob("*/*.pb"))
 
 
-def _latest(scene: pb.Scene, track_id: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """(position (2,), velocity (2,), yaw) of the track at the prediction time, Shifts-style."""
-    past = scene.past_vehicle_tracks
-    for offset in range(-1, -25, -1):
-        found = [t for t in past[offset].tracks if t.track_id == track_id]
-        if found:
-            t = found[0]
-            p = np.array([t.position.x, t.position.y])
-            v = np.array([t.linear_velocity.x, t.linear_velocity.y])
-            yaw = t.yaw
-            if offset <= -2:
-                nxt = [f for f in scene.future_vehicle_tracks[0].tracks if f.track_id == track_id][0]
-                ratio = -offset / (1 - offset)
-                p = p + ratio * (np.array([nxt.position.x, nxt.position.y]) - p)
-                v = v + ratio * (np.array([nxt.linear_velocity.x, nxt.linear_velocity.y]) - v)
-                yaw = yaw + ratio * (nxt.yaw - yaw)
-            return p, v, yaw
-    raise BenchmarkError(f"scene {scene.id!r}: request track {track_id} is not in past steps -1..-24")
-
-
 def scene_requests(scene: pb.Scene) -> dict[str, np.ndarray]:
-    """Per request of ``scene``: agent-frame velocity and ground truth, acceleration, tags.
+    """Per valid request of ``scene`` (the data layer's agent frame): motion and tags.
 
     Returns:
-        ``velocity`` (N, 2) m/s and ``future`` (N, 25, 2) m in the agent frame, ``speed`` (N,),
+        ``velocity`` (N, 2) m/s and ``future`` (N, 25, 2) m in the agent frame, ``speed`` (N,) m/s,
         ``accel`` (N,) |acceleration| m/s^2 at the prediction time, ``tags`` (N, 10) bool.
     """
-    n = len(scene.prediction_requests)
-    vel = np.zeros((n, 2))
-    fut = np.zeros((n, len(scene.future_vehicle_tracks), 2))
-    acc = np.zeros(n)
-    tags = np.zeros((n, len(pb.TrajectoryTag.keys())), dtype=bool)
-    future_pos = [{t.track_id: (t.position.x, t.position.y) for t in step.tracks} for step in scene.future_vehicle_tracks]
-    last = {t.track_id: t for t in scene.past_vehicle_tracks[-1].tracks} if len(scene.past_vehicle_tracks) else {}
-    for i, r in enumerate(scene.prediction_requests):
-        p, v, yaw = _latest(scene, r.track_id)
-        if np.dot(v, [np.cos(yaw), np.sin(yaw)]) < 0:
-            yaw += np.pi
-        c, s = np.cos(yaw), np.sin(yaw)
-        rot = np.array([[c, s], [-s, c]])
-        try:
-            gt = np.array([step[r.track_id] for step in future_pos])
-        except KeyError:
-            raise BenchmarkError(f"scene {scene.id!r}: request track {r.track_id} misses future steps") from None
-        fut[i] = (gt - p) @ rot.T
-        vel[i] = rot @ v
-        if r.track_id in last:
-            a = last[r.track_id].linear_acceleration
-            acc[i] = np.hypot(a.x, a.y)
-        tags[i, list(r.trajectory_tags)] = True
-    return {"velocity": vel, "future": fut, "speed": np.linalg.norm(vel, axis=1), "accel": acc, "tags": tags}
+    arrays = scene_to_arrays(scene)
+    ids = arrays.request_track_ids[valid_request_mask(arrays)]
+    reqs = [extract_request(arrays, int(t)) for t in ids]
+    n_steps = len(scene.future_vehicle_tracks)
+    return {
+        "velocity": np.array([r.velocity for r in reqs]).reshape(-1, 2),
+        "future": np.array([r.ground_truth for r in reqs]).reshape(-1, n_steps, 2),
+        "speed": np.array([r.speed for r in reqs], dtype=np.float64),
+        "accel": np.array([np.hypot(*r.acceleration) for r in reqs], dtype=np.float64),
+        "tags": np.array([[name in r.trajectory_tags for name in TRAJECTORY_TAGS] for r in reqs],
+                         dtype=bool).reshape(-1, len(TRAJECTORY_TAGS)),
+    }
 
 
 def _iter_split(root: Path, split: str) -> Iterator[tuple[str, dict[str, np.ndarray], int]]:
     for f in _scene_files(root, split):
-        scene = pb.Scene.FromString(f.read_bytes())
+        scene = read_scene(f)
         track = pb.Track.Name(scene.scene_tags.track) if scene.scene_tags.track else "unknown"
         agents = len(scene.past_vehicle_tracks[-1].tracks) if len(scene.past_vehicle_tracks) else 0
         yield track, scene_requests(scene), agents
