@@ -1,0 +1,19 @@
+"""The simulated benchmark: SUMO cities, weather, scene cutting, presets and generation.
+
+Importing this package loads nothing heavy; ``ensure_benchmark`` and ``generate`` are imported from
+:mod:`benchmark.world.generate` on first use (SUMO itself is needed only when generating).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["ensure_benchmark", "generate", "default_root"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in __all__:
+        from benchmark.world import generate as _generate
+
+        return getattr(_generate, name)
+    raise AttributeError(f"module 'benchmark.world' has no attribute {name!r}")

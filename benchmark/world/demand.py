@@ -34,7 +34,8 @@ def driver_params(style: CityStyle, w: Weather) -> dict[str, float]:
     """
     return {
         "speed_factor": style.speed_factor * w.speed_scale,
-        "speed_dev": style.speed_dev,
+        # IDM ignores sigma, so weather imperfection also widens the spread of desired speeds
+        "speed_dev": style.speed_dev + 0.5 * w.sigma_add,
         "accel_scale": style.accel_scale * w.accel_scale,
         "tau_s": style.tau_s * w.tau_scale,
         "sigma": min(1.0, style.sigma + w.sigma_add),
