@@ -78,7 +78,7 @@ PRESETS: dict[str, Preset] = {
             cut=CutConfig(max_egos_per_window=3),
         ),
         Preset(name="small", train_runs=1, in_distribution_runs=1, shifted_runs=1, warmup_s=150.0, record_s=60.0),
-        Preset(name="default", train_runs=10, in_distribution_runs=1, shifted_runs=1, warmup_s=200.0, record_s=400.0),
+        Preset(name="default", train_runs=8, in_distribution_runs=1, shifted_runs=1, warmup_s=200.0, record_s=400.0),
     )
 }
 

@@ -115,3 +115,21 @@ def test_folder_of_another_seed_is_refused(tiny_root: Path):
 def test_unknown_preset():
     with pytest.raises(BenchmarkError, match="unknown preset 'huge'; known: tiny, small, default"):
         generate("huge", "/nonexistent")
+
+
+def test_data_layer_reads_every_scene_and_request(tiny_root: Path):
+    from benchmark.data.summary import summarize
+
+    manifest = json.loads((tiny_root / "manifest.json").read_text())
+    summary = summarize(tiny_root, workers=1)
+    for folder in summary.folders:
+        assert folder.scenes == folder.usable_scenes == manifest["splits"][folder.folder]["scenes"]
+        assert folder.requests == manifest["splits"][folder.folder]["requests"]
+        assert not folder.skipped
+    splits = {s.split: s for s in summary.splits}
+    for name, split in (("dev", "development"), ("eval", "evaluation")):
+        by = manifest["splits"][split]["by_track_precipitation"]
+        moscow = sum(v["requests"] for k, v in by.items() if k.startswith("Moscow/"))
+        assert splits[f"{name}_in"].requests == moscow > 0
+        assert splits[f"{name}_shifted"].ood_requests == splits[f"{name}_shifted"].requests == sum(
+            v["requests"] for v in by.values()) - moscow > 0
