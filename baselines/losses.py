@@ -33,20 +33,6 @@ def mixture_nll(trajectories: torch.Tensor, log_weights: torch.Tensor, ground_tr
     return -torch.logsumexp(log_weights.to(dtype) - 0.5 * squared, dim=-1)
 
 
-def displacement_errors(trajectories: torch.Tensor, ground_truth: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """minADE and minFDE per request (Euclidean, metres).
-
-    Args:
-        trajectories: (B, K, T, 2).
-        ground_truth: (B, T, 2).
-
-    Returns:
-        (B,) minADE and (B,) minFDE.
-    """
-    distance = (trajectories.float() - ground_truth.float()[:, None]).norm(dim=-1)  # (B, K, T)
-    return distance.mean(dim=-1).min(dim=-1).values, distance[..., -1].min(dim=-1).values
-
-
 class MotionLoss(NamedTuple):
     """The training objective and its parts (scalars).
 

@@ -26,7 +26,8 @@ from baselines.registry import Prediction, Predictor
 from baselines.rip import EnsembleConfig, rip_combine
 from benchmark.data.torch_dataset import collate
 from benchmark.errors import BenchmarkError
-from benchmark.formats import Submission, validate_submission
+from benchmark.evaluate import EvaluationResult, evaluate
+from benchmark.formats import GroundTruth, Submission, ground_truth_from_arrays, validate_submission
 
 EVAL_SALT = 0  # noise salt at evaluation; training uses 1 + epoch
 
@@ -138,6 +139,61 @@ def predict_dataset(predictor: Predictor, dataset: Any, batch_size: int = 256, n
     submission = report.raise_if_invalid()
     return SplitPrediction(submission, arrays["ground_truth"].astype(np.float32),
                            arrays["has_gt"].astype(bool), seconds)
+
+
+def score_split(split: SplitPrediction, ground_truth: GroundTruth | None = None, *, n_resamples: int = 0,
+                seed: int = 0) -> EvaluationResult | None:
+    """Score a split's predictions with the harness scorer (:func:`benchmark.evaluate.evaluate`).
+
+    Args:
+        split: predictions of a split.
+        ground_truth: the official ground truth (with tags, for breakdowns); default: the futures the
+            dataset items carried. Either way only requests with ground truth are scored.
+        n_resamples: scene-bootstrap resamples for intervals (0: none, fast enough for every epoch).
+        seed: the bootstrap's seed.
+
+    Returns:
+        The result, or None when no request of the split has ground truth.
+    """
+    sub = split.submission
+    if ground_truth is None:
+        has = split.has_ground_truth
+        if not has.any():
+            return None
+        ground_truth = ground_truth_from_arrays({
+            "scene_id": sub.scene_id[has], "track_id": sub.track_id[has],
+            "trajectory": split.ground_truth[has].astype(np.float64), "is_ood": sub.is_ood[has],
+        })
+    keys = set(zip(ground_truth.scene_id.tolist(), ground_truth.track_id.tolist()))
+    keep = np.array([key in keys for key in zip(sub.scene_id.tolist(), sub.track_id.tolist())], dtype=bool)
+    if not keep.all():
+        sub = validate_submission({
+            "scene_id": sub.scene_id[keep], "track_id": sub.track_id[keep], "trajectories": sub.trajectories[keep],
+            "weights": sub.weights[keep], "uncertainty": sub.uncertainty[keep], "is_ood": sub.is_ood[keep],
+            "metadata": dict(sub.metadata),
+        }).raise_if_invalid()
+    return evaluate(sub, ground_truth, n_resamples=n_resamples, seed=seed)
+
+
+SUBSET_KEYS = {"in_distribution": "in", "shifted": "shifted", "full": "all"}
+
+
+def summary_metrics(result: EvaluationResult | None) -> dict[str, float]:
+    """The figures the training loop and the CLI show, flat: ``cnll_in``, ``r_auc_cnll_all``, ``min_ade_shifted``, ...
+
+    Means of cNLL, minADE, minFDE and the R-AUC of cNLL, for the in-distribution (``in``), shifted and
+    full (``all``) subsets; undefined values (an empty subset) are left out.
+    """
+    out: dict[str, float] = {}
+    if result is None:
+        return out
+    for subset, suffix in SUBSET_KEYS.items():
+        summaries = result.subsets[subset].metrics
+        for name, value in (("cnll", summaries["cnll"].mean), ("r_auc_cnll", summaries["cnll"].r_auc),
+                            ("min_ade", summaries["min_ade"].mean), ("min_fde", summaries["min_fde"].mean)):
+            if value is not None:
+                out[f"{name}_{suffix}"] = float(value)
+    return out
 
 
 def _numpy(x: Any) -> np.ndarray:

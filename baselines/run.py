@@ -18,10 +18,11 @@ from typing import Any
 
 import torch
 
-from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset
+from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, score_split, summary_metrics
 from baselines.registry import BaselineSpec, Predictor, config_from_dict, config_to_dict, get_baseline
-from baselines.train import EpochRecord, dev_metrics, init_distributed, load_checkpoint, train
+from baselines.train import EpochRecord, init_distributed, load_checkpoint, train
 from benchmark.errors import BenchmarkError
+from benchmark.evaluate import EvaluationResult
 from benchmark.formats import save_submission
 from benchmark.provenance import package_version
 
@@ -162,16 +163,26 @@ class RunResult:
     Attributes:
         trained: the trained baseline.
         dev, eval: predictions of the dev and eval splits.
-        dev_metrics, eval_metrics: mean cNLL, minADE, minFDE per subset (see ``baselines.train.dev_metrics``).
+        dev_result, eval_result: their scores by :func:`benchmark.evaluate.evaluate` (None without ground truth).
         submission_path: the eval submission written, or None.
     """
 
     trained: TrainedBaseline
     dev: SplitPrediction
     eval: SplitPrediction
-    dev_metrics: dict[str, float]
-    eval_metrics: dict[str, float]
+    dev_result: EvaluationResult | None
+    eval_result: EvaluationResult | None
     submission_path: Path | None
+
+    @property
+    def dev_metrics(self) -> dict[str, float]:
+        """Flat dev figures (:func:`baselines.predict.summary_metrics`)."""
+        return summary_metrics(self.dev_result)
+
+    @property
+    def eval_metrics(self) -> dict[str, float]:
+        """Flat eval figures (:func:`baselines.predict.summary_metrics`)."""
+        return summary_metrics(self.eval_result)
 
 
 def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.PathLike[str] | None = None,
@@ -191,6 +202,8 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
         The result on rank 0; None on the other ranks of a torchrun job.
     """
     resolve_config(get_baseline(name), preset, epochs)  # unknown names and presets fail before any work
+    if datasets is None and data_dir is None:
+        data_dir = default_data_dir()
     trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
                              seed=seed, runs_dir=runs_dir, progress=progress)
     if torch.distributed.is_initialized() and torch.distributed.get_rank() != 0:
@@ -205,12 +218,18 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     path = None
     if out is not None:
         path = write_submission(ev, out, pb=pb)
-    return RunResult(trained, dev, ev, _metrics(dev), _metrics(ev), path)
+    return RunResult(trained, dev, ev, score_split(dev), _score(ev, data_dir if datasets is None else None, "eval"),
+                     path)
 
 
-def _metrics(split: SplitPrediction) -> dict[str, float]:
-    sub = split.submission
-    return dev_metrics(sub.trajectories, sub.weights, split.ground_truth, split.has_ground_truth, sub.is_ood)
+def _score(split: SplitPrediction, data_dir: Any, name: str) -> EvaluationResult | None:
+    """Score against the folder's official ground truth (with tags) when there is a folder, else the items' futures."""
+    if data_dir is None:
+        return score_split(split)
+    from benchmark.data import ground_truth_for
+
+    ground_truth = ground_truth_for(Path(data_dir), name, skip_invalid=True)  # a public copy has no futures
+    return score_split(split, ground_truth) if ground_truth.n else None
 
 
 def write_submission(split: SplitPrediction, out: str | os.PathLike[str], pb: bool = False) -> Path:
@@ -224,11 +243,16 @@ def write_submission(split: SplitPrediction, out: str | os.PathLike[str], pb: bo
 
 @dataclass(frozen=True, eq=False)
 class PredictResult:
-    """What ``bench predict`` reports: the split's predictions, their metrics, where they were written."""
+    """What ``bench predict`` reports: the split's predictions, their score, where they were written."""
 
     prediction: SplitPrediction
-    metrics: dict[str, float]
+    result: EvaluationResult | None
     submission_path: Path | None
+
+    @property
+    def metrics(self) -> dict[str, float]:
+        """Flat figures (:func:`baselines.predict.summary_metrics`)."""
+        return summary_metrics(self.result)
 
 
 def load_trained(name: str, checkpoint: str | os.PathLike[str], device: str = "cpu") -> TrainedBaseline:
@@ -261,10 +285,11 @@ def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str], *, data_di
                        pb: bool = False, device: str = "cpu", batch_size: int = 256) -> PredictResult:
     """Inference only: predict one split with a trained checkpoint (and write its submission)."""
     trained = load_trained(name, checkpoint, device)
-    data = dataset if dataset is not None else open_split(data_dir if data_dir is not None else default_data_dir(), split,
-                                                          trained.spec.needs_raster)
+    if dataset is None and data_dir is None:
+        data_dir = default_data_dir()
+    data = dataset if dataset is not None else open_split(data_dir, split, trained.spec.needs_raster)
     metadata = {"method": name, "preset": trained.preset, "seed": trained.seed, "package_version": package_version(),
                 "checkpoint": str(checkpoint)}
     prediction = predict_dataset(trained.predictor(device), data, batch_size=batch_size, metadata=metadata)
     path = write_submission(prediction, out, pb=pb) if out is not None else None
-    return PredictResult(prediction, _metrics(prediction), path)
+    return PredictResult(prediction, _score(prediction, data_dir if dataset is None else None, split), path)

@@ -36,7 +36,7 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Sampler
 
 from baselines.batch import model_inputs
-from baselines.losses import displacement_errors, mixture_nll, motion_loss
+from baselines.losses import motion_loss
 from baselines.registry import config_to_dict
 from benchmark.data.torch_dataset import collate, request_order
 from benchmark.errors import BenchmarkError
@@ -208,36 +208,13 @@ def _optimizer(kind: str, model: nn.Module, config: TrainConfig) -> torch.optim.
                               {"params": rest, "weight_decay": 0.0}], lr=config.adamw_lr)
 
 
-def dev_metrics(trajectories: np.ndarray, weights: np.ndarray, ground_truth: np.ndarray,
-                has_ground_truth: np.ndarray, is_ood: np.ndarray) -> dict[str, float]:
-    """Mean cNLL, minADE and minFDE over the in-distribution, shifted and all dev requests.
-
-    Args:
-        trajectories: (N, K, T, 2); weights: (N, K); ground_truth: (N, T, 2); has_ground_truth, is_ood: (N,).
-
-    Returns:
-        ``{"cnll_in", "cnll_shifted", "cnll_all", "min_ade_in", ...}``; a subset without requests is left out.
-    """
-    traj = torch.from_numpy(np.array(trajectories, dtype=np.float64))  # a copy: submissions are read-only
-    gt = torch.from_numpy(np.array(ground_truth, dtype=np.float64))
-    cnll = mixture_nll(traj, torch.from_numpy(np.array(weights, dtype=np.float64)).log(), gt).numpy()
-    ade, fde = (e.numpy() for e in displacement_errors(traj, gt))
-    out = {}
-    for subset, mask in (("in", ~is_ood), ("shifted", is_ood), ("all", np.ones_like(is_ood))):
-        mask = mask & has_ground_truth
-        if mask.any():
-            for name, values in (("cnll", cnll), ("min_ade", ade), ("min_fde", fde)):
-                out[f"{name}_{subset}"] = float(values[mask].mean())
-    return out
-
-
 def evaluate_dev(model: nn.Module, dev_set: Any, seed: int, batch_size: int, device: torch.device) -> dict[str, float]:
-    """Dev metrics of one model (evaluation noise, eval mode)."""
-    from baselines.predict import ModelPredictor, predict_dataset
+    """Dev metrics of one model through the harness scorer: cNLL, its R-AUC, minADE, minFDE per subset
+    (see :func:`baselines.predict.summary_metrics`)."""
+    from baselines.predict import ModelPredictor, predict_dataset, score_split, summary_metrics
 
     split = predict_dataset(ModelPredictor([model], seed=seed, device=device), dev_set, batch_size=batch_size)
-    sub = split.submission
-    return dev_metrics(sub.trajectories, sub.weights, split.ground_truth, split.has_ground_truth, sub.is_ood)
+    return summary_metrics(score_split(split))
 
 
 def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | None = None, *,

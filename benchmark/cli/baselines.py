@@ -72,7 +72,7 @@ def run_baseline(
     if result is None:  # a non-zero rank of a torchrun job
         return
     trained = result.trained
-    console.print(_metrics_table({"dev": result.dev_metrics, "eval": result.eval_metrics},
+    console.print(_results_table({"dev": result.dev_result, "eval": result.eval_result},
                                  f"{name} ({trained.preset}, seed {trained.seed})"))
     if trained.spec.trains:
         state = "reused the finished checkpoints in" if trained.reused else "trained into"
@@ -131,18 +131,24 @@ def predict(
 
     result = predict_checkpoint(name, checkpoint, data_dir=data, split=split, out=out, pb=pb, device=device,
                                 batch_size=batch_size)
-    console.print(_metrics_table({split: result.metrics}, f"{name} from {checkpoint}"))
+    console.print(_results_table({split: result.result}, f"{name} from {checkpoint}"))
     if result.submission_path is not None:
         console.print(f"wrote {result.submission_path} ({result.prediction.submission.n} requests)")
     _speed(console, device, result.prediction)
 
 
-def _metrics_table(splits: dict[str, dict[str, float]], title: str) -> Table:
-    table = Table("split", "subset", "cNLL", "minADE (m)", "minFDE (m)", title=title)
-    for split, metrics in splits.items():
-        for subset in ("in", "shifted", "all"):
-            if f"cnll_{subset}" in metrics:
-                table.add_row(split, subset, *(f"{metrics[f'{m}_{subset}']:.3f}" for m in ("cnll", "min_ade", "min_fde")))
+def _results_table(results: dict[str, Any], title: str) -> Table:
+    """One row per (split, subset) of EvaluationResults: size, cNLL and its R-AUC, minADE, minFDE."""
+    table = Table("split", "subset", "requests", "cNLL", "R-AUC cNLL", "minADE (m)", "minFDE (m)", title=title)
+    for split, result in results.items():
+        if result is None:
+            table.add_row(split, "-", "no ground truth", "", "", "", "")
+            continue
+        for subset in ("in_distribution", "shifted", "full"):
+            part = result.subsets[subset]
+            m = part.metrics
+            cells = (m["cnll"].mean, m["cnll"].r_auc, m["min_ade"].mean, m["min_fde"].mean)
+            table.add_row(split, subset, str(part.n), *("-" if v is None else f"{v:.3f}" for v in cells))
     return table
 
 

@@ -1,11 +1,10 @@
-import math
-
 import numpy as np
 import pytest
 import torch
 from scipy.special import logsumexp
 
-from baselines.losses import displacement_errors, mixture_nll, motion_loss
+from baselines.losses import mixture_nll, motion_loss
+from benchmark.metrics import per_request_metrics
 
 
 def reference_cnll(trajectories, weights, ground_truth):
@@ -74,20 +73,13 @@ def test_two_equal_modes_of_half_weight_equal_one_mode():
     assert _nll(traj, np.full((1, 2), 0.5), gt)[0] == pytest.approx(0.5 * 25 * 2 * 0.25)
 
 
-def test_mixture_nll_equals_the_scorer_cnll():
-    metrics = pytest.importorskip("benchmark.metrics", reason="the metrics room is not merged")
-    if not hasattr(metrics, "per_request_metrics"):
-        pytest.skip("benchmark.metrics.per_request_metrics is not merged yet")
-    traj, weights, gt = _random(5)
-    scorer = metrics.per_request_metrics(traj.astype(np.float32), weights.astype(np.float32), gt)["cnll"]
-    np.testing.assert_allclose(_nll(traj.astype(np.float32).astype(np.float64), weights, gt), scorer, rtol=1e-5)
-
-
-def test_displacement_errors_of_a_constant_offset():
-    gt = torch.zeros(1, 25, 2)
-    traj = torch.stack([torch.ones(25, 2), torch.full((25, 2), 3.0)])[None]  # modes at (1,1) and (3,3)
-    ade, fde = displacement_errors(traj, gt)
-    assert ade.item() == pytest.approx(math.sqrt(2)) and fde.item() == pytest.approx(math.sqrt(2))
+@pytest.mark.parametrize("spread", [0.5, 3.0, 100.0])
+def test_mixture_nll_equals_the_scorer_cnll_on_the_same_tensors(spread):
+    traj, weights, gt = _random(5, n=50, spread=spread)
+    traj, weights = traj.astype(np.float32), weights.astype(np.float32)
+    scorer = per_request_metrics(traj, weights, gt)["cnll"]
+    ours = mixture_nll(torch.from_numpy(traj).double(), torch.from_numpy(weights).double().log(), torch.from_numpy(gt))
+    np.testing.assert_allclose(ours.numpy(), scorer, rtol=1e-12)
 
 
 def test_motion_loss_is_nll_plus_rmse_with_the_plain_rmse_gradient():
