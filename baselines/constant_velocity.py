@@ -44,7 +44,9 @@ class ConstantVelocityConfig:
                 f"got {k} accelerations, {len(self.yaw_rates_radps)} yaw rates, {len(self.prior_weights)} weights"
             )
         if min(self.prior_weights) < 0 or sum(self.prior_weights) <= 0:
-            raise BenchmarkError(f"constant_velocity prior weights must be >= 0 with a positive sum; got {self.prior_weights}")
+            raise BenchmarkError(
+                f"constant_velocity prior weights must be >= 0 with a positive sum; got {self.prior_weights}"
+            )
 
 
 class ConstantVelocity:
@@ -96,7 +98,7 @@ def _numpy(x: Any) -> np.ndarray:
 
 SPEC = BaselineSpec(
     name="constant_velocity",
-    description="kinematic roll-outs of the current velocity (5 accelerations/yaw rates), U from speed and acceleration",
+    description="kinematic roll-outs of the current velocity (5 accelerations / yaw rates), U from speed, acceleration",
     config_cls=ConstantVelocityConfig,
     presets={
         "default": ConstantVelocityConfig(),

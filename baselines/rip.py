@@ -58,8 +58,10 @@ def aggregate(values: torch.Tensor, rule: str) -> torch.Tensor:
     raise BenchmarkError(f"unknown aggregation {rule!r}; known: {', '.join(AGGREGATIONS)}")
 
 
-def rip_combine(trajectories: torch.Tensor, log_weights: torch.Tensor, uncertainty: torch.Tensor,
-                config: EnsembleConfig, num_modes: int | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def rip_combine(
+    trajectories: torch.Tensor, log_weights: torch.Tensor, uncertainty: torch.Tensor, config: EnsembleConfig,
+    num_modes: int | None = None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Combine M members' predictions into one K-mode prediction per request.
 
     Args:

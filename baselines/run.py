@@ -20,7 +20,8 @@ import torch
 
 from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, score_split, summary_metrics
 from baselines.registry import BaselineSpec, Predictor, config_from_dict, config_to_dict, get_baseline
-from baselines.train import EpochRecord, init_distributed, load_checkpoint, train
+from baselines.checkpoint import load_checkpoint
+from baselines.train import EpochRecord, init_distributed, train
 from benchmark.errors import BenchmarkError
 from benchmark.evaluate import EvaluationResult
 from benchmark.formats import save_submission
@@ -146,7 +147,8 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
     return TrainedBaseline(spec, preset, config, seed, members, run_dir, seconds, reused, histories)
 
 
-def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...], raster: bool = True) -> dict[str, Any]:
+def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...],
+            raster: bool = True) -> dict[str, Any]:
     if datasets is not None:
         missing = [n for n in names if n not in datasets]
         if missing:

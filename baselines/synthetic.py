@@ -2,10 +2,10 @@
 
 It stands in for ``benchmark.data.torch_dataset.RequestDataset`` in tests and speed benchmarks (arrays
 as torch tensors, like its items, so that its ``collate`` applies): every item is generated from
-``(seed, index)`` alone, so the dataset is deterministic, needs no files and costs no memory. Agents follow a unicycle with constant acceleration and yaw rate; the raster shows the
-agent's past positions (channel 0), the lane the future follows (channel 1) and a few other vehicles
-(channel 2), so that a model can learn something from it. Shifted (``is_ood``) requests drive faster
-and turn harder.
+``(seed, index)`` alone, so the dataset is deterministic, needs no files and costs no memory. Agents
+follow a unicycle with constant acceleration and yaw rate; the raster shows the agent's past positions
+(channel 0), the lane the future follows (channel 1) and a few other vehicles (channel 2), so that a
+model can learn something from it. Shifted (``is_ood``) requests drive faster and turn harder.
 """
 
 from __future__ import annotations

@@ -36,17 +36,13 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Sampler
 
 from baselines.batch import model_inputs
+from baselines.checkpoint import make_checkpoint, resume_state, save_checkpoint
 from baselines.losses import motion_loss
 from baselines.registry import config_to_dict
 from benchmark.data.torch_dataset import collate, request_order
 from benchmark.errors import BenchmarkError
-from benchmark.io import atomic_path
-from benchmark.provenance import provenance
 
 log = logging.getLogger(__name__)
-
-CHECKPOINT_FORMAT = "shifts-bench-checkpoint/1"
-
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -261,7 +257,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
     state: dict[str, Any] = {"epoch": 0, "step": 0, "history": [], "best_epoch": 0, "best_score": math.inf,
                              "optimizer_kind": None, "optimizer": None}
     if resume and last_path.exists():
-        state = _load_for_resume(last_path, identity, model)
+        state = resume_state(last_path, identity, model)
     net: nn.Module = model
     if ctx.world_size > 1:
         if ctx.device.type == "cuda":
@@ -282,7 +278,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         for epoch in range(state["epoch"], config.epochs):
             sampler.set_epoch(epoch)
             net.train()
-            task = bars.add_task(f"epoch {epoch + 1}/{config.epochs}", total=steps_per_epoch, loss=math.nan) if bars else None
+            task = bars.add_task(f"epoch {epoch + 1}/{config.epochs}", total=steps_per_epoch, loss=math.nan) \
+                if bars else None
             totals = torch.zeros(3, dtype=torch.float64)
             start = time.perf_counter()
             for batch in loader:
@@ -303,7 +300,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                     nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip_norm)
                 optimizer.step()
                 step += 1
-                totals += torch.tensor([loss.total.item(), loss.nll.item(), loss.uncertainty_rmse.item()], dtype=torch.float64)
+                totals += torch.tensor([loss.total.item(), loss.nll.item(), loss.uncertainty_rmse.item()],
+                                       dtype=torch.float64)
                 if bars:
                     bars.update(task, advance=1, loss=loss.total.item())
             if ctx.world_size > 1:
@@ -311,7 +309,9 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                 totals /= ctx.world_size
             seconds = time.perf_counter() - start
             means = (totals / steps_per_epoch).tolist()
-            dev = evaluate_dev(model, dev_set, seed, config.eval_batch_size, ctx.device) if dev_set is not None and ctx.rank == 0 else {}
+            dev = {}
+            if dev_set is not None and ctx.rank == 0:
+                dev = evaluate_dev(model, dev_set, seed, config.eval_batch_size, ctx.device)
             record = EpochRecord(epoch + 1, means[0], means[1], means[2], lr, seconds,
                                  steps_per_epoch * config.global_batch_size / seconds, dev)
             history.append(record)
@@ -319,8 +319,12 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
             if ctx.rank == 0:
                 if score < state["best_score"] or state["best_epoch"] == 0:
                     state["best_score"], state["best_epoch"] = score, epoch + 1
-                    _save(best_path, _checkpoint(model, None, kind, step, epoch + 1, history, state, identity, config))
-                _save(last_path, _checkpoint(model, optimizer, kind, step, epoch + 1, history, state, identity, config))
+                done = {"step": step, "epoch": epoch + 1, "completed": epoch + 1 == config.epochs,
+                        "history": [dataclasses.asdict(r) for r in history], "best_epoch": state["best_epoch"],
+                        "best_score": state["best_score"]}
+                if state["best_epoch"] == epoch + 1:
+                    save_checkpoint(best_path, make_checkpoint(model, None, kind, identity, done))
+                save_checkpoint(last_path, make_checkpoint(model, optimizer, kind, identity, done))
                 log.info("epoch %d/%d loss %.3f nll %.3f dev %s", epoch + 1, config.epochs, record.loss, record.nll,
                          {k: round(v, 3) for k, v in dev.items()})
             if ctx.world_size > 1:
@@ -341,62 +345,3 @@ def _progress():
 
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                     TextColumn("loss {task.fields[loss]:.3f}"), console=Console(stderr=True))
-
-
-def _checkpoint(model: nn.Module, optimizer: torch.optim.Optimizer | None, kind: str | None, step: int, epoch: int,
-                history: list[EpochRecord], state: dict[str, Any], identity: dict[str, Any],
-                config: TrainConfig) -> dict[str, Any]:
-    return {
-        "format": CHECKPOINT_FORMAT,
-        **identity,
-        "provenance": provenance(),
-        "model": model.state_dict(),
-        "optimizer": optimizer.state_dict() if optimizer is not None else None,
-        "optimizer_kind": kind,
-        "step": step,
-        "epoch": epoch,
-        "completed": epoch == config.epochs,
-        "history": [dataclasses.asdict(r) for r in history],
-        "best_epoch": state["best_epoch"],
-        "best_score": state["best_score"],
-        "rng": {"torch": torch.get_rng_state(),
-                "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else []},
-    }
-
-
-def _save(path: Path, checkpoint: dict[str, Any]) -> None:
-    with atomic_path(path) as tmp:
-        torch.save(checkpoint, tmp)
-
-
-def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """Read a checkpoint written by :func:`train` (tensors and plain Python only).
-
-    Raises:
-        BenchmarkError: a missing file or one that is not a checkpoint of this package.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise BenchmarkError(f"no checkpoint at {path}")
-    try:
-        checkpoint = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as error:  # torch raises several unrelated types for a bad file
-        raise BenchmarkError(f"{path} is not a readable checkpoint: {error}") from error
-    if not isinstance(checkpoint, dict) or checkpoint.get("format") != CHECKPOINT_FORMAT:
-        raise BenchmarkError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint")
-    return checkpoint
-
-
-def _load_for_resume(path: Path, identity: dict[str, Any], model: nn.Module) -> dict[str, Any]:
-    checkpoint = load_checkpoint(path)
-    for key in ("model_config", "train_config", "seed", "run"):
-        if checkpoint[key] != identity[key]:
-            raise BenchmarkError(f"{path} belongs to another run ({key} differs: {checkpoint[key]!r} there, "
-                                 f"{identity[key]!r} here); remove it or pick another output folder")
-    model.load_state_dict(checkpoint["model"])
-    torch.set_rng_state(checkpoint["rng"]["torch"])
-    if checkpoint["rng"]["cuda"] and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(checkpoint["rng"]["cuda"])
-    return {"epoch": checkpoint["epoch"], "step": checkpoint["step"], "history": checkpoint["history"],
-            "best_epoch": checkpoint["best_epoch"], "best_score": checkpoint["best_score"],
-            "optimizer_kind": checkpoint["optimizer_kind"], "optimizer": checkpoint["optimizer"]}

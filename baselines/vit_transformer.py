@@ -5,9 +5,10 @@ pre-norm blocks); its CLS token is projected to a 512-d latent. The latent is re
 each copy is concatenated with 8-d N(0, 1) noise to form K mode tokens; a pre-norm transformer decoder
 lets the mode tokens attend to each other (self-attention) and to the projected encoder tokens
 (cross-attention). MLP heads give each mode's 25 x 2 trajectory (as per-step displacements, summed
-into positions) and confidence, and the mean mode token the scene uncertainty U. The loss (:mod:`baselines.losses`) is the mixture cNLL plus the RMSE of U
-against it. The decoder has no mode embedding: the noise alone tells the modes apart, so at
-evaluation the noise comes from a generator keyed by request (:mod:`baselines.batch`).
+into positions) and confidence, and the mean mode token the scene uncertainty U. The loss
+(:mod:`baselines.losses`) is the mixture cNLL plus the RMSE of U against it. The decoder has no mode
+embedding: the noise alone tells the modes apart, so at evaluation the noise comes from a generator
+keyed by request (:mod:`baselines.batch`).
 """
 
 from __future__ import annotations
@@ -155,7 +156,8 @@ class ViTTransformerModel(nn.Module):
         self.memory = nn.Linear(cfg.n_embd, d)  # all tokens -> cross-attention memory
         self.kinematics = nn.Linear(4, d) if cfg.use_kinematics else None
         self.mode_in = nn.Linear(d + cfg.noise_dim, d)
-        self.blocks = nn.ModuleList(DecoderBlock(d, cfg.dec_head, cfg.dec_ff, cfg.dropout) for _ in range(cfg.dec_layer))
+        self.blocks = nn.ModuleList(DecoderBlock(d, cfg.dec_head, cfg.dec_ff, cfg.dropout)
+                                    for _ in range(cfg.dec_layer))
         self.ln_f = nn.LayerNorm(d)
         self.trajectory_head = MLP(d, d, cfg.horizon * 2)
         self.confidence_head = MLP(d, d // 2, 1)

@@ -25,6 +25,8 @@ Data = Annotated[Path | None, typer.Option("--data", help="Dataset folder (defau
 Device = Annotated[str, typer.Option("--device", help="cpu or cuda.")]
 Seed = Annotated[int, typer.Option("--seed", help="Run seed; ensemble members use seed, seed + 1, ...")]
 RunsDir = Annotated[Path, typer.Option("--runs-dir", help="Where training runs keep their checkpoints.")]
+Epochs = Annotated[int | None, typer.Option("--epochs", help="Total training epochs (keeps the schedule's shape).")]
+Pb = Annotated[bool, typer.Option("--pb", help="Also write the Shifts protobuf submission (same stem, .pb).")]
 
 
 @list_app.command("baselines")
@@ -50,10 +52,10 @@ def run_baseline(
     name: Annotated[str, typer.Argument(help="Baseline name (see `bench list baselines`).")],
     preset: Preset = None,
     data: Data = None,
-    epochs: Annotated[int | None, typer.Option("--epochs", help="Total training epochs (keeps the schedule's shape).")] = None,
+    epochs: Epochs = None,
     device: Device = "cpu",
     out: Annotated[Path | None, typer.Option("--out", help="Submission path [default: submissions/NAME.npz].")] = None,
-    pb: Annotated[bool, typer.Option("--pb", help="Also write the Shifts protobuf submission (same stem, .pb).")] = False,
+    pb: Pb = False,
     seed: Seed = 0,
     runs_dir: RunsDir = Path("runs"),
     team: Annotated[str, typer.Option("--team", help="Team name in the submission metadata.")] = "shifts-bench",
@@ -65,8 +67,9 @@ def run_baseline(
 
     import torch.distributed as dist
 
-    result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out or Path("submissions") / f"{name}.npz",
-                 pb=pb, seed=seed, runs_dir=runs_dir, team=team, progress=True)
+    out = out or Path("submissions") / f"{name}.npz"
+    result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out, pb=pb, seed=seed,
+                 runs_dir=runs_dir, team=team, progress=True)
     if dist.is_initialized():
         dist.destroy_process_group()
     if result is None:  # a non-zero rank of a torchrun job
@@ -86,7 +89,7 @@ def train_baseline(
     name: Annotated[str, typer.Argument(help="Baseline name (see `bench list baselines`).")],
     preset: Preset = None,
     data: Data = None,
-    epochs: Annotated[int | None, typer.Option("--epochs", help="Total training epochs (keeps the schedule's shape).")] = None,
+    epochs: Epochs = None,
     device: Device = "cpu",
     seed: Seed = 0,
     runs_dir: RunsDir = Path("runs"),
@@ -120,7 +123,7 @@ def predict(
     data: Data = None,
     split: Annotated[str, typer.Option("--split", help="train, dev or eval.")] = "eval",
     out: Annotated[Path | None, typer.Option("--out", help="Write the submission here (.npz).")] = None,
-    pb: Annotated[bool, typer.Option("--pb", help="Also write the Shifts protobuf submission.")] = False,
+    pb: Pb = False,
     device: Device = "cpu",
     batch_size: Annotated[int, typer.Option("--batch-size")] = 256,
 ) -> None:

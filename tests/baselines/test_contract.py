@@ -7,9 +7,9 @@ untrained (fresh weights from the seed); training is covered by test_training.py
 import numpy as np
 import pytest
 
-from benchmark.data.torch_dataset import collate
 from baselines.predict import predict_dataset
 from baselines.registry import BASELINES, get_baseline
+from benchmark.data.torch_dataset import collate
 
 from baseline_helpers import small, split
 

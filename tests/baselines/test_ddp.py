@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from baselines.train import load_checkpoint, train
+from baselines.checkpoint import load_checkpoint
+from baselines.train import train
 
 import ddp_worker
 

@@ -19,7 +19,8 @@ def test_unknown_name_lists_every_baseline():
 
 
 def test_duplicate_registration_names_both_entries():
-    with pytest.raises(BenchmarkError, match=r"baseline 'cnn' is registered twice: ('baselines.cnn:SPEC'|BaselineSpec\('cnn'\)) and 'other:SPEC'$"):
+    first = r"('baselines.cnn:SPEC'|BaselineSpec\('cnn'\))"  # the string until the entry is imported
+    with pytest.raises(BenchmarkError, match=rf"baseline 'cnn' is registered twice: {first} and 'other:SPEC'$"):
         BASELINES.register("cnn", "other:SPEC")
     assert get_baseline("cnn").name == "cnn"  # the first entry is kept
 
@@ -32,7 +33,8 @@ def test_duplicate_registration_in_a_fresh_registry():
 
 
 def test_unknown_preset_answers_with_the_closest_presets():
-    with pytest.raises(BenchmarkError, match=r"unknown preset 'cpu_smal' of baseline 'vit_transformer'; did you mean 'cpu_small'"):
+    expected = r"unknown preset 'cpu_smal' of baseline 'vit_transformer'; did you mean 'cpu_small'"
+    with pytest.raises(BenchmarkError, match=expected):
         get_baseline("vit_transformer").config("cpu_smal")
 
 

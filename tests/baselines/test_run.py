@@ -1,5 +1,3 @@
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -29,7 +27,8 @@ def test_run_trains_then_reuses_the_matching_checkpoints(datasets, tmp_path, sma
     first = run_baseline("cnn", "tiny", datasets=datasets, runs_dir=tmp_path, seed=2)
     assert not first.trained.reused and first.trained.train_seconds > 0
     assert len(first.trained.members) == 2  # the tiny preset is a two-member RIP ensemble
-    assert sorted(p.name for p in first.trained.run_dir.glob("member-*/*.pt")) == ["best.pt", "best.pt", "last.pt", "last.pt"]
+    files = sorted(p.relative_to(first.trained.run_dir).as_posix() for p in first.trained.run_dir.glob("member-*/*.pt"))
+    assert files == ["member-0/best.pt", "member-0/last.pt", "member-1/best.pt", "member-1/last.pt"]
     second = run_baseline("cnn", "tiny", datasets=datasets, runs_dir=tmp_path, seed=2)
     assert second.trained.reused and second.trained.run_dir == first.trained.run_dir
     np.testing.assert_array_equal(first.eval.submission.trajectories, second.eval.submission.trajectories)
@@ -44,7 +43,8 @@ def test_other_seed_epochs_or_data_train_a_new_run(datasets, tmp_path, small_tin
     base = train_baseline("vit_transformer", "tiny", datasets=datasets, runs_dir=tmp_path)
     seed = train_baseline("vit_transformer", "tiny", datasets=datasets, runs_dir=tmp_path, seed=1)
     epochs = train_baseline("vit_transformer", "tiny", datasets=datasets, runs_dir=tmp_path, epochs=1)
-    other = train_baseline("vit_transformer", "tiny", datasets={**datasets, "train": split(40, "other")}, runs_dir=tmp_path)
+    other_data = {**datasets, "train": split(40, "other")}
+    other = train_baseline("vit_transformer", "tiny", datasets=other_data, runs_dir=tmp_path)
     dirs = {base.run_dir, seed.run_dir, epochs.run_dir, other.run_dir}
     assert len(dirs) == 4 and not any(t.reused for t in (seed, epochs, other))
     assert epochs.config.train.epochs == 1

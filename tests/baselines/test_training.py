@@ -5,10 +5,11 @@ import pytest
 import torch
 
 from baselines.batch import model_inputs
-from benchmark.data.torch_dataset import collate
+from baselines.checkpoint import load_checkpoint
 from baselines.losses import motion_loss
 from baselines.registry import config_from_dict, get_baseline
-from baselines.train import TrainConfig, load_checkpoint, train
+from baselines.train import TrainConfig, train
+from benchmark.data.torch_dataset import collate
 from benchmark.errors import BenchmarkError
 from benchmark.provenance import package_version
 
@@ -72,7 +73,8 @@ class Interrupted(Exception):
 @pytest.mark.parametrize("name", LEARNED)
 def test_resume_continues_exactly_as_an_uninterrupted_run(name, tmp_path):
     # vit tiny: 1 AdamW epoch then 1 SGD epoch, so the resume also crosses the optimiser switch
-    spec, config = _setup(name, adamw_epochs=1, sgd_epochs=1) if name == "vit_transformer" else _setup(name, adamw_epochs=2)
+    phases = {"adamw_epochs": 1, "sgd_epochs": 1} if name == "vit_transformer" else {"adamw_epochs": 2}
+    spec, config = _setup(name, **phases)
     data, dev = split(48, "train"), split(8, "dev")
     straight = spec.factory(config, 0)
     train(straight, config.train, data, dev, out_dir=tmp_path / "straight", seed=0)
