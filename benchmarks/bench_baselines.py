@@ -10,11 +10,14 @@ largest batch that fits, starting from the paper's global batch and halving on o
 are random tensors made on the GPU, so nothing but the model and optimiser is timed::
 
     python benchmarks/bench_baselines.py --paper-gpu-step [--baseline vit_transformer] [--batch 1024] [--steps 10]
+
+``--paper-gpu-step --device cpu --batch 2`` runs the same loop on the CPU, as a smoke test of the script.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 import torch
@@ -88,21 +91,31 @@ def cpu_report(steps: int) -> None:
             print(f"{name:<18} {preset:<10} {members:>7} {params:>13,} {batch!s:>11} {train} {predict:18.1f}")
 
 
-def paper_gpu_step(baseline: str, batch: int, steps: int, compile_model: bool) -> None:
-    if not torch.cuda.is_available():
-        raise SystemExit("--paper-gpu-step needs a CUDA device")
-    device = torch.device("cuda")
+def paper_gpu_step(baseline: str, batch: int, steps: int, compile_model: bool, device_name: str = "cuda") -> None:
+    """Time training steps of a paper preset at the largest batch that fits, halving from ``batch``.
+
+    ``device_name="cpu"`` runs the same loop on the CPU (a smoke test of this script: no bf16, no memory figures).
+    """
+    cuda = device_name == "cuda"
+    if cuda and not torch.cuda.is_available():
+        raise SystemExit("--paper-gpu-step needs a CUDA device (or --device cpu for a smoke test)")
+    device = torch.device(device_name)
     spec = get_baseline(baseline)
     config = spec.config("paper")
-    torch.backends.cuda.matmul.allow_tf32 = True
-    torch.backends.cudnn.allow_tf32 = True
-    print(f"{torch.cuda.get_device_name()}, torch {torch.__version__}; {baseline} paper, "
-          f"{count_parameters(spec, config) // config.ensemble.size:,} parameters per member, bf16 autocast, AdamW")
+    if cuda:
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.allow_tf32 = True
+    name = torch.cuda.get_device_name() if cuda else "CPU"
+    params = count_parameters(spec, config) // config.ensemble.size
+    print(f"{name}, torch {torch.__version__}; {baseline} paper, {params:,} parameters per member, "
+          f"{'bf16 autocast' if cuda else 'float32'}, AdamW")
     model = spec.factory(config, 0).to(device).train()
     net = torch.compile(model) if compile_model else model
-    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4, weight_decay=1e-2, fused=True)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4, weight_decay=1e-2, fused=cuda)
     c = getattr(config.model, "in_channels", 17)
     size = getattr(config.model, "raster_size", 128)
+    autocast = torch.autocast("cuda", dtype=torch.bfloat16) if cuda else contextlib.nullcontext()
+    sync = torch.cuda.synchronize if cuda else (lambda: None)
     while batch >= 1:
         try:
             raster = (torch.rand(batch, c, size, size, device=device) > 0.9).float()  # sparse like real rasters
@@ -110,28 +123,30 @@ def paper_gpu_step(baseline: str, batch: int, steps: int, compile_model: bool) -
             noise = torch.randn(batch, *model.noise_shape, device=device) if model.noise_shape else None
             gt = torch.randn(batch, 25, 2, device=device).cumsum(dim=1)
             has_gt = torch.ones(batch, dtype=torch.bool, device=device)
-            torch.cuda.reset_peak_memory_stats()
+            if cuda:
+                torch.cuda.reset_peak_memory_stats()
             times = []
             for i in range(steps + 2):  # two untimed warm-up steps
-                torch.cuda.synchronize()
+                sync()
                 start = time.perf_counter()
-                with torch.autocast("cuda", dtype=torch.bfloat16):
+                with autocast:
                     out = net(raster, kinematics, noise)
                 loss = motion_loss(out.trajectories, out.logits, out.uncertainty, gt, has_gt)
                 optimizer.zero_grad(set_to_none=True)
                 loss.total.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
                 optimizer.step()
-                torch.cuda.synchronize()
+                sync()
                 if i >= 2:
                     times.append(time.perf_counter() - start)
             median = sorted(times)[len(times) // 2]
-            print(f"batch {batch}: {batch / median:,.0f} samples/s (median step {median * 1e3:.1f} ms over {steps}), "
-                  f"peak memory {torch.cuda.max_memory_allocated() / 2**30:.1f} GiB, loss {loss.total.item():.1f}")
+            memory = f", peak memory {torch.cuda.max_memory_allocated() / 2**30:.1f} GiB" if cuda else ""
+            print(f"batch {batch}: {batch / median:,.1f} samples/s (median step {median * 1e3:.1f} ms over {steps})"
+                  f"{memory}, loss {loss.total.item():.1f}")
             return
         except torch.cuda.OutOfMemoryError:
             print(f"batch {batch}: out of memory")
-            del raster, kinematics, noise, gt, has_gt
+            raster = kinematics = noise = gt = has_gt = out = loss = None
             optimizer.zero_grad(set_to_none=True)
             torch.cuda.empty_cache()
             batch //= 2
@@ -146,12 +161,14 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=None, help="with --paper-gpu-step: first batch to try "
                         "(default: the preset's global batch)")
     parser.add_argument("--compile", action="store_true", help="with --paper-gpu-step: torch.compile the model")
+    parser.add_argument("--device", default="cuda", choices=("cuda", "cpu"),
+                        help="with --paper-gpu-step: cpu runs the same loop as a smoke test")
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     if args.paper_gpu_step:
         batch = args.batch or get_baseline(args.baseline).config("paper").train.global_batch_size
-        paper_gpu_step(args.baseline, batch, max(args.steps, 3), args.compile)
+        paper_gpu_step(args.baseline, batch, max(args.steps, 3), args.compile, args.device)
     else:
         cpu_report(args.steps)
 
