@@ -125,11 +125,11 @@ class CNNModel(nn.Module):
             z = z + self.kinematics(kinematics)
         b = z.shape[0]
         h = (z[:, None] + self.mode_embedding).reshape(b * cfg.num_modes, -1)  # (B*K, D)
-        position = z.new_zeros(b * cfg.num_modes, 2)
+        position = z.new_zeros(b * cfg.num_modes, 2, dtype=torch.float32)  # float32 even under bf16 autocast
         path = []
         for _ in range(cfg.horizon):  # autoregressive: the last position is the next input
-            h = self.gru(position, h)
-            position = position + self.step(h)
+            h = self.gru(position.to(h.dtype), h)
+            position = position + self.step(h).float()
             path.append(position)
         trajectories = torch.stack(path, dim=1).view(b, cfg.num_modes, cfg.horizon, 2)  # (B, K, T, 2)
         return ModelOutput(trajectories, self.confidence(z), self.uncertainty(z).squeeze(-1))

@@ -191,7 +191,7 @@ class ViTTransformerModel(nn.Module):
             x = block(x, memory)
         x = self.ln_f(x)
         steps = self.trajectory_head(x).view(b, cfg.num_modes, cfg.horizon, 2)  # (B, K, T, 2) per-step displacements
-        trajectories = steps.cumsum(dim=2)  # positions; summing keeps the head's outputs metre-sized
+        trajectories = steps.float().cumsum(dim=2)  # positions, float32 under autocast; the head stays metre-sized
         logits = self.confidence_head(x).squeeze(-1)  # (B, K)
         return ModelOutput(trajectories, logits, self.uncertainty_head(x.mean(dim=1)).squeeze(-1))
 

@@ -148,3 +148,14 @@ def test_with_epochs_keeps_the_phase_proportions():
     assert (config.with_epochs(1).adamw_epochs, config.with_epochs(1).sgd_epochs) == (1, 0)
     with pytest.raises(BenchmarkError, match="epochs must be >= 1"):
         config.with_epochs(0)
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_positions_stay_float32_under_bf16_autocast(name):
+    # bf16 has 8 mantissa bits: 0.25 m steps at 50 m; positions must be accumulated in float32
+    spec, config = _setup(name)
+    model = spec.factory(config, 0)
+    batch = collate([split(2, "amp")[i] for i in range(2)])
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = model(*model_inputs(batch, "cpu", model.noise_shape, (0,)))
+    assert out.trajectories.dtype == torch.float32
