@@ -43,7 +43,7 @@ def open_split(data_dir: str | os.PathLike[str], split: str, raster: bool = True
 
 def default_data_dir() -> Path:
     """The embedded default benchmark (simulated with SUMO on first use, then cached)."""
-    from benchmark.world import ensure_benchmark
+    from benchmark.world.generate import ensure_benchmark  # the package-level lazy export recurses on first use
 
     return Path(ensure_benchmark("default"))
 

@@ -87,3 +87,11 @@ def test_missing_split_is_named(datasets, tmp_path):
 def test_data_fingerprint_of_a_dataset_without_one_is_an_error():
     with pytest.raises(BenchmarkError, match="cannot tell which data a list holds"):
         run_module.data_fingerprint([1, 2, 3])
+
+
+def test_default_data_is_the_default_simulated_benchmark(monkeypatch, tmp_path):
+    import benchmark.world.generate
+
+    asked = []
+    monkeypatch.setattr(benchmark.world.generate, "ensure_benchmark", lambda preset: asked.append(preset) or tmp_path)
+    assert run_module.default_data_dir() == tmp_path and asked == ["default"]
