@@ -160,7 +160,7 @@ SPEC = BaselineSpec(
             CNNConfig(width_mult=0.35, stages=MOBILENET_V2_STAGES[:5], head_channels=256, feature_dim=128,
                       use_kinematics=True),
             TrainConfig(adamw_epochs=6, sgd_epochs=0, global_batch_size=64, adamw_lr=1e-3, weight_decay=0.0,
-                        warmup_epochs=0.5),
+                        warmup_epochs=0.5, dev_requests=1000),
         ),
         # seconds, for tests and smoke runs; two members so that RIP runs too
         "tiny": CNNBaselineConfig(

@@ -64,6 +64,7 @@ class TrainConfig:
     num_workers: int = 0  # DataLoader workers per rank
     grouped_shuffle: bool = True  # keep a scene's requests together: each scene is read once per epoch
     eval_batch_size: int = 256
+    dev_requests: int | None = None  # dev requests scored per epoch (evenly spaced, fixed); None: all of them
 
     @property
     def epochs(self) -> int:
@@ -213,6 +214,13 @@ def evaluate_dev(model: nn.Module, dev_set: Any, seed: int, batch_size: int, dev
     return summary_metrics(score_split(split))
 
 
+def dev_subset(dev_set: Any, requests: int | None) -> Any:
+    """``requests`` evenly spaced requests of ``dev_set`` (the same ones every epoch), or all of it."""
+    if requests is None or requests >= len(dev_set):
+        return dev_set
+    return torch.utils.data.Subset(dev_set, np.linspace(0, len(dev_set) - 1, requests).round().astype(int).tolist())
+
+
 def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | None = None, *,
           out_dir: str | os.PathLike[str], seed: int = 0, run_info: dict[str, Any] | None = None,
           device: str | torch.device = "cpu", resume: bool = True, progress: bool = False,
@@ -311,7 +319,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
             means = (totals / steps_per_epoch).tolist()
             dev = {}
             if dev_set is not None and ctx.rank == 0:
-                dev = evaluate_dev(model, dev_set, seed, config.eval_batch_size, ctx.device)
+                dev = evaluate_dev(model, dev_subset(dev_set, config.dev_requests), seed, config.eval_batch_size,
+                                   ctx.device)
             record = EpochRecord(epoch + 1, means[0], means[1], means[2], lr, seconds,
                                  steps_per_epoch * config.global_batch_size / seconds, dev)
             history.append(record)

@@ -8,7 +8,7 @@ from baselines.batch import model_inputs
 from baselines.checkpoint import load_checkpoint
 from baselines.losses import motion_loss
 from baselines.registry import config_from_dict, get_baseline
-from baselines.train import TrainConfig, train
+from baselines.train import TrainConfig, dev_subset, train
 from benchmark.data.torch_dataset import collate
 from benchmark.errors import BenchmarkError
 from benchmark.provenance import package_version
@@ -159,3 +159,26 @@ def test_positions_stay_float32_under_bf16_autocast(name):
     with torch.autocast("cpu", dtype=torch.bfloat16):
         out = model(*model_inputs(batch, "cpu", model.noise_shape, (0,)))
     assert out.trajectories.dtype == torch.float32
+
+
+def test_dev_subset_is_evenly_spaced_and_fixed():
+    data = split(100, "dev")
+    subset = dev_subset(data, 5)
+    assert list(subset.indices) == [0, 25, 50, 74, 99] and list(dev_subset(data, 5).indices) == list(subset.indices)
+    assert dev_subset(data, None) is data and dev_subset(data, 500) is data
+    assert subset[1]["track_id"] == 25
+
+
+def test_training_scores_only_the_dev_subset(tmp_path, monkeypatch):
+    import baselines.train as train_module
+
+    seen = []
+    real = train_module.evaluate_dev
+    def spy(model, dev, *args):
+        seen.append(len(dev))
+        return real(model, dev, *args)
+
+    monkeypatch.setattr(train_module, "evaluate_dev", spy)
+    spec, config = _setup("cnn", adamw_epochs=1, dev_requests=6)
+    train(spec.factory(config, 0), config.train, split(32, "train"), split(20, "dev"), out_dir=tmp_path)
+    assert seen == [6]
