@@ -84,14 +84,15 @@ def bench_index(root: Path, n: int, workers: int | None) -> None:
     t1 = time.perf_counter()
     print(f"index: wrote {n} scene files in {t1 - t0:.1f} s")
     cache_path(root, "train").unlink(missing_ok=True)
-    t0 = time.perf_counter()
+    cpu0, t0 = _cpu_s(), time.perf_counter()
     index = load_folder_index(root, "train", workers=workers)
-    t1 = time.perf_counter()
+    t1, cpu1 = time.perf_counter(), _cpu_s()
     again = load_folder_index(root, "train", workers=workers)
     t2 = time.perf_counter()
     assert again.track_id.shape == index.track_id.shape
     print(f"index build of {n} scenes ({index.track_id.shape[0]} valid requests), {workers or 'all'} workers: "
-          f"first time {t1 - t0:.1f} s (target < 60 s), from cache {t2 - t1:.2f} s (target < 2 s)")
+          f"first time {t1 - t0:.1f} s (target < 60 s; {cpu1 - cpu0:.1f} CPU-seconds), "
+          f"from cache {t2 - t1:.2f} s (target < 2 s)")
 
 
 def main() -> None:

@@ -90,8 +90,8 @@ def render(
     if out is not None:
         write_png(pic.rgb, out, scale=scale)
     if raw is not None:
-        with atomic_path(raw) as tmp:
-            np.save(tmp, pic.raster)
+        with atomic_path(raw) as tmp, open(tmp, "wb") as f:  # a file object: np.save adds no suffix
+            np.save(f, pic.raster)
     r = pic.request
     console.print(f"scene {r.scene_id!r} track {r.track_id} ({pic.split}): raster {tuple(pic.raster.shape)}, "
                   f"speed {r.speed:.2f} m/s, state from past step {r.state.offset}"

@@ -53,13 +53,21 @@ def raster_to_rgb(raster: np.ndarray, config: RasterConfig, agent: np.ndarray | 
 
 
 def write_png(rgb: np.ndarray, path: str | os.PathLike[str], scale: int = 4) -> None:
-    """Write an (H, W, 3) RGB picture as PNG, each pixel enlarged to ``scale`` x ``scale``, atomically."""
+    """Write an (H, W, 3) RGB picture as PNG, each pixel enlarged to ``scale`` x ``scale``, atomically.
+
+    Raises:
+        BenchmarkError: ``path`` does not end in ``.png``, or ``scale`` < 1.
+    """
     import cv2
 
+    if not str(path).lower().endswith(".png") or scale < 1:
+        raise BenchmarkError(f"the picture must be a .png file with scale >= 1; got {path} at scale {scale}")
     big = np.repeat(np.repeat(rgb, scale, axis=0), scale, axis=1)
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(big[..., ::-1]))
+    if not ok:
+        raise BenchmarkError(f"OpenCV could not encode the picture for {path}")
     with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), np.ascontiguousarray(big[..., ::-1])):
-            raise OSError(f"OpenCV could not write {path}")
+        tmp.write_bytes(data.tobytes())
 
 
 @dataclass(frozen=True, eq=False)
