@@ -72,8 +72,8 @@ class RequestDataset(Dataset):
             raise IndexError(f"request {i} out of range for {len(self)} requests")
         raster = None
         if self.raster_cache is not None:
-            if self._rasters is None:
-                self._rasters = open_raster_cache(self.raster_cache, self.index, self.raster_config)
+            if self._rasters is None:  # checked against the index in __init__; a worker only maps it
+                self._rasters = np.load(self.raster_cache, mmap_mode="r")
             raster = self._rasters[i]
         item = self._reader.item(i, raster)
         return {k: torch.from_numpy(np.ascontiguousarray(v)) if isinstance(v, np.ndarray) else v
