@@ -30,7 +30,7 @@ from benchmark.data.arrays import (
 )
 from benchmark.data.errors import SceneError
 from benchmark.data.folders import list_scene_files, read_tags_file, tags_path
-from benchmark.data.requests import future_complete, latest_step
+from benchmark.data.requests import FOUND, future_complete, latest_step, latest_steps
 from benchmark.data.scene_io import read_scene
 from benchmark.errors import InvalidInputError, Problem
 from benchmark.io import atomic_path
@@ -154,10 +154,16 @@ def _scan(job: tuple[str, str, dict[str, str], int]) -> tuple:
         problems.append(SceneError("duplicate_request", "the scene requests this track more than once",
                                    path=rel, scene_id=sid, track_id=int(track)).problem())
         keep[requested == track] = False
-    for q in np.flatnonzero(keep):
+    kept = np.flatnonzero(keep)
+    rows_q = np.minimum(np.searchsorted(ids, requested[kept]), max(ids.shape[0] - 1, 0))
+    presence = np.zeros((kept.shape[0], NUM_STEPS), dtype=bool)
+    known = ids[rows_q] == requested[kept] if ids.shape[0] else np.zeros(kept.shape[0], bool)
+    presence[known] = valid[rows_q[known]]  # a requested track that never appears: all False
+    _, outcome = latest_steps(presence, has_future)
+    for q, row in zip(kept[outcome != FOUND], presence[outcome != FOUND]):
         try:
-            latest_step(valid[np.searchsorted(ids, requested[q])], has_future, sid, int(requested[q]))
-        except SceneError as error:
+            latest_step(row, has_future, sid, int(requested[q]))
+        except SceneError as error:  # always raised here: the same rule, now with its message
             problems.append(error.at(rel).problem())
             keep[q] = False
     return sid, has_future, True, requested[keep], tags[keep], int((~complete).sum()), problems

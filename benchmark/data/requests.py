@@ -100,29 +100,47 @@ def frame_heading(yaw: float, velocity: np.ndarray) -> float:
     return float(yaw + np.pi) if forward < 0 else float(yaw)
 
 
-def latest_step(valid: np.ndarray, has_future: bool, scene_id: str, track_id: int) -> int:
-    """Grid step of a vehicle's latest state: the last of past steps -1..-24 where it is present.
+FOUND, ONLY_AT_FIRST_STEP, ABSENT, NO_FUTURE_STATE = 0, 1, 2, 3  # outcomes of latest_steps
+
+
+def latest_steps(valid: np.ndarray, has_future: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The latest-state search for k tracks at once.
 
     Args:
-        valid: (50,) bool presence of the track on the step grid.
+        valid: (k, 50) bool presence of each track on the step grid.
         has_future: whether the scene has its future steps.
-        scene_id, track_id: named in errors.
 
     Returns:
-        The grid step (0..24); ``step - 25`` is the official past offset.
+        step: (k,) int64 grid step (0..24) of the last presence in past steps -1..-24 (``step - 25`` is
+            the official offset), meaningful where ``outcome`` is ``FOUND``.
+        outcome: (k,) int64 ``FOUND``; ``ONLY_AT_FIRST_STEP`` (present only at -25, which the search
+            never reaches); ``ABSENT``; ``NO_FUTURE_STATE`` (found before -1, and the interpolation needs
+            the state at future step 0, which is absent).
+    """
+    seen = valid[:, NOW - MAX_SEARCH + 1 : NOW + 1]
+    any_seen = seen.any(axis=1)
+    step = NOW - np.argmax(seen[:, ::-1], axis=1)
+    next_known = has_future & valid[:, PAST_STEPS]
+    outcome = np.where(~any_seen, np.where(valid[:, 0], ONLY_AT_FIRST_STEP, ABSENT),
+                       np.where((step < NOW) & ~next_known, NO_FUTURE_STATE, FOUND))
+    return step.astype(np.int64), outcome.astype(np.int64)
+
+
+def latest_step(valid: np.ndarray, has_future: bool, scene_id: str, track_id: int) -> int:
+    """:func:`latest_steps` for one track (``valid`` (50,)), raising for the outcomes other than ``FOUND``.
 
     Raises:
         SceneError: kind ``"track_missing"`` when the track is not in past steps -1..-24 (naming
-            whether it appears only at -25), ``"no_future_state"`` when the latest state is older than
-            -1, so that interpolation needs future step 0, and the track (or the whole future) is absent there.
+            whether it appears only at -25), ``"no_future_state"`` when interpolation needs future
+            step 0 and the track (or the whole future) is absent there.
     """
-    seen = valid[NOW - MAX_SEARCH + 1 : NOW + 1]
-    if not seen.any():
-        why = ("is present only at past step -25; the latest state searches -1..-24" if valid[0]
+    steps, outcomes = latest_steps(valid[None], has_future)
+    step, outcome = int(steps[0]), int(outcomes[0])
+    if outcome in (ONLY_AT_FIRST_STEP, ABSENT):
+        why = ("is present only at past step -25; the latest state searches -1..-24" if outcome == ONLY_AT_FIRST_STEP
                else "is not present in any past step")
         raise SceneError("track_missing", f"vehicle track {why}", scene_id=scene_id, track_id=track_id)
-    step = NOW - int(np.argmax(seen[::-1]))
-    if step < NOW and not (has_future and valid[PAST_STEPS]):
+    if outcome == NO_FUTURE_STATE:
         raise SceneError(
             "no_future_state",
             f"vehicle track is last seen at past step {step - PAST_STEPS} and interpolating to the prediction "

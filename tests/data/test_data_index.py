@@ -227,3 +227,16 @@ def test_a_folder_opens_unfiltered_even_under_a_split_name(tmp_path):
     write_dataset_split(tmp_path, "train", [_scene(0), _scene(1, "Skolkovo")])
     assert open_split(tmp_path, "train", workers=1).scene_id.tolist() == ["s000"]
     assert open_folder(tmp_path, "train", workers=1).scene_id.tolist() == ["s000", "s001"]
+
+
+def test_a_public_copy_with_a_request_for_an_unknown_track_is_a_problem(tmp_path):
+    public = blank_scene("pub", track=1, with_future=False)
+    moving_vehicle(public, 5, 0.0, 0.0, 1.0, 0.0, steps=range(25))
+    public.prediction_requests.add(track_id=5)
+    public.prediction_requests.add(track_id=77)  # never present
+    write_dataset_split(tmp_path, "evaluation", [public])
+    with pytest.raises(InvalidInputError, match=r"scene 'pub', track 77\]"):
+        open_split(tmp_path, "evaluation", workers=1)
+    index = open_split(tmp_path, "evaluation", skip_invalid=True, workers=1)
+    assert index.track_id.tolist() == [5] and index.skipped == {"track_missing": 1}
+    assert not index.has_future.any()
