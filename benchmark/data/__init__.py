@@ -39,6 +39,7 @@ __all__ = [
     "RequestIndex", "SCENE_TAG_FIELDS", "SPLITS", "SceneArrays", "SceneError", "SceneReader", "SceneRenderer",
     "TRAJECTORY_TAGS", "build_raster_cache", "cache_bytes", "channel_names", "extract_request", "ground_truth_for",
     "index_ground_truth", "latest_state", "load_folder_index", "open_folder", "open_raster_cache", "open_split",
-    "parse_scene", "read_scene", "read_scene_arrays", "read_tags_file", "render_request", "scene_to_arrays", "to_agent_frame",
+    "parse_scene", "read_scene", "read_scene_arrays", "read_tags_file", "render_request", "scene_to_arrays",
+    "to_agent_frame",
     "write_dataset_split", "write_scene", *sorted(_TORCH),
 ]

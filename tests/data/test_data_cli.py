@@ -86,6 +86,7 @@ def test_ground_truth_file_matches_the_library(root, tmp_path, suffix):
 def test_render_names_of_any_suffix_for_the_raw_raster_and_png_only_for_pictures(root, tmp_path):
     out = bench("render", root, "--scene", "c0", "--raw", tmp_path / "x.raw")
     assert out.returncode == 0, out.stderr
-    assert np.load(tmp_path / "x.raw").shape == (17, 128, 128) and sorted(p.name for p in tmp_path.iterdir()) == ["x.raw"]
+    assert np.load(tmp_path / "x.raw").shape == (17, 128, 128)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.raw"]  # no stray temporary or suffixed file
     out = bench("render", root, "--scene", "c0", "--out", tmp_path / "x.gif")
     assert out.returncode == 2 and "error: the picture must be a .png file" in out.stderr
