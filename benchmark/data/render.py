@@ -32,7 +32,7 @@ import numpy as np
 from benchmark.data.arrays import NOW, PAST_STEPS, SceneArrays
 from benchmark.data.lights import crosswalk_availability, lane_availability
 from benchmark.data.lines import line8_pixels
-from benchmark.data.requests import AgentState, rotate_to_agent
+from benchmark.data.requests import AgentState, Request, rotate_to_agent
 
 VEHICLE_CHANNELS = ("vehicle_occupancy", "vehicle_velocity_x", "vehicle_velocity_y",
                     "vehicle_acceleration_x", "vehicle_acceleration_y", "vehicle_yaw")
@@ -301,6 +301,9 @@ class SceneRenderer:
         return mask.astype(bool)
 
 
-def render_request(arrays: SceneArrays, state: AgentState, config: RasterConfig = RasterConfig()) -> np.ndarray:
-    """One raster (C, H, W) float32; for several requests of a scene build a :class:`SceneRenderer` once."""
-    return SceneRenderer(arrays, config).render(state)
+def render_request(
+    arrays: SceneArrays, request: Request | AgentState, config: RasterConfig = RasterConfig()
+) -> np.ndarray:
+    """One raster (C, H, W) float32 of a request (or of a latest state); for several requests of a
+    scene build a :class:`SceneRenderer` once instead."""
+    return SceneRenderer(arrays, config).render(request.state if isinstance(request, Request) else request)

@@ -294,3 +294,14 @@ def test_later_boxes_overwrite_earlier_ones_and_the_ego_comes_last():
     assert raster[1][64, 70] == pytest.approx(2.0)
     assert raster[1][64, 74] == pytest.approx(5.0)  # the overlap shows vehicle 3, listed later
     assert raster[1][64, 44] == pytest.approx(7.0)  # vehicle 4 and the ego overlap: the ego is drawn last
+
+
+def test_render_request_takes_a_request_or_its_state():
+    from benchmark.data import extract_request, render_request
+
+    scene = random_scene(np.random.default_rng(9), "one", n_vehicles=3, n_lanes=5)
+    arrays = scene_to_arrays(scene)
+    track = int(arrays.request_track_ids[valid_request_mask(arrays)][0])
+    request = extract_request(arrays, track)
+    np.testing.assert_array_equal(render_request(arrays, request), render_request(arrays, request.state))
+    np.testing.assert_array_equal(render_request(arrays, request), _reference_raster(scene, track))
