@@ -50,10 +50,15 @@ def bench_parsing(index, limit: int) -> None:
           f"protobuf parse {1e3 * (t1 - t0) / n:.2f} ms/scene, conversion to arrays {1e3 * (t2 - t1) / n:.2f} ms/scene")
 
 
-def _cpu_s() -> float:
-    """CPU seconds of this process and its finished children (loader workers once shut down)."""
+def _usage() -> tuple[float, float, int]:
+    """(CPU seconds, of which kernel, minor page faults) of this process and its finished children."""
     own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    return (own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime, own.ru_stime + kids.ru_stime,
+            own.ru_minflt + kids.ru_minflt)
+
+
+def _cpu_s() -> float:
+    return _usage()[0]
 
 
 def bench_loading(index, batch_size: int, workers: int) -> None:
@@ -63,18 +68,18 @@ def bench_loading(index, batch_size: int, workers: int) -> None:
     rates = {}
     for num_workers in (0, workers):
         loader = make_loader(ds, batch_size, num_workers=num_workers)
-        cpu0, t0 = _cpu_s(), time.perf_counter()
+        (cpu0, sys0, faults0), t0 = _usage(), time.perf_counter()
         count = 0
         for batch in loader:
             count += len(batch["track_id"])
         t1 = time.perf_counter()
         del loader, batch
         gc.collect()  # shuts the workers down, so that their CPU time is counted
-        cpu = _cpu_s() - cpu0
+        cpu, sys_s, faults = (b - a for a, b in zip((cpu0, sys0, faults0), _usage()))
         rates[num_workers] = count / (t1 - t0)
         print(f"render + extraction (17x128x128), {num_workers} loader workers, batch {batch_size}: {count} requests "
-              f"in {t1 - t0:.2f} s = {rates[num_workers]:.0f} requests/s wall; "
-              f"{count / cpu:.0f} requests per CPU-second")
+              f"in {t1 - t0:.2f} s = {rates[num_workers]:.0f} requests/s wall; {count / cpu:.0f} requests per "
+              f"CPU-second ({100 * sys_s / cpu:.0f}% in the kernel, {faults / count:.0f} page faults per request)")
     print(f"  {workers} workers vs single process: x{rates[workers] / rates[0]:.2f} (wall)")
 
 
