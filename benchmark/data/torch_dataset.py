@@ -49,9 +49,12 @@ class RequestDataset(Dataset):
         skip_invalid: bool = False,
         scene_cache_size: int = 2,
     ) -> None:
-        if not isinstance(index, RequestIndex):
-            if split is None:
-                raise ValueError("RequestDataset needs split= when given a dataset folder")
+        if isinstance(index, RequestIndex):
+            if split is not None:
+                raise ValueError(f"split={split!r} is for a dataset folder; the index given is split {index.split!r}")
+        elif split is None:
+            raise ValueError("RequestDataset needs split= when given a dataset folder")
+        else:
             index = open_split(Path(index), split, skip_invalid=skip_invalid)
         if raster_cache is not None and raster_config is None:
             raise ValueError("a raster cache needs the raster_config it was built with")
