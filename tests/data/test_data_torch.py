@@ -42,6 +42,8 @@ def test_items_have_the_documented_keys_types_and_shapes(root):
     expected = SceneRenderer(arrays, SMALL).render(latest_state(arrays, item["track_id"]))
     np.testing.assert_array_equal(item["raster"].numpy(), expected)
     assert "raster" not in RequestDataset(index, raster_config=None)[3]
+    with pytest.raises(ValueError, match=r"split='dev' is for a dataset folder"):
+        RequestDataset(index, "dev")
     with pytest.raises(IndexError):
         ds[len(ds)]
 
