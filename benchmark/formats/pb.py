@@ -50,6 +50,14 @@ from benchmark.formats.wire import (
 from benchmark.io import atomic_path
 
 _CANONICAL_POINT = 20  # bytes of a points entry with x and y set: key, length 18, 0x09 + 8, 0x11 + 8
+_POINT = np.dtype(  # that entry as a packed record (the doubles are unaligned)
+    {
+        "names": ["key", "size", "x_key", "x", "y_key", "y"],
+        "formats": ["u1", "u1", "u1", "<f8", "u1", "<f8"],
+        "offsets": [0, 1, 2, 3, 11, 12],
+        "itemsize": _CANONICAL_POINT,
+    }
+)
 _MODES_PER_CHUNK = 100_000  # weighted trajectories decoded per pass (about 2.5 M points)
 _REQUESTS_PER_CHUNK = 20_000  # requests encoded per pass
 
@@ -159,19 +167,20 @@ def _points(
     xy = np.zeros((n_owners, HORIZON_STEPS, 2), dtype=np.float64)
     count = np.zeros(n_owners, dtype=np.int64)
     # Fast path: one payload of T points each with x and y set (the usual encoding): copy whole
-    # 500-byte blocks and read the doubles at fixed offsets.
+    # 500-byte blocks and read them as packed records.
     single = np.ones(owner.size, dtype=bool)
     single[1:] &= owner[1:] != owner[:-1]
     single[:-1] &= owner[1:] != owner[:-1]
     width = HORIZON_STEPS * _CANONICAL_POINT
     fast = np.flatnonzero(single & (end - start == width))
     if fast.size:
-        block = _windows(buf, width)[start[fast]].reshape(-1, HORIZON_STEPS, _CANONICAL_POINT)
-        ok = (block[:, :, 0] == 0x0A) & (block[:, :, 1] == 18) & (block[:, :, 2] == 0x09) & (block[:, :, 11] == 0x11)
+        points = _windows(buf, width)[start[fast]].view(_POINT).reshape(fast.size, HORIZON_STEPS)  # (R', T)
+        ok = (points["key"] == 0x0A) & (points["size"] == 18) & (points["x_key"] == 0x09) & (points["y_key"] == 0x11)
         ok = ok.all(axis=1)
-        fast, block = fast[ok], block[ok]
-        xy[owner[fast], :, 0] = np.ascontiguousarray(block[:, :, 3:11]).view("<f8")[..., 0]
-        xy[owner[fast], :, 1] = np.ascontiguousarray(block[:, :, 12:20]).view("<f8")[..., 0]
+        if not ok.all():
+            fast, points = fast[ok], points[ok]
+        xy[owner[fast], :, 0] = points["x"]
+        xy[owner[fast], :, 1] = points["y"]
         count[owner[fast]] = HORIZON_STEPS
     slow = np.ones(owner.size, dtype=bool)
     slow[fast] = False
