@@ -32,6 +32,7 @@ brier_min_fde, min_ade_1s .. min_fde_5s); ``r_auc_ci95``, ``f_auc``, ``f95`` whe
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -232,6 +233,8 @@ def check_output_path(path: str | os.PathLike[str], suffixes: tuple[str, ...]) -
     if suffix not in suffixes:
         wanted = " or ".join(suffixes)
         raise BenchmarkError(f"output {os.fspath(path)} must end in {wanted}; got {suffix or 'no suffix'!r}")
+    if suffix == ".parquet" and importlib.util.find_spec("pyarrow") is None:
+        raise BenchmarkError(f"writing {os.fspath(path)} needs pyarrow (pip install 'shifts-bench[report]'); or use .csv")
     return suffix
 
 

@@ -218,3 +218,16 @@ def test_workers_do_not_change_the_result():
     a, b = one.to_json_dict(), two.to_json_dict()
     assert a["config"].pop("workers") == 1 and b["config"].pop("workers") == 2
     assert a == b
+
+
+def test_parquet_without_pyarrow_is_a_clear_error(monkeypatch, tmp_path):
+    import importlib.util
+
+    from benchmark.errors import BenchmarkError
+    from benchmark.evaluate import check_output_path
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pyarrow" else real(name, *a))
+    with pytest.raises(BenchmarkError, match=r"per.parquet needs pyarrow .*; or use .csv"):
+        check_output_path(tmp_path / "per.parquet", (".parquet", ".csv"))
+    assert check_output_path(tmp_path / "per.csv", (".parquet", ".csv")) == ".csv"
