@@ -15,6 +15,7 @@ from benchmark.metrics import (
     fde,
     metric_names,
     per_request_metrics,
+    r_auc_many,
 )
 
 T = 25
@@ -203,6 +204,15 @@ def test_other_horizon_lengths_keep_only_the_horizons_that_fit(t):
         np.testing.assert_allclose(got[name], want[name], rtol=1e-12, atol=1e-12, err_msg=name)
 
 
+def test_distances_round_exactly_as_numpy_norm():
+    traj, weights, truth = random_inputs(np.random.default_rng(16), n=200, k=1)
+    traj = traj + np.random.default_rng(17).normal(size=traj.shape).astype(np.float32)
+    d = np.linalg.norm(traj[:, 0].astype(np.float64) - truth.astype(np.float64), axis=-1)  # (N, T)
+    got = scored(traj, weights, truth)
+    np.testing.assert_array_equal(got["min_fde"], d[:, -1])
+    np.testing.assert_array_equal(got["min_fde_1s"], d[:, 4])
+
+
 def test_per_mode_pieces_match_numpy_norm():
     traj, _, truth = random_inputs(np.random.default_rng(9), n=7, k=4)
     d = np.linalg.norm(traj.astype(np.float64) - truth.astype(np.float64)[:, None], axis=-1)
@@ -214,14 +224,18 @@ def test_per_mode_pieces_match_numpy_norm():
 # ---------------------------------------------------------------- properties
 
 
-def test_request_order_does_not_matter():
+def test_request_order_does_not_matter_for_any_value_or_aggregate():
     rng = np.random.default_rng(10)
     traj, weights, truth = random_inputs(rng, n=50)
+    uncertainty = rng.integers(0, 6, size=50).astype(float)  # tied U
     perm = rng.permutation(50)
     a = scored(traj, weights, truth)
     b = scored(traj[perm], weights[perm], truth[perm])
+    aucs_a, aucs_b = r_auc_many(a, uncertainty), r_auc_many(b, uncertainty[perm])
     for name in a:
         np.testing.assert_array_equal(a[name][perm], b[name])
+        assert np.mean(a[name]) == pytest.approx(np.mean(b[name]), rel=1e-14)
+        assert aucs_a[name] == pytest.approx(aucs_b[name], rel=1e-13)
 
 
 def test_mode_order_does_not_matter_when_weights_move_with_modes():
