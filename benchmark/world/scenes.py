@@ -29,7 +29,7 @@ from benchmark.world.citymap import CityMap, light_state, path_graph
 from benchmark.world.convert import front_to_centre, heading_vectors, sumo_angle_to_yaw, to_agent_frame
 from benchmark.world.demand import PEDESTRIAN_DIMS_M
 from benchmark.world.simulate import Recording, Tracks
-from benchmark.world.weather import Weather, draw_conditions
+from benchmark.world.weather import Conditions, Weather, draw_conditions
 
 PAST, FUTURE = 25, 25
 WINDOW = PAST + FUTURE
@@ -115,7 +115,7 @@ def _fill_vehicle(track: pb.VehicleTrack, tid: int, s: dict[str, np.ndarray], i:
     track.yaw = s["yaw"][i, j]
 
 
-def _noisy(s: dict[str, np.ndarray], rows: np.ndarray, cond, rng: np.random.Generator) -> dict[str, np.ndarray]:
+def _noisy(s: dict[str, np.ndarray], rows: np.ndarray, cond: Conditions, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """Recorded copies of the states of ``rows``: tracking noise on position, velocity and yaw."""
     n = len(rows)
     out = {k: v[rows].copy() for k, v in s.items()}
@@ -193,7 +193,27 @@ def cut_run(
     return scenes, rejected
 
 
-def _scene(win, states, peds, e, is_bad, bad, rec, city_map, style, w, cfg, rng, run_key, s0) -> CutScene | str:
+def _scene(
+    win: dict[str, np.ndarray],
+    states: dict[str, np.ndarray],
+    peds: dict[str, np.ndarray],
+    e: int,
+    is_bad: np.ndarray,
+    bad: dict[int, str],
+    rec: Recording,
+    city_map: CityMap,
+    style: CityStyle,
+    w: Weather,
+    cfg: CutConfig,
+    rng: np.random.Generator,
+    run_key: str,
+    s0: int,
+) -> CutScene | str:
+    """The scene of ego row ``e`` of the window starting at step ``s0``, or the reason it is rejected.
+
+    ``win`` and ``states`` are the window's vehicles (SUMO rows and true Shifts states in world
+    coordinates), ``peds`` its pedestrians, ``is_bad``/``bad`` the vehicles with a jump or collision.
+    """
     x, y = states["x"], states["y"]
     dist = np.hypot(x - x[e], y - y[e])
     # the ego's sensors saw them in the past: vehicles that only show up in the future are left out
@@ -231,7 +251,7 @@ def _scene(win, states, peds, e, is_bad, bad, rec, city_map, style, w, cfg, rng,
         for i in np.nonzero(seen[:, j])[0]:
             _fill_vehicle(frame_tracks.tracks.add(), int(track_ids[i]), obs, int(i), j)
         _fill_vehicle((scene.past_ego_track if j < PAST else scene.future_ego_track).add(), 0, states, e, j)
-    _add_pedestrians(scene, peds, np.array([x[e], y[e]]), style, cond, cfg, rng)
+    _add_pedestrians(scene, peds, (x[e], y[e]), style, cond, cfg, rng)
     for i, row in zip(req, tag_lists(tags)):
         r = scene.prediction_requests.add()
         r.track_id = int(track_ids[i])
@@ -256,7 +276,16 @@ def _scene(win, states, peds, e, is_bad, bad, rec, city_map, style, w, cfg, rng,
     return CutScene(scene.id, scene.SerializeToString(), tags_dict, len(req), tuple(int(c) for c in tags.sum(axis=0)))
 
 
-def _add_pedestrians(scene: pb.Scene, peds, ego_xy, style: CityStyle, cond, cfg: CutConfig, rng) -> None:
+def _add_pedestrians(
+    scene: pb.Scene,
+    peds: dict[str, np.ndarray],
+    ego_xy: tuple[np.ndarray, np.ndarray],
+    style: CityStyle,
+    cond: Conditions,
+    cfg: CutConfig,
+    rng: np.random.Generator,
+) -> None:
+    """Add the pedestrians within the radius of the ego's (50,) track ``ego_xy``, with sensing noise."""
     if len(peds["codes"]) == 0:
         for j in range(WINDOW):
             (scene.past_pedestrian_tracks if j < PAST else scene.future_pedestrian_tracks).add()
