@@ -83,7 +83,8 @@ class CityStyle:
         tls_cycle_s: traffic-light cycle time; ``None`` keeps netconvert's default.
         turn_pockets: extra left-turn lanes of this length before signalised junctions (0 for none).
         vehicles_per_km_h: randomTrips ``--insertion-density`` (vehicles per hour per km of lane);
-            too high deadlocks right-before-left and all-way-stop towns.
+            too high deadlocks right-before-left towns and turns all-way-stop towns into creeping
+            queues within minutes.
         pedestrians_per_km_h: the same for pedestrians.
         fleet: probability of each :data:`VEHICLE_CLASSES` entry; sums to 1.
         speed_factor: mean desired speed as a multiple of the limit.
@@ -186,7 +187,7 @@ CITIES: dict[str, CityStyle] = {
             random_lanes=True,
             lane_width_m=3.6,
             speed_limit_ms=16.67,
-            vehicles_per_km_h=120.0,
+            vehicles_per_km_h=70.0,
             pedestrians_per_km_h=20.0,
             fleet=(("car", 0.60), ("suv", 0.25), ("van", 0.10), ("truck", 0.05)),
             speed_factor=1.05,
@@ -229,7 +230,7 @@ CITIES: dict[str, CityStyle] = {
             random_lanes=True,
             lane_width_m=3.7,
             speed_limit_ms=17.88,
-            vehicles_per_km_h=80.0,
+            vehicles_per_km_h=50.0,
             pedestrians_per_km_h=15.0,
             fleet=(("car", 0.45), ("suv", 0.35), ("van", 0.10), ("truck", 0.07), ("bus", 0.03)),
             speed_factor=1.15,
