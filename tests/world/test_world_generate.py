@@ -133,3 +133,11 @@ def test_data_layer_reads_every_scene_and_request(tiny_root: Path):
         assert splits[f"{name}_in"].requests == moscow > 0
         assert splits[f"{name}_shifted"].ood_requests == splits[f"{name}_shifted"].requests == sum(
             v["requests"] for v in by.values()) - moscow > 0
+
+
+def test_ensure_benchmark_reuses_a_finished_folder(tiny_root: Path):
+    from benchmark.world import ensure_benchmark
+
+    before = (tiny_root / "manifest.json").stat().st_mtime_ns
+    assert ensure_benchmark("tiny", root=tiny_root, progress=False) == tiny_root
+    assert (tiny_root / "manifest.json").stat().st_mtime_ns == before
