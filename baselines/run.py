@@ -21,7 +21,7 @@ import torch
 from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, score_split, summary_metrics
 from baselines.registry import BaselineSpec, Predictor, config_from_dict, config_to_dict, get_baseline
 from baselines.checkpoint import load_checkpoint
-from baselines.train import EpochRecord, init_distributed, train
+from baselines.train import EpochRecord, init_distributed, shutdown_distributed, train
 from benchmark.errors import BenchmarkError
 from benchmark.evaluate import EvaluationResult
 from benchmark.formats import save_submission
@@ -201,14 +201,15 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
         Others: as :func:`train_baseline`; ``datasets`` must then also hold ``"eval"``.
 
     Returns:
-        The result on rank 0; None on the other ranks of a torchrun job.
+        The result on rank 0; None on the other ranks of a torchrun job. Under torchrun the process
+        group is left after training, so rank 0 predicts and scores alone.
     """
     resolve_config(get_baseline(name), preset, epochs)  # unknown names and presets fail before any work
     if datasets is None and data_dir is None:
         data_dir = default_data_dir()
     trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
                              seed=seed, runs_dir=runs_dir, progress=progress)
-    if torch.distributed.is_initialized() and torch.distributed.get_rank() != 0:
+    if shutdown_distributed() != 0:  # training was the distributed part; rank 0 predicts alone
         return None
     splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster)
     predictor = trained.predictor(device)

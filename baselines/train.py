@@ -156,6 +156,19 @@ def init_distributed(device: str = "cpu") -> DistributedContext:
     return DistributedContext(dist.get_rank(), dist.get_world_size(), target)
 
 
+def shutdown_distributed() -> int:
+    """Leave the process group (all ranks together), if one was joined; returns this process's rank.
+
+    The barrier first keeps a rank from tearing down its gloo/NCCL threads while another still talks to it.
+    """
+    if not (dist.is_available() and dist.is_initialized()):
+        return 0
+    rank = dist.get_rank()
+    dist.barrier()
+    dist.destroy_process_group()
+    return rank
+
+
 def epoch_order(dataset: Any, seed: int, grouped: bool = True) -> np.ndarray:
     """(N,) the order of one epoch: the data layer's seeded order for a ``RequestDataset`` (scenes
     shuffled, and requests within them, scenes kept together when ``grouped``), else a seeded permutation."""

@@ -65,14 +65,10 @@ def run_baseline(
     _check_device(device)
     from baselines.run import run_baseline as run
 
-    import torch.distributed as dist
-
     out = out or Path("submissions") / f"{name}.npz"
     result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out, pb=pb, seed=seed,
                  runs_dir=runs_dir, team=team, progress=True)
-    if dist.is_initialized():
-        dist.destroy_process_group()
-    if result is None:  # a non-zero rank of a torchrun job
+    if result is None:  # the other ranks of a torchrun job: rank 0 reports
         return
     trained = result.trained
     console.print(_results_table({"dev": result.dev_result, "eval": result.eval_result},
@@ -97,17 +93,13 @@ def train_baseline(
     """Train only; runs under `torchrun --nproc_per_node N -m benchmark train-baseline ...` (docs/training.md)."""
     console = _console()
     _check_device(device)
-    import torch.distributed as dist
-
     from baselines.run import train_baseline as train
+    from baselines.train import shutdown_distributed
 
     trained = train(name, preset, data_dir=data, epochs=epochs, device=device, seed=seed, runs_dir=runs_dir,
                     progress=True)
-    if dist.is_initialized():
-        rank = dist.get_rank()
-        dist.destroy_process_group()
-        if rank != 0:
-            return
+    if shutdown_distributed() != 0:
+        return
     for m, history in enumerate(trained.history):
         best = min(history, key=lambda r: r.dev.get("cnll_in", r.dev.get("cnll_all", r.loss)), default=None)
         if best is not None:

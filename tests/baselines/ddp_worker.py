@@ -28,15 +28,13 @@ def job():
 
 
 def main(out_dir: str) -> None:
-    import torch.distributed as dist
-
-    from baselines.train import init_distributed, train
+    from baselines.train import init_distributed, shutdown_distributed, train
 
     torch.set_num_threads(1)
     ctx = init_distributed("cpu")
     spec, config, data = job()
     train(spec.factory(config, 0), config.train, data, out_dir=out_dir, seed=0, device=ctx.device)
-    dist.destroy_process_group()
+    shutdown_distributed()
 
 
 if __name__ == "__main__":
