@@ -98,7 +98,7 @@ def _numpy(x: Any) -> np.ndarray:
 
 SPEC = BaselineSpec(
     name="constant_velocity",
-    description="kinematic roll-outs of the current velocity (5 accelerations / yaw rates), U from speed, acceleration",
+    description="kinematic roll-outs of the current velocity (5 accelerations, yaw rates); U from speed, acceleration",
     config_cls=ConstantVelocityConfig,
     presets={
         "default": ConstantVelocityConfig(),

@@ -54,7 +54,7 @@ def run_baseline(
     data: Data = None,
     epochs: Epochs = None,
     device: Device = "cpu",
-    out: Annotated[Path | None, typer.Option("--out", help="Submission path [default: submissions/NAME.npz].")] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="Submission path (default: submissions/NAME.npz).")] = None,
     pb: Pb = False,
     seed: Seed = 0,
     runs_dir: RunsDir = Path("runs"),
