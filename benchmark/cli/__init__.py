@@ -6,6 +6,7 @@ app and turns the library's :class:`~benchmark.errors.BenchmarkError` into a mes
 
 from __future__ import annotations
 
+import os
 import sys
 
 import typer
@@ -28,6 +29,8 @@ app.add_typer(list_app, name="list")
 err_console = Console(stderr=True, highlight=False)
 
 EXIT_INVALID_INPUT = 2
+# threads for scoring and the bootstrap: all cores, at most two (the results do not depend on it)
+DEFAULT_WORKERS = max(1, min(2, os.cpu_count() or 1))
 
 
 def _register_commands() -> None:
@@ -41,7 +44,7 @@ def main() -> None:
     try:
         app()
     except BenchmarkError as error:
-        err_console.print(f"error: {error}", markup=False)
+        err_console.print(f"error: {error}", markup=False, soft_wrap=True)
         sys.exit(EXIT_INVALID_INPUT)
     except KeyboardInterrupt:
         err_console.print("interrupted", markup=False)

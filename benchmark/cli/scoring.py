@@ -14,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from benchmark.cli import EXIT_INVALID_INPUT, app, err_console
+from benchmark.cli import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console
 from benchmark.errors import BenchmarkError, InvalidInputError
 
 MAX_LISTED = 1000  # problems printed in full before the report summarises the rest (counts stay exact)
@@ -101,7 +101,9 @@ def evaluate(
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of the bootstrap resampling."),
     resamples: int = typer.Option(1000, "--resamples", min=0, help="Scene bootstrap resamples (0: no intervals)."),
-    workers: int = typer.Option(1, "--workers", min=1, help="Threads for scoring; results do not depend on it."),
+    workers: int = typer.Option(
+        DEFAULT_WORKERS, "--workers", min=1, help="Threads for scoring; results do not depend on it."
+    ),
     normalize_weights: Normalization | None = typer.Option(
         None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
     ),
