@@ -1,3 +1,91 @@
-"""Commands of the `leaderboard` room."""
+"""``bench leaderboard``, ``bench report`` and ``bench challenge prepare``."""
 
 from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from benchmark.cli import app
+
+challenge_app = typer.Typer(help="Run a challenge: publish scenes without futures, keep the ground truth.",
+                            no_args_is_help=True)
+app.add_typer(challenge_app, name="challenge")
+
+console = Console(highlight=False)
+
+Submissions = Annotated[list[Path] | None, typer.Argument(
+    help="Submission files (.npz, .pb) or folders of them; default: submissions/.", show_default=False)]
+GroundTruthOption = Annotated[Path, typer.Option("--ground-truth", "-g", help="The ground-truth file to score against.")]
+Resamples = Annotated[int, typer.Option(help="Scene-bootstrap resamples of every interval and paired test.")]
+Seed = Annotated[int, typer.Option(help="Seed of all resampling.")]
+MinTagCount = Annotated[int, typer.Option(help="Hide per-tag cells with fewer requests than this.")]
+CacheDir = Annotated[Path, typer.Option(help="Where scored submissions are cached.")]
+NoCache = Annotated[bool, typer.Option("--no-cache", help="Score every submission again; write no cache.")]
+
+
+def _board(submissions: list[Path] | None, ground_truth: Path, n_resamples: int, seed: int, min_tag_count: int,
+           cache_dir: Path, no_cache: bool):  # noqa: ANN202  (the Leaderboard type is imported lazily)
+    from benchmark.leaderboard import LeaderboardConfig, leaderboard
+
+    config = LeaderboardConfig(n_resamples=n_resamples, seed=seed, min_tag_count=min_tag_count)
+    return leaderboard(submissions or (), ground_truth=ground_truth, config=config,
+                       cache_dir=None if no_cache else cache_dir)
+
+
+@app.command("leaderboard")
+def leaderboard_command(
+    submissions: Submissions = None,
+    ground_truth: GroundTruthOption = ...,
+    out: Annotated[Path, typer.Option(help="Folder for leaderboard.csv/.json/.md.")] = Path("reports/leaderboard"),
+    n_resamples: Resamples = 1000,
+    seed: Seed = 0,
+    min_tag_count: MinTagCount = 30,
+    cache_dir: CacheDir = Path(".bench-cache"),
+    no_cache: NoCache = False,
+) -> None:
+    """Score and rank submissions by R-AUC of cNLL; print the tables and write CSV, JSON and Markdown."""
+    from benchmark.report.writers import rich_tables, write_tables
+
+    board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache)
+    for table in rich_tables(board):
+        console.print(table)
+    paths = write_tables(board, out)
+    console.print(f"wrote {', '.join(str(p) for p in paths.values())}", markup=False)
+
+
+@app.command("report")
+def report_command(
+    submissions: Submissions = None,
+    ground_truth: GroundTruthOption = ...,
+    out: Annotated[Path, typer.Option(help="Report folder (index.html and the tables).")] = Path("reports/latest"),
+    title: Annotated[str, typer.Option(help="Page title.")] = "Shifts motion prediction leaderboard",
+    n_resamples: Resamples = 1000,
+    seed: Seed = 0,
+    min_tag_count: MinTagCount = 30,
+    cache_dir: CacheDir = Path(".bench-cache"),
+    no_cache: NoCache = False,
+) -> None:
+    """Write the self-contained HTML report (and the tables) for the ranked submissions."""
+    from benchmark.report.writers import write_report
+
+    board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache)
+    paths = write_report(board, out, title=title)
+    console.print(f"wrote {paths['html']} ({len(board.entries)} entries)", markup=False)
+
+
+@challenge_app.command("prepare")
+def challenge_prepare_command(
+    dataset: Annotated[Path, typer.Argument(help="A Shifts dataset folder (<root>/<split>_pb/...).")],
+    out: Annotated[Path, typer.Option(help="Public folder: the scenes without their futures.")],
+    ground_truth: Annotated[Path, typer.Option("--ground-truth", "-g", help="Where to write the private ground truth.")],
+    split: Annotated[str, typer.Option(help="The split to publish.")] = "evaluation",
+) -> None:
+    """Publish a split's scenes without futures and write its ground truth, kept private."""
+    from benchmark.challenge import prepare_challenge
+
+    summary = prepare_challenge(dataset, out, ground_truth, split=split)
+    console.print(f"wrote {summary.n_scenes} scenes ({summary.n_requests} requests) to {summary.public_dir}; "
+                  f"ground truth {summary.ground_truth_path} (keep it private)", markup=False)

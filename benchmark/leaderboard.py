@@ -1,0 +1,409 @@
+"""The leaderboard: collect submissions, score each once, rank, and compare every entry with the leader.
+
+Ranking follows the Shifts challenge: entries are ordered by the R-AUC of cNLL on the full
+evaluation set (in-distribution and shifted requests together), lower is better. Tie rule: entries
+whose R-AUC cNLL is equal (compared as float64 values) are ordered by mean cNLL, then by minADE, then
+by entry id (the file name), so that the order never depends on the order the files were given in.
+The in-distribution and shifted tables are ranked the same way on their own subset.
+
+For every entry but the leader of a table, a paired scene bootstrap on the same requests (the same
+resampled scenes for both entries) gives the difference in R-AUC cNLL to the leader, its 95% interval
+and a two-sided p-value; the gap is called significant when ``p < alpha``.
+"""
+
+from __future__ import annotations
+
+import math
+import unicodedata
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from benchmark.errors import BenchmarkError
+from benchmark.provenance import provenance
+from benchmark.report.cache import DEFAULT_CACHE_DIR, CachedScore, ScoreCache, cache_key, file_sha256
+from benchmark.report.columns import COLUMNS, RANK_COLUMN, Estimate, estimate_cells, paired_rank_test
+from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_RESULTS
+from benchmark.report.shift import ShiftAnalysis, shift_analysis
+
+LEADERBOARD_SCHEMA_VERSION = 1
+SUBSETS = ("full", "in_distribution", "shifted")
+SUBMISSION_SUFFIXES = (".npz", ".pb")
+DEFAULT_SUBMISSIONS_DIR = Path("submissions")
+
+
+@dataclass(frozen=True)
+class LeaderboardConfig:
+    """How a leaderboard is scored and compared.
+
+    Attributes:
+        n_resamples: scene-bootstrap resamples for every interval and every paired test.
+        seed: seed of all resampling; the same seed gives the same intervals and p-values.
+        alpha: significance level of the paired test against the leader (two-sided).
+        min_tag_count: per-tag cells with fewer requests than this are hidden (too noisy to read).
+        curve_points: points kept from each retention curve for plots and the JSON record.
+    """
+
+    n_resamples: int = 1000
+    seed: int = 0
+    alpha: float = 0.05
+    min_tag_count: int = 30
+    curve_points: int = 201
+
+    def scoring_config(self) -> dict[str, Any]:
+        """The part of the config that changes an entry's evaluation (and so its cache key)."""
+        return {"n_resamples": self.n_resamples, "seed": self.seed}
+
+
+@dataclass(frozen=True, eq=False)
+class ScoredEntry:
+    """One scored submission.
+
+    Attributes:
+        entry_id: unique id within the leaderboard (the file name, or the path when names clash).
+        name: display name (team and method from the metadata, else the file stem), control
+            characters replaced; still untrusted text that every writer escapes.
+        path: the submission file.
+        sha256: hex sha256 of the submission file.
+        metadata: the submission's own metadata, untrusted.
+        result: the evaluation record (``EvaluationResult.to_json_dict()``).
+        per_request: one row per request in ground-truth order, with ``scene_id``, ``track_id``,
+            ``is_ood``, ``uncertainty``, every per-request metric and the tag columns.
+    """
+
+    entry_id: str
+    name: str
+    path: Path
+    sha256: str
+    metadata: Mapping[str, Any]
+    result: Mapping[str, Any]
+    per_request: pd.DataFrame
+
+
+@dataclass(frozen=True)
+class PairedComparison:
+    """An entry against the leader of its table on R-AUC cNLL.
+
+    Attributes:
+        difference: entry minus leader (>= 0 for every entry ranked below the leader).
+        low: lower end of the 95% paired-bootstrap interval of the difference.
+        high: upper end of that interval.
+        p_value: two-sided paired-bootstrap p-value of a zero difference.
+        significant: ``p_value < alpha``.
+    """
+
+    difference: float
+    low: float
+    high: float
+    p_value: float
+    significant: bool
+
+
+@dataclass(frozen=True)
+class Row:
+    """One entry in one subset table.
+
+    Attributes:
+        entry_id: which entry.
+        rank: 1-based rank within this table.
+        cells: column key -> estimate with its 95% interval.
+        versus_leader: the paired comparison with this table's leader; None for the leader itself.
+    """
+
+    entry_id: str
+    rank: int
+    cells: Mapping[str, Estimate]
+    versus_leader: PairedComparison | None
+
+
+@dataclass(frozen=True)
+class SubsetTable:
+    """The ranked table of one subset.
+
+    Attributes:
+        subset: ``"full"``, ``"in_distribution"`` or ``"shifted"``.
+        n_requests: requests in the subset.
+        n_scenes: scenes in the subset.
+        rows: in rank order.
+    """
+
+    subset: str
+    n_requests: int
+    n_scenes: int
+    rows: tuple[Row, ...]
+
+
+@dataclass(frozen=True)
+class GroundTruthInfo:
+    """What identifies the ground truth every entry was scored against."""
+
+    path: str
+    sha256: str
+    n_requests: int
+    n_shifted: int
+
+
+@dataclass(frozen=True, eq=False)
+class Leaderboard:
+    """Everything the tables and the report show, as one typed record.
+
+    Attributes:
+        entries: every scored entry, in overall rank order.
+        tables: subset -> ranked table.
+        shift: the in-distribution vs shifted analysis, curves and per-tag tables.
+        ground_truth: the ground truth's identity.
+        config: the leaderboard configuration.
+        provenance: schema/package version and git commit of the code that built it.
+        schema_version: of this record's JSON form.
+    """
+
+    entries: tuple[ScoredEntry, ...]
+    tables: Mapping[str, SubsetTable]
+    shift: ShiftAnalysis
+    ground_truth: GroundTruthInfo
+    config: LeaderboardConfig
+    provenance: Mapping[str, Any] = field(default_factory=provenance)
+    schema_version: int = LEADERBOARD_SCHEMA_VERSION
+
+    def entry(self, entry_id: str) -> ScoredEntry:
+        """The entry called ``entry_id``."""
+        for entry in self.entries:
+            if entry.entry_id == entry_id:
+                return entry
+        raise BenchmarkError(f"no entry {entry_id!r} in the leaderboard; entries: {[e.entry_id for e in self.entries]}")
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """A JSON-able dict of the whole record (NaN written as null)."""
+        return _json_safe(
+            {
+                "schema_version": self.schema_version,
+                **{k: v for k, v in self.provenance.items() if k != "schema_version"},
+                "config": asdict(self.config),
+                "ground_truth": asdict(self.ground_truth),
+                "ranking": {"metric": "cnll", "statistic": "r_auc", "subset": "full", "lower_is_better": True},
+                "columns": [asdict(c) for c in COLUMNS],
+                "entries": [
+                    {
+                        "entry_id": e.entry_id,
+                        "name": e.name,
+                        "file": e.path.name,
+                        "sha256": e.sha256,
+                        "metadata": dict(e.metadata),
+                        "n_requests": int(len(e.per_request)),
+                    }
+                    for e in self.entries
+                ],
+                "tables": {s: asdict(t) for s, t in self.tables.items()},
+                "shift": self.shift.to_json_dict(),
+                "published": {
+                    "caveat": PUBLISHED_CAVEAT,
+                    "rows": [asdict(r) for r in PUBLISHED_RESULTS],
+                },
+            }
+        )
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def collect_submissions(paths: Sequence[str | Path] = ()) -> list[Path]:
+    """The submission files named by ``paths``: files as given, folders searched (not recursively).
+
+    Args:
+        paths: files and folders; empty means the ``submissions/`` folder.
+
+    Returns:
+        Unique files ending in ``.npz`` or ``.pb``, in the order given (a folder's files sorted).
+
+    Raises:
+        BenchmarkError: a path does not exist, or nothing was found.
+    """
+    paths = list(paths) or [DEFAULT_SUBMISSIONS_DIR]
+    found: list[Path] = []
+    for raw in paths:
+        path = Path(raw)
+        if path.is_dir():
+            found += sorted(p for p in path.iterdir() if p.is_file() and p.suffix in SUBMISSION_SUFFIXES)
+        elif path.is_file():
+            found.append(path)
+        else:
+            raise BenchmarkError(f"submission path {str(path)!r} does not exist")
+    unique = list(dict.fromkeys(p.resolve() for p in found))
+    if not unique:
+        raise BenchmarkError(
+            f"no submission files (*{', *'.join(SUBMISSION_SUFFIXES)}) found in {', '.join(map(str, paths))}"
+        )
+    return unique
+
+
+def clean_text(text: object, max_length: int = 200) -> str:
+    """``text`` as a single printable line: control characters become U+FFFD, long text is cut.
+
+    This keeps terminal escape sequences and line breaks chosen by a participant out of the outputs;
+    it does not make the text safe for HTML or Markdown, which their writers escape.
+    """
+    out = "".join("\ufffd" if unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp") else c for c in str(text))
+    return out if len(out) <= max_length else out[: max_length - 1] + "\u2026"
+
+
+def display_name(metadata: Mapping[str, Any], path: Path) -> str:
+    """"team / method" from the metadata when given, else the file stem."""
+    parts = [str(metadata[k]).strip() for k in ("team", "method") if str(metadata.get(k, "")).strip()]
+    return clean_text(" / ".join(parts) if parts else path.stem)
+
+
+def _entry_ids(paths: Sequence[Path]) -> list[str]:
+    names = [p.name for p in paths]
+    return [p.name if names.count(p.name) == 1 else str(p) for p in paths]
+
+
+def _normalise_per_request(table: pd.DataFrame) -> pd.DataFrame:
+    if not {"scene_id", "track_id"} <= set(table.columns):
+        table = table.reset_index()
+    missing = {"scene_id", "track_id", "is_ood", "uncertainty", "cnll"} - set(table.columns)
+    if missing:
+        raise BenchmarkError(f"per-request table lacks columns {sorted(missing)}; has {list(table.columns)}")
+    return table.reset_index(drop=True)
+
+
+def score_submission(path: Path, submission_sha256: str, ground_truth: Any, ground_truth_sha256: str,
+                     config: LeaderboardConfig, cache: ScoreCache | None) -> CachedScore:
+    """Evaluate one submission file, through the cache when one is given.
+
+    Args:
+        path: the submission file (``.npz`` or ``.pb``).
+        submission_sha256: hex sha256 of that file (part of the cache key).
+        ground_truth: a loaded ``GroundTruth``.
+        ground_truth_sha256: hex sha256 of the ground-truth file (part of the cache key).
+        config: its ``scoring_config()`` is passed to ``evaluate`` and is part of the key.
+        cache: where scored entries are kept; None scores without caching.
+    """
+    from benchmark.evaluate import evaluate
+    from benchmark.formats import load_submission
+
+    key = cache_key(submission_sha256, ground_truth_sha256, config.scoring_config())
+    if cache is not None and (hit := cache.get(key)) is not None:
+        return hit
+    submission = load_submission(path)
+    result = evaluate(submission, ground_truth, **config.scoring_config())
+    score = CachedScore(result=result.to_json_dict(), metadata=_json_safe(dict(submission.metadata)),
+                        per_request=_normalise_per_request(result.per_request))
+    if cache is not None:
+        cache.put(key, score)
+    return score
+
+
+def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: LeaderboardConfig,
+                  cache: ScoreCache | None) -> tuple[list[ScoredEntry], GroundTruthInfo]:
+    """Load the ground truth once and score every submission file (each once, cached).
+
+    Returns:
+        The entries, in the order of ``paths``, and the ground truth's identity.
+    """
+    from benchmark.formats import load_ground_truth
+
+    gt_path = Path(ground_truth_path)
+    if not gt_path.is_file():
+        raise BenchmarkError(f"ground truth {str(gt_path)!r} does not exist")
+    gt_sha = file_sha256(gt_path)
+    ground_truth = load_ground_truth(gt_path)
+    gt_keys = pd.DataFrame({"scene_id": ground_truth.scene_id.astype(str), "track_id": ground_truth.track_id})
+    entries = []
+    for entry_id, path in zip(_entry_ids(paths), paths, strict=True):
+        sha = file_sha256(path)
+        score = score_submission(path, sha, ground_truth, gt_sha, config, cache)
+        per_request = gt_keys.merge(score.per_request, on=["scene_id", "track_id"], how="left", validate="1:1")
+        entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
+                                   score.metadata, score.result, per_request))
+    info = GroundTruthInfo(str(gt_path), gt_sha, int(ground_truth.n), int(np.sum(ground_truth.is_ood)))
+    return entries, info
+
+
+def _rank_key(cells: Mapping[str, Estimate], entry_id: str) -> tuple[float, float, float, str]:
+    def finite(x: float) -> float:  # an undefined value ranks last
+        return x if math.isfinite(x) else math.inf
+
+    return (finite(cells[RANK_COLUMN].value), finite(cells["cnll"].value), finite(cells["min_ade"].value), entry_id)
+
+
+def _subset_mask(per_request: pd.DataFrame, subset: str) -> np.ndarray:
+    is_ood = per_request["is_ood"].to_numpy(bool)
+    return {"full": np.ones_like(is_ood), "in_distribution": ~is_ood, "shifted": is_ood}[subset]
+
+
+def rank_subset(entries: Sequence[ScoredEntry], subset: str, config: LeaderboardConfig) -> SubsetTable:
+    """Rank ``entries`` on one subset and test each against that subset's leader.
+
+    Args:
+        entries: scored on the same ground truth (same requests in the same order).
+        subset: ``"full"``, ``"in_distribution"`` or ``"shifted"``.
+        config: resamples, seed and alpha.
+    """
+    mask = _subset_mask(entries[0].per_request, subset)
+    cells = {e.entry_id: estimate_cells(e, subset, mask, config) for e in entries}
+    ordered = sorted(entries, key=lambda e: _rank_key(cells[e.entry_id], e.entry_id))
+    leader = ordered[0]
+    rows = []
+    for rank, entry in enumerate(ordered, start=1):
+        comparison = None
+        if entry is not leader:
+            test = paired_rank_test(leader, entry, mask, config)
+            comparison = PairedComparison(test.difference, test.low, test.high, test.p_value,
+                                          bool(test.p_value < config.alpha))
+        rows.append(Row(entry.entry_id, rank, cells[entry.entry_id], comparison))
+    scenes = entries[0].per_request["scene_id"].to_numpy()[mask]
+    return SubsetTable(subset, int(mask.sum()), int(len(np.unique(scenes))), tuple(rows))
+
+
+def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthInfo,
+                      config: LeaderboardConfig = LeaderboardConfig()) -> Leaderboard:
+    """Rank scored entries and compute the shift analysis.
+
+    Args:
+        entries: at least one, all scored against ``ground_truth``.
+        ground_truth: identity of the ground truth.
+        config: the leaderboard configuration.
+    """
+    entries = list(entries)
+    if not entries:
+        raise BenchmarkError("a leaderboard needs at least one scored submission; got none")
+    tables = {s: rank_subset(entries, s, config) for s in SUBSETS}
+    by_id = {e.entry_id: e for e in entries}
+    ranked = tuple(by_id[row.entry_id] for row in tables["full"].rows)
+    return Leaderboard(ranked, tables, shift_analysis(ranked, tables, config), ground_truth, config)
+
+
+def leaderboard(submissions: Sequence[str | Path] = (), *, ground_truth: str | Path,
+                config: LeaderboardConfig = LeaderboardConfig(),
+                cache_dir: str | Path | None = DEFAULT_CACHE_DIR) -> Leaderboard:
+    """Collect, score (cached) and rank submissions against one ground truth: the ``bench leaderboard`` call.
+
+    Args:
+        submissions: files and folders; empty means ``submissions/``.
+        ground_truth: the ground-truth file.
+        config: the leaderboard configuration.
+        cache_dir: where scored entries are cached; None disables the cache.
+    """
+    paths = collect_submissions(submissions)
+    cache = ScoreCache(cache_dir) if cache_dir is not None else None
+    entries, info = score_entries(paths, ground_truth, config, cache)
+    return build_leaderboard(entries, info, config)

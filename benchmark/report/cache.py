@@ -1,0 +1,111 @@
+"""A content-addressed cache of scored submissions.
+
+A submission is scored once per (submission bytes, ground-truth bytes, scoring config, harness
+version): the cache key is the sha256 of those four, so editing either file, changing the seed or the
+number of resamples, or upgrading the harness gives a new key and the entry is scored again. An
+entry is a folder ``<cache>/<key>/`` with ``result.json`` (the evaluation record) and
+``per_request.parquet`` (the per-request table); the record also keeps the submission's
+metadata so that a cached entry is shown without reading the submission again. Both are written atomically and ``result.json``
+last, so a folder without it is ignored and overwritten.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from benchmark.io import atomic_path, atomic_write_text
+from benchmark.provenance import SCHEMA_VERSION, package_version
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CACHE_DIR = Path(".bench-cache")
+_CHUNK = 1 << 20
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex sha256 of a file's bytes, read in 1 MiB chunks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while chunk := handle.read(_CHUNK):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def cache_key(submission_sha256: str, ground_truth_sha256: str, config: Mapping[str, Any]) -> str:
+    """The key of one scoring: sha256 over both content hashes, the config and the harness version.
+
+    Args:
+        submission_sha256: hex sha256 of the submission file.
+        ground_truth_sha256: hex sha256 of the ground-truth file.
+        config: the scoring configuration (JSON-able); keys are sorted before hashing.
+    """
+    material = json.dumps(
+        {
+            "submission": submission_sha256,
+            "ground_truth": ground_truth_sha256,
+            "config": config,
+            "package_version": package_version(),
+            "schema_version": SCHEMA_VERSION,
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(material.encode("utf-8")).hexdigest()
+
+
+@dataclass(frozen=True)
+class CachedScore:
+    """What the cache holds for one scoring.
+
+    Attributes:
+        result: the evaluation record as written by ``EvaluationResult.to_json_dict()``.
+        metadata: the submission's own metadata (JSON-able, untrusted text).
+        per_request: one row per request, keyed by ``(scene_id, track_id)`` columns.
+    """
+
+    result: dict[str, Any]
+    metadata: dict[str, Any]
+    per_request: pd.DataFrame
+
+
+class ScoreCache:
+    """Read and write scored submissions under ``root``.
+
+    Args:
+        root: the cache folder; created on the first write.
+    """
+
+    def __init__(self, root: str | Path = DEFAULT_CACHE_DIR) -> None:
+        self.root = Path(root)
+
+    def _folder(self, key: str) -> Path:
+        return self.root / key
+
+    def get(self, key: str) -> CachedScore | None:
+        """The cached score for ``key``, or None when absent or unreadable (then it is re-scored)."""
+        folder = self._folder(key)
+        result_path, table_path = folder / "result.json", folder / "per_request.parquet"
+        if not result_path.is_file() or not table_path.is_file():
+            return None
+        try:
+            record = json.loads(result_path.read_text(encoding="utf-8"))
+            per_request = pd.read_parquet(table_path)
+            return CachedScore(result=record["result"], metadata=record["metadata"], per_request=per_request)
+        except (OSError, ValueError, KeyError, TypeError) as error:  # a damaged entry is a miss
+            log.warning("ignoring unreadable cache entry %s: %s", folder, error)
+            return None
+
+    def put(self, key: str, score: CachedScore) -> None:
+        """Store ``score`` under ``key``, the table first and the record last."""
+        folder = self._folder(key)
+        with atomic_path(folder / "per_request.parquet") as tmp:
+            score.per_request.to_parquet(tmp, index=False)
+        record = {"result": score.result, "metadata": score.metadata}
+        atomic_write_text(folder / "result.json", json.dumps(record, indent=1, sort_keys=True, default=str))

@@ -1,0 +1,222 @@
+"""The self-contained HTML report: one static page, no network requests.
+
+CSS and the sorting script are inlined, figures are base64 PNG ``data:`` URIs, and a Content
+Security Policy allows nothing else (no fetches, no external resources; only the page's own script
+and style, pinned by their sha256). Every string that came from a submission goes through
+:func:`esc` (``html.escape`` with quotes), which makes it safe both as element text and inside a
+quoted attribute; no submission text is ever placed inside the script.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import html
+import json
+import math
+from collections.abc import Mapping
+from importlib import resources
+from string import Template
+from typing import TYPE_CHECKING, Any
+
+from benchmark.report.columns import COLUMNS, COLUMNS_BY_KEY, Estimate
+from benchmark.report.plots import SUBSET_LABELS, horizon_figure, retention_figure, shifted_share_figure
+from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
+
+if TYPE_CHECKING:
+    from benchmark.leaderboard import Leaderboard, SubsetTable
+
+
+def esc(value: object) -> str:
+    """``value`` as text safe in HTML element content and in single- or double-quoted attributes."""
+    return html.escape(str(value), quote=True)
+
+
+def fmt(value: float | None) -> str:
+    """A number for display: ``n/a`` when undefined, fewer decimals as magnitude grows."""
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    magnitude = abs(value)
+    return f"{value:.1f}" if magnitude >= 100 else f"{value:.2f}" if magnitude >= 10 else f"{value:.3f}"
+
+
+def _sort_value(value: float | None) -> str:
+    return "" if value is None or not math.isfinite(value) else repr(float(value))
+
+
+def _template(name: str) -> str:
+    return resources.files("benchmark.report").joinpath("templates", name).read_text(encoding="utf-8")
+
+
+def _digest(text: str) -> str:
+    return "sha256-" + base64.b64encode(hashlib.sha256(text.encode("utf-8")).digest()).decode("ascii")
+
+
+def _img(png: bytes, alt: str) -> str:
+    return f'<img alt="{esc(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">'
+
+
+def _estimate_cell(estimate: Estimate) -> str:
+    interval = "" if not math.isfinite(estimate.low) else (
+        f'<span class="ci">[{fmt(estimate.low)}, {fmt(estimate.high)}]</span>')
+    return f'<td data-sort="{_sort_value(estimate.value)}">{fmt(estimate.value)}{interval}</td>'
+
+
+def _header(label: str, numeric: bool = True, direction: str | None = None, title: str = "") -> str:
+    arrow = {"lower": "lower is better", "higher": "higher is better"}.get(direction or "", "")
+    kind = "number" if numeric else "text"
+    css = "" if numeric else ' class="text"'
+    hint = f'<span class="dir">{esc(arrow)}</span>' if arrow else ""
+    return f'<th{css} data-type="{kind}" title="{esc(title or arrow)}">{esc(label)}{hint}</th>'
+
+
+def _ranked_table(board: Leaderboard, table: SubsetTable) -> str:
+    names = {e.entry_id: e.name for e in board.entries}
+    overall = {row.entry_id: row.rank for row in board.tables["full"].rows}
+    head = [_header("rank"), _header("overall rank"), _header("entry", numeric=False)]
+    head += [_header(c.label, direction=c.direction) for c in COLUMNS]
+    head += [_header("gap to leader (R-AUC cNLL)", direction="lower",
+                     title="entry minus leader, 95% paired scene-bootstrap interval"),
+             _header("p-value"), _header("significant", numeric=False)]
+    body = []
+    for row in table.rows:
+        cells = [f'<td data-sort="{row.rank}">{row.rank}</td>',
+                 f'<td data-sort="{overall[row.entry_id]}">{overall[row.entry_id]}</td>',
+                 f'<td class="text" data-sort="{esc(names[row.entry_id])}">{esc(names[row.entry_id])}</td>']
+        cells += [_estimate_cell(row.cells[c.key]) for c in COLUMNS]
+        v = row.versus_leader
+        if v is None:
+            cells += ['<td data-sort="0">leader</td>', '<td data-sort="">&ndash;</td>',
+                      '<td class="text" data-sort="">&ndash;</td>']
+        else:
+            cells += [_estimate_cell(Estimate(v.difference, v.low, v.high)),
+                      f'<td data-sort="{_sort_value(v.p_value)}">{fmt(v.p_value)}</td>',
+                      f'<td class="text {"yes" if v.significant else "no"}">{"yes" if v.significant else "no"}</td>']
+        body.append(f'<tr data-entry="{esc(row.entry_id)}">{"".join(cells)}</tr>')
+    return (f'<h3>{esc(SUBSET_LABELS[table.subset])} <span class="note">({table.n_requests} requests, '
+            f'{table.n_scenes} scenes)</span></h3>\n<div class="scroll"><table class="sortable" data-subset="{esc(table.subset)}">'
+            f'<thead><tr>{"".join(head)}</tr></thead><tbody>{"".join(body)}</tbody></table></div>')
+
+
+def _published_table() -> str:
+    head = _header("team / method", numeric=False) + "".join(_header(label, direction="lower")
+                                                            for _, label in PUBLISHED_COLUMNS)
+    head += _header("source", numeric=False)
+    rows = []
+    for r in PUBLISHED_RESULTS:
+        values = "".join(f'<td data-sort="{getattr(r, k)}">{published_text(getattr(r, k))}</td>'
+                         for k, _ in PUBLISHED_COLUMNS)
+        rows.append(f'<tr><td class="text">{esc(r.name)}</td>{values}<td class="text">{esc(r.source)}</td></tr>')
+    return (f'<h2 id="published">Reported on the real Shifts evaluation set</h2><p class="caveat">'
+            f'{esc(PUBLISHED_CAVEAT)}</p><table class="sortable" data-table="published"><thead><tr>{head}'
+            f'</tr></thead><tbody>{"".join(rows)}</tbody></table>')
+
+
+def _gap_table(board: Leaderboard) -> str:
+    keys = [c.key for c in COLUMNS if c.subset_only is None]
+    head = _header("entry", numeric=False) + "".join(
+        _header(f"{COLUMNS_BY_KEY[k].label}: in / shifted / \u0394", direction=COLUMNS_BY_KEY[k].direction)
+        for k in keys)
+    gaps = {(g.entry_id, g.column): g for g in board.shift.gaps}
+    rows = []
+    for entry in board.entries:
+        cells = "".join(
+            f'<td data-sort="{_sort_value(gaps[entry.entry_id, k].difference)}">{fmt(gaps[entry.entry_id, k].in_distribution)}'
+            f' / {fmt(gaps[entry.entry_id, k].shifted)}<span class="ci">\u0394 {fmt(gaps[entry.entry_id, k].difference)}'
+            f'</span></td>' for k in keys)
+        rows.append(f'<tr><td class="text">{esc(entry.name)}</td>{cells}</tr>')
+    return (f'<div class="scroll"><table class="sortable" data-table="gaps"><thead><tr>{head}</tr></thead>'
+            f'<tbody>{"".join(rows)}</tbody></table></div>')
+
+
+def _tag_tables(board: Leaderboard) -> str:
+    names = {e.entry_id: e.name for e in board.entries}
+    parts = []
+    for t in board.shift.tags:
+        head = _header(t.tag, numeric=False) + _header("requests") + _header("shifted")
+        head += "".join(_header(names[e.entry_id], direction="lower") for e in board.entries)
+        rows = []
+        for i, value in enumerate(t.values):
+            cells = "".join(
+                f'<td data-sort="{_sort_value(t.cells[e.entry_id][i])}">{fmt(t.cells[e.entry_id][i])}</td>'
+                if t.cells[e.entry_id][i] is not None else '<td class="hidden-cell" data-sort="">hidden</td>'
+                for e in board.entries)
+            rows.append(f'<tr><td class="text">{esc(value)}</td><td>{t.counts[i]}</td>'
+                        f'<td>{t.shifted_counts[i]}</td>{cells}</tr>')
+        parts.append(f'<h3>{esc(t.tag)}: mean {esc(t.metric)}</h3><div class="scroll"><table class="sortable" '
+                     f'data-table="tag"><thead><tr>{head}</tr></thead><tbody>{"".join(rows)}</tbody></table></div>')
+    if not parts:
+        return '<p class="note">The ground truth carries no tags.</p>'
+    minimum = board.config.min_tag_count
+    return f'<p class="note">Cells of rows with fewer than {minimum} requests are hidden.</p>' + "".join(parts)
+
+
+def _metadata_list(items: Mapping[str, Any]) -> str:
+    rows = []
+    for key, value in items.items():
+        text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
+        rows.append(f"<dt>{esc(key)}</dt><dd>{esc(text)}</dd>")
+    return f'<dl class="meta">{"".join(rows)}</dl>'
+
+
+def _entries(board: Leaderboard) -> str:
+    parts = []
+    for rank, e in enumerate(board.entries, start=1):
+        fixed = {"file": e.path.name, "sha256": e.sha256, "requests": len(e.per_request)}
+        parts.append(f'<div class="entry" data-entry="{esc(e.entry_id)}"><h3>#{rank} {esc(e.name)}</h3>'
+                     f'{_metadata_list(fixed)}{_metadata_list(dict(e.metadata))}</div>')
+    return "".join(parts)
+
+
+def _figures(board: Leaderboard, labels: Mapping[str, str]) -> tuple[str, str]:
+    retention = "".join(_img(retention_figure(board.shift.retention, labels, s), f"cNLL retention, {s}")
+                        for s in SUBSET_LABELS if any(c.subset == s for c in board.shift.retention))
+    share = _img(shifted_share_figure(board.shift.shifted_share, labels), "share of shifted requests retained")
+    horizons = (_img(horizon_figure(board.shift.horizons, labels), "minFDE by horizon")
+                if any(h.metric == "min_fde" for h in board.shift.horizons)
+                else '<p class="note">No per-horizon columns in the evaluation.</p>')
+    return retention + share, horizons
+
+
+def _footer(board: Leaderboard) -> str:
+    config = json.dumps(board.to_json_dict()["config"], indent=2, sort_keys=True)
+    gt = board.ground_truth
+    return (f'<footer><p>shifts-bench {esc(board.provenance.get("package_version"))}, git commit '
+            f'<code>{esc(board.provenance.get("git_commit") or "unknown")}</code>, report schema '
+            f'{board.schema_version}. Ground truth <code>{esc(gt.path)}</code>, sha256 '
+            f'<code data-gt-sha256="{esc(gt.sha256)}">{esc(gt.sha256)}</code>, {gt.n_requests} requests '
+            f'({gt.n_shifted} shifted).</p><p>Configuration:</p><pre>{esc(config)}</pre></footer>')
+
+
+def render_html(board: Leaderboard, title: str = "Shifts motion prediction leaderboard") -> str:
+    """The whole report page for ``board`` as one string."""
+    labels = {e.entry_id: f"#{i} {e.name}" for i, e in enumerate(board.entries, start=1)}
+    curves, horizons = _figures(board, labels)
+    cfg = board.config
+    body = "\n".join([
+        f"<h1>{esc(title)}</h1>",
+        f'<p class="lead">{len(board.entries)} entries scored on {board.ground_truth.n_requests} requests '
+        f'({board.ground_truth.n_shifted} shifted). Ranked by R-AUC of cNLL on the full set, lower is better; '
+        f'ties go to the lower cNLL, then the lower minADE, then the entry id. Intervals are 95% scene-bootstrap '
+        f'intervals ({cfg.n_resamples} resamples, seed {cfg.seed}); "significant" is a paired scene bootstrap of '
+        f'the R-AUC cNLL gap to the table\'s leader at p &lt; {cfg.alpha}. Click a column header to sort.</p>',
+        '<h2 id="ranking">Ranking</h2>',
+        *(_ranked_table(board, board.tables[s]) for s in ("full", "in_distribution", "shifted")),
+        _published_table(),
+        '<h2 id="shift">Shift analysis</h2><h3>In-distribution vs shifted</h3>',
+        _gap_table(board),
+        "<h3>Retention curves and shifted share</h3>",
+        '<p class="note">Rejecting the most uncertain requests first (their error counted as 0); random and '
+        "optimal rejection for reference. The last figure shows the share of shifted requests among those "
+        "retained: a useful uncertainty rejects shifted requests first.</p>",
+        curves,
+        '<h2 id="horizons">Error by horizon</h2>', horizons,
+        '<h2 id="tags">By tag</h2>', _tag_tables(board),
+        '<h2 id="entries">Entries</h2>', _entries(board),
+        _footer(board),
+    ])
+    css, js = _template("report.css").strip("\n"), _template("sort.js")
+    # the template wraps the style in one newline on each side; the hash covers exactly that text
+    csp = (f"default-src 'none'; img-src data:; style-src '{_digest(chr(10) + css + chr(10))}'; "
+           f"script-src '{_digest(js)}'; base-uri 'none'; form-action 'none'")
+    return Template(_template("report.html")).substitute(csp=csp, title=esc(title), css=css, js=js, body=body)
