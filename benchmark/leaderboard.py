@@ -14,7 +14,6 @@ and a two-sided p-value; the gap is called significant when ``p < alpha``.
 from __future__ import annotations
 
 import math
-import unicodedata
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -29,6 +28,7 @@ from benchmark.report.cache import DEFAULT_CACHE_DIR, CachedScore, ScoreCache, c
 from benchmark.report.columns import COLUMNS, RANK_COLUMN, Estimate, estimate_cells, paired_rank_test
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_RESULTS
 from benchmark.report.shift import ShiftAnalysis, shift_analysis
+from benchmark.report.text import clean_text
 
 LEADERBOARD_SCHEMA_VERSION = 1
 SUBSETS = ("full", "in_distribution", "shifted")
@@ -253,16 +253,6 @@ def collect_submissions(paths: Sequence[str | Path] = ()) -> list[Path]:
             f"no submission files (*{', *'.join(SUBMISSION_SUFFIXES)}) found in {', '.join(map(str, paths))}"
         )
     return unique
-
-
-def clean_text(text: object, max_length: int = 200) -> str:
-    """``text`` as a single printable line: control characters become U+FFFD, long text is cut.
-
-    This keeps terminal escape sequences and line breaks chosen by a participant out of the outputs;
-    it does not make the text safe for HTML or Markdown, which their writers escape.
-    """
-    out = "".join("\ufffd" if unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp") else c for c in str(text))
-    return out if len(out) <= max_length else out[: max_length - 1] + "\u2026"
 
 
 def display_name(metadata: Mapping[str, Any], path: Path) -> str:

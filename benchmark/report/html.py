@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import html
 import json
 import math
 from collections.abc import Mapping
@@ -21,15 +20,11 @@ from typing import TYPE_CHECKING, Any
 
 from benchmark.report.columns import COLUMNS, COLUMNS_BY_KEY, Estimate
 from benchmark.report.plots import SUBSET_LABELS, horizon_figure, retention_figure, shifted_share_figure
+from benchmark.report.text import clean_text, esc
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
 
 if TYPE_CHECKING:
     from benchmark.leaderboard import Leaderboard, SubsetTable
-
-
-def esc(value: object) -> str:
-    """``value`` as text safe in HTML element content and in single- or double-quoted attributes."""
-    return html.escape(str(value), quote=True)
 
 
 def fmt(value: float | None) -> str:
@@ -74,16 +69,17 @@ def _ranked_table(board: Leaderboard, table: SubsetTable) -> str:
     names = {e.entry_id: e.name for e in board.entries}
     overall = {row.entry_id: row.rank for row in board.tables["full"].rows}
     head = [_header("rank"), _header("overall rank"), _header("entry", numeric=False)]
-    head += [_header(c.label, direction=c.direction) for c in COLUMNS]
-    head += [_header("gap to leader (R-AUC cNLL)", direction="lower",
-                     title="entry minus leader, 95% paired scene-bootstrap interval"),
+    head += [_header(COLUMNS[0].label, direction=COLUMNS[0].direction),
+             _header("gap to leader", direction="lower", title="R-AUC cNLL of the entry minus the leader's, "
+                     "with its 95% paired scene-bootstrap interval"),
              _header("p-value"), _header("significant", numeric=False)]
+    head += [_header(c.label, direction=c.direction) for c in COLUMNS[1:]]
     body = []
     for row in table.rows:
         cells = [f'<td data-sort="{row.rank}">{row.rank}</td>',
                  f'<td data-sort="{overall[row.entry_id]}">{overall[row.entry_id]}</td>',
                  f'<td class="text" data-sort="{esc(names[row.entry_id])}">{esc(names[row.entry_id])}</td>']
-        cells += [_estimate_cell(row.cells[c.key]) for c in COLUMNS]
+        cells.append(_estimate_cell(row.cells[COLUMNS[0].key]))
         v = row.versus_leader
         if v is None:
             cells += ['<td data-sort="0">leader</td>', '<td data-sort="">&ndash;</td>',
@@ -92,6 +88,7 @@ def _ranked_table(board: Leaderboard, table: SubsetTable) -> str:
             cells += [_estimate_cell(Estimate(v.difference, v.low, v.high)),
                       f'<td data-sort="{_sort_value(v.p_value)}">{fmt(v.p_value)}</td>',
                       f'<td class="text {"yes" if v.significant else "no"}">{"yes" if v.significant else "no"}</td>']
+        cells += [_estimate_cell(row.cells[c.key]) for c in COLUMNS[1:]]
         body.append(f'<tr data-entry="{esc(row.entry_id)}">{"".join(cells)}</tr>')
     return (f'<h3>{esc(SUBSET_LABELS[table.subset])} <span class="note">({table.n_requests} requests, '
             f'{table.n_scenes} scenes)</span></h3>\n<div class="scroll"><table class="sortable" data-subset="{esc(table.subset)}">'
@@ -155,7 +152,7 @@ def _metadata_list(items: Mapping[str, Any]) -> str:
     rows = []
     for key, value in items.items():
         text = value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
-        rows.append(f"<dt>{esc(key)}</dt><dd>{esc(text)}</dd>")
+        rows.append(f"<dt>{esc(clean_text(key))}</dt><dd>{esc(clean_text(text, 4000, keep=chr(10)))}</dd>")
     return f'<dl class="meta">{"".join(rows)}</dl>'
 
 

@@ -7,10 +7,8 @@ syntax, CSV neutralises cells a spreadsheet would run as a formula, rich shows n
 
 from __future__ import annotations
 
-import html
 import json
 import math
-import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,25 +20,13 @@ from benchmark.io import atomic_write_text
 from benchmark.report.columns import COLUMNS, Estimate
 from benchmark.report.html import fmt, render_html
 from benchmark.report.plots import SUBSET_LABELS
+from benchmark.report.text import csv_text, markdown_text
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
 
 if TYPE_CHECKING:
     from benchmark.leaderboard import Leaderboard
 
-_MARKDOWN_SPECIAL = re.compile(r"([\\`*_{}\[\]()#+\-.!|~>])")
-_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 _ARROW = {"lower": "\u2193", "higher": "\u2191"}
-
-
-def markdown_text(text: object) -> str:
-    """``text`` safe in a Markdown table cell: HTML escaped, Markdown syntax and pipes backslashed."""
-    return _MARKDOWN_SPECIAL.sub(r"\\\1", html.escape(str(text), quote=True))
-
-
-def csv_text(text: object) -> str:
-    """``text`` safe in a CSV cell opened by a spreadsheet: a leading formula character is quoted."""
-    text = str(text)
-    return "'" + text if text.startswith(_FORMULA_START) else text
 
 
 def _interval(e: Estimate) -> str:
@@ -92,15 +78,15 @@ def render_markdown(board: Leaderboard) -> str:
              f"Ground truth sha256 `{board.ground_truth.sha256}`.", ""]
     for subset, table in board.tables.items():
         lines += [f"## {SUBSET_LABELS[subset]} ({table.n_requests} requests)", ""]
-        header = ["rank", "entry"] + [f"{c.label} {_ARROW[c.direction]}" for c in COLUMNS]
-        header += ["gap to leader \u2193", "p", "significant"]
+        header = ["rank", "entry", f"{COLUMNS[0].label} \u2193", "gap to leader \u2193", "p", "significant"]
+        header += [f"{c.label} {_ARROW[c.direction]}" for c in COLUMNS[1:]]
         lines += ["| " + " | ".join(markdown_text(h) for h in header) + " |", "|" + "---|" * len(header)]
         for row in table.rows:
             v = row.versus_leader
-            cells = [str(row.rank), markdown_text(names[row.entry_id])]
-            cells += [markdown_text(_interval(row.cells[c.key])) for c in COLUMNS]
+            cells = [str(row.rank), markdown_text(names[row.entry_id]), markdown_text(_interval(row.cells[COLUMNS[0].key]))]
             cells += ([markdown_text(_interval(Estimate(v.difference, v.low, v.high))), fmt(v.p_value),
                        "yes" if v.significant else "no"] if v else ["leader", "", ""])
+            cells += [markdown_text(_interval(row.cells[c.key])) for c in COLUMNS[1:]]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     lines += ["## Reported on the real Shifts evaluation set (not comparable)", "", markdown_text(PUBLISHED_CAVEAT), "",
@@ -120,16 +106,17 @@ def rich_tables(board: Leaderboard) -> list[Table]:
         table = Table(title=f"{SUBSET_LABELS[subset]} ({t.n_requests} requests)", title_justify="left")
         table.add_column("#", justify="right")
         table.add_column("entry", overflow="fold", max_width=28)
-        for c in COLUMNS:
-            table.add_column(Text(f"{c.label} {_ARROW[c.direction]}"), justify="right")
-        table.add_column(Text("gap \u2193 [95%]"), justify="right")
+        table.add_column(Text(f"{COLUMNS[0].label} \u2193"), justify="right")
+        table.add_column(Text("gap to leader \u2193"), justify="right")
         table.add_column("sig.", justify="center")
+        for c in COLUMNS[1:]:
+            table.add_column(Text(f"{c.label} {_ARROW[c.direction]}"), justify="right")
         for row in t.rows:
             v = row.versus_leader
-            cells = [Text(str(row.rank)), Text(names[row.entry_id])]
-            cells += [Text(_interval(row.cells[c.key])) for c in COLUMNS]
+            cells = [Text(str(row.rank)), Text(names[row.entry_id]), Text(_interval(row.cells[COLUMNS[0].key]))]
             cells += ([Text(_interval(Estimate(v.difference, v.low, v.high))), Text("yes" if v.significant else "no")]
                       if v else [Text("leader"), Text("")])
+            cells += [Text(_interval(row.cells[c.key])) for c in COLUMNS[1:]]
             table.add_row(*cells)
         tables.append(table)
     published = Table(title="Reported on the real Shifts evaluation set: NOT comparable", title_justify="left",

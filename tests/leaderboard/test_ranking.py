@@ -1,0 +1,93 @@
+"""Ranking, significance and the tie rule on submissions of known quality."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from benchmark.errors import BenchmarkError
+from benchmark.formats import save_submission
+from benchmark.leaderboard import LeaderboardConfig, collect_submissions, leaderboard
+
+from lb_constructed import make_ground_truth, noisy_submission
+
+CONFIG = LeaderboardConfig(n_resamples=200, seed=0)
+
+
+@pytest.fixture
+def ranked(benchmark_files, tmp_path):
+    gt_path, folder = benchmark_files({
+        "c_worst.npz": (3.0, {"team": "worst"}),
+        "a_best.npz": (0.1, {"team": "best"}),
+        "b_middle.npz": (0.8, {"team": "middle"}),
+    })
+    shutil.copyfile(folder / "a_best.npz", folder / "d_best_copy.npz")
+    return leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+
+
+def test_order_follows_noise_on_every_subset(ranked):
+    for subset in ("full", "in_distribution", "shifted"):
+        ids = [row.entry_id for row in ranked.tables[subset].rows]
+        assert ids == ["a_best.npz", "d_best_copy.npz", "b_middle.npz", "c_worst.npz"], subset
+    assert [e.entry_id for e in ranked.entries][0] == "a_best.npz"
+
+
+def test_huge_gap_is_significant_and_identical_copy_is_not(ranked):
+    rows = {row.entry_id: row for row in ranked.tables["full"].rows}
+    assert rows["a_best.npz"].versus_leader is None
+    worst = rows["c_worst.npz"].versus_leader
+    assert worst.significant and worst.p_value < 0.01
+    assert worst.low > 0 and worst.difference == pytest.approx(
+        rows["c_worst.npz"].cells["r_auc_cnll"].value - rows["a_best.npz"].cells["r_auc_cnll"].value)
+    copy = rows["d_best_copy.npz"].versus_leader
+    assert copy.difference == 0.0 and not copy.significant
+
+
+def test_cells_have_intervals_around_values_and_directions(ranked):
+    row = ranked.tables["full"].rows[0]
+    for key in ("r_auc_cnll", "cnll", "min_ade", "min_fde", "weighted_ade", "r_auc_weighted_ade", "miss_rate_2m"):
+        cell = row.cells[key]
+        assert cell.low <= cell.value <= cell.high, key
+    assert np.isfinite(row.cells["ood_roc_auc"].value)
+    assert np.isnan(ranked.tables["shifted"].rows[0].cells["ood_roc_auc"].value)  # one class only
+    directions = {c["key"]: c["lower_is_better"] for c in ranked.to_json_dict()["columns"]}
+    assert directions["r_auc_cnll"] and not directions["ood_roc_auc"] and not directions["f1_auc_weighted_ade"]
+
+
+def test_informative_uncertainty_beats_constant_at_equal_accuracy(tmp_path):
+    gt = make_ground_truth()
+    from benchmark.formats import save_ground_truth
+
+    save_ground_truth(gt, tmp_path / "gt.npz")
+    save_submission(noisy_submission(gt, 0.5, seed=7, informative=False), tmp_path / "a_constant.npz")
+    save_submission(noisy_submission(gt, 0.5, seed=7, informative=True), tmp_path / "b_informative.npz")
+    board = leaderboard([tmp_path / "a_constant.npz", tmp_path / "b_informative.npz"],
+                        ground_truth=tmp_path / "gt.npz", config=CONFIG, cache_dir=None)
+    rows = board.tables["full"].rows
+    assert [r.entry_id for r in rows] == ["b_informative.npz", "a_constant.npz"]
+    # same predictions, so the same mean cNLL: the order comes from the uncertainty alone
+    assert rows[0].cells["cnll"].value == pytest.approx(rows[1].cells["cnll"].value)
+
+
+def test_tie_broken_by_entry_id_whatever_the_input_order(ranked, benchmark_files, tmp_path):
+    gt_path = tmp_path / "gt.npz"
+    folder = tmp_path / "submissions"
+    forward = leaderboard([folder / "a_best.npz", folder / "d_best_copy.npz"], ground_truth=gt_path,
+                          config=CONFIG, cache_dir=tmp_path / "cache")
+    backward = leaderboard([folder / "d_best_copy.npz", folder / "a_best.npz"], ground_truth=gt_path,
+                           config=CONFIG, cache_dir=tmp_path / "cache")
+    assert [r.entry_id for r in forward.tables["full"].rows] == [r.entry_id for r in backward.tables["full"].rows]
+
+
+def test_same_seed_same_intervals(ranked, tmp_path):
+    again = leaderboard([tmp_path / "submissions"], ground_truth=tmp_path / "gt.npz", config=CONFIG, cache_dir=None)
+    assert again.to_json_dict()["tables"] == ranked.to_json_dict()["tables"]
+
+
+def test_collect_reports_missing_and_empty(tmp_path):
+    with pytest.raises(BenchmarkError, match="does not exist"):
+        collect_submissions([tmp_path / "nope.npz"])
+    with pytest.raises(BenchmarkError, match=r"no submission files \(\*\.npz, \*\.pb\) found"):
+        collect_submissions([tmp_path])
