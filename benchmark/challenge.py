@@ -1,7 +1,7 @@
 """Challenge workflow: publish a split's scenes without their futures and keep the ground truth private.
 
-``prepare_challenge`` reads a Shifts dataset folder (``<root>/<split>_pb/<shard>/<scene>.pb`` and
-``<root>/<split>_tags.txt``), computes the ground truth of the split with the data layer *before*
+``prepare_challenge`` reads a Shifts dataset folder (``<root>/<folder>_pb/<shard>/<scene>.pb`` and
+``<root>/<folder>_tags.txt``), computes the ground truth of the split with the data layer *before*
 anything is removed, and writes a public copy of the split with ``future_vehicle_tracks``,
 ``future_pedestrian_tracks`` and ``future_ego_track`` cleared in every scene. The folder layout, file
 names and the tags file are kept, so participants read the public folder with the usual tools.
@@ -18,7 +18,9 @@ Two rules keep a participant's view and the scorer's in agreement:
 
 from __future__ import annotations
 
+import os
 import shutil
+import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -26,7 +28,6 @@ import numpy as np
 
 from benchmark.errors import BenchmarkError
 from benchmark.formats import GroundTruth, shifts_pb2
-from benchmark.io import atomic_write_bytes
 
 FUTURE_FIELDS = ("future_vehicle_tracks", "future_pedestrian_tracks", "future_ego_track")
 
@@ -50,12 +51,11 @@ class ChallengeSummary:
     n_left_out: int
 
 
-def scene_files(root: Path, split: str) -> list[Path]:
-    """The split's scene files in the dataset's order: shards sorted, then file names sorted."""
-    split_dir = root / f"{split}_pb"
-    if not split_dir.is_dir():
-        raise BenchmarkError(f"dataset folder {str(root)!r} has no {split_dir.name}/ (expected <root>/<split>_pb/)")
-    return sorted(split_dir.rglob("*.pb"), key=lambda p: p.relative_to(split_dir).parts)
+def split_folders(split: str) -> list[str]:
+    """Scene folders a split reads: ``["evaluation"]`` for ``eval``; any other name is a folder itself."""
+    from benchmark.data import SPLITS
+
+    return list(dict.fromkeys(part.folder for part in SPLITS[split])) if split in SPLITS else [split]
 
 
 def strip_future(scene: shifts_pb2.Scene, keep_tracks: set[int]) -> shifts_pb2.Scene:
@@ -96,15 +96,46 @@ def _check_destinations(dataset: Path, public_dir: Path, ground_truth_path: Path
         raise BenchmarkError(f"public folder {str(public_dir)!r} is not empty; expected a new or empty folder")
 
 
+def _publish_folder(dataset: Path, folder: str, public_dir: Path, scored: dict[str, set[int]]) -> int:
+    """Write ``<public>/<folder>_pb`` (scenes without futures, only scored requests) and the tags file.
+
+    The scenes go to a temporary folder renamed into place when all are written, so the public folder
+    never holds a partial split. Returns the number of scene files.
+    """
+    from benchmark.data.folders import list_scene_files, split_dir, tags_path
+    from benchmark.data.scene_io import read_scene
+
+    files = list_scene_files(dataset, folder)
+    final = split_dir(public_dir, folder)
+    public_dir.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=public_dir))
+    tmp.chmod(0o755)
+    try:
+        for rel, _, _ in files:
+            scene = read_scene(dataset / rel)
+            target = tmp / Path(rel).relative_to(final.name)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(strip_future(scene, scored.get(scene.id, set())).SerializeToString())
+        os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if tags_path(dataset, folder).is_file():
+        shutil.copyfile(tags_path(dataset, folder), tags_path(public_dir, folder))
+    return len(files)
+
+
 def prepare_challenge(dataset: str | Path, public_dir: str | Path, ground_truth_path: str | Path, *,
-                      split: str = "evaluation") -> ChallengeSummary:
+                      split: str = "eval") -> ChallengeSummary:
     """Write the public (future-less) copy of ``split`` and its private ground truth.
 
     Args:
         dataset: the Shifts dataset folder.
         public_dir: a new or empty folder, outside ``dataset``, for the public copy.
         ground_truth_path: where the ground truth is written (outside ``public_dir``).
-        split: the split to publish (``"evaluation"`` in the real dataset).
+        split: a named split of :mod:`benchmark.data.splits` (``"eval"``: the evaluation folder's
+            in-distribution and shifted scenes) or a folder name; every scene of its folders is
+            published, requests only where the split scores them.
 
     Returns:
         What was written.
@@ -112,30 +143,26 @@ def prepare_challenge(dataset: str | Path, public_dir: str | Path, ground_truth_
     Raises:
         BenchmarkError: a destination is unsafe, the split is missing, or it has no scorable request.
     """
-    from benchmark.data import ground_truth_for
-    from benchmark.data.scene_io import read_scene
+    from benchmark.data import ground_truth_for, read_scene
+    from benchmark.data.folders import list_scene_files
     from benchmark.formats import save_ground_truth
 
     dataset, public_dir, ground_truth_path = Path(dataset), Path(public_dir), Path(ground_truth_path)
     _check_destinations(dataset, public_dir, ground_truth_path)
-    files = scene_files(dataset, split)
     gt = ground_truth_for(dataset, split)  # computed from the full scenes, before anything is removed
     requested: dict[str, set[int]] = {}
     for s, t in zip(gt.scene_id, gt.track_id, strict=True):
         requested.setdefault(str(s), set()).add(int(t))
     scored: dict[str, set[int]] = {}
-    split_dir = dataset / f"{split}_pb"
-    for path in files:
-        scene = read_scene(path)
-        scored[scene.id] = requested.get(scene.id, set()) & _present_at_prediction_time(scene)
-        public = strip_future(scene, scored[scene.id])
-        atomic_write_bytes(public_dir / split_dir.name / path.relative_to(split_dir), public.SerializeToString())
+    for folder in split_folders(split):
+        for rel, _, _ in list_scene_files(dataset, folder):
+            scene = read_scene(dataset / rel)
+            if scene.id in requested:
+                scored[scene.id] = requested[scene.id] & _present_at_prediction_time(scene)
     keep = np.array([int(t) in scored.get(str(s), set()) for s, t in zip(gt.scene_id, gt.track_id, strict=True)],
                     dtype=bool)
     if not keep.any():
         raise BenchmarkError(f"split {split!r} of {str(dataset)!r} has no request to score")
-    tags = dataset / f"{split}_tags.txt"
-    if tags.is_file():
-        shutil.copyfile(tags, public_dir / tags.name)
+    n_scenes = sum(_publish_folder(dataset, folder, public_dir, scored) for folder in split_folders(split))
     save_ground_truth(_subset(gt, keep), ground_truth_path)
-    return ChallengeSummary(public_dir, ground_truth_path, len(files), int(keep.sum()), int((~keep).sum()))
+    return ChallengeSummary(public_dir, ground_truth_path, n_scenes, int(keep.sum()), int((~keep).sum()))

@@ -78,10 +78,10 @@ def report_command(
 
 @challenge_app.command("prepare")
 def challenge_prepare_command(
-    dataset: Annotated[Path, typer.Argument(help="A Shifts dataset folder (<root>/<split>_pb/...).")],
+    dataset: Annotated[Path, typer.Argument(help="A Shifts dataset folder (<root>/<folder>_pb/...).")],
     out: Annotated[Path, typer.Option(help="Public folder: the scenes without their futures.")],
     ground_truth: Annotated[Path, typer.Option("--ground-truth", "-g", help="Where to write the private ground truth.")],
-    split: Annotated[str, typer.Option(help="The split to publish.")] = "evaluation",
+    split: Annotated[str, typer.Option(help="The split to publish (a named split or a folder name).")] = "eval",
 ) -> None:
     """Publish a split's scenes without futures and write its ground truth, kept private."""
     from benchmark.challenge import prepare_challenge
