@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from benchmark import metrics
+from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
 
 if TYPE_CHECKING:
     from benchmark.leaderboard import LeaderboardConfig, ScoredEntry
@@ -92,54 +93,67 @@ def _arrays(entry: ScoredEntry, mask: np.ndarray, metric: str) -> tuple[np.ndarr
     return values, table["uncertainty"].to_numpy(np.float64)[mask], table["scene_id"].to_numpy()[mask]
 
 
-def _estimate(entry: ScoredEntry, column: Column, mask: np.ndarray, config: LeaderboardConfig) -> Estimate:
-    if column.subset_only is not None and not mask.all():
-        return Estimate.undefined()
-    if column.metric not in entry.per_request.columns:
-        return Estimate.undefined()
-    values, uncertainty, scenes = _arrays(entry, mask, column.metric)
-    if values.size == 0:
-        return Estimate.undefined()
-    is_ood = entry.per_request["is_ood"].to_numpy(bool)[mask]
-    if column.statistic == "mean":
-        value = float(values.mean())
-    elif column.statistic == "r_auc":
-        value = float(metrics.r_auc(values, uncertainty))
-    elif column.statistic == "f_auc":
-        value = float(metrics.f_beta_retention(values, uncertainty).f_auc)
-    else:
-        value = float(metrics.ood_roc_auc(uncertainty, is_ood))
+def _with_interval(value: float, interval: metrics.Interval) -> Estimate:
     if not math.isfinite(value):
         return Estimate.undefined()
-    interval = metrics.scene_bootstrap(
-        values, scenes, statistic=column.statistic, uncertainty=uncertainty, is_ood=is_ood,
-        n_resamples=config.n_resamples, seed=config.seed,
-    )
-    return Estimate(value, float(interval.low), float(interval.high))
+    return Estimate(float(value), float(interval.low), float(interval.high))
 
 
 def estimate_cells(entry: ScoredEntry, subset: str, mask: np.ndarray,
                    config: LeaderboardConfig) -> dict[str, Estimate]:
-    """Every column's estimate for ``entry`` on the requests selected by ``mask``.
+    """Every column's estimate and 95% scene-bootstrap interval for ``entry`` on the requests of ``mask``.
+
+    Means and R-AUCs share one :func:`benchmark.metrics.scene_bootstrap` call (the same resamples);
+    F1-AUC and OOD ROC-AUC use :mod:`benchmark.report.intervals` with the same seed. A column whose
+    per-request metric the evaluation did not produce, or that is undefined on the subset (OOD ROC-AUC
+    needs both kinds of request), is NaN.
 
     Args:
         entry: a scored entry.
-        subset: the subset name ``mask`` selects (columns restricted to another subset are undefined).
+        subset: the subset ``mask`` selects; columns restricted to another subset are undefined.
         mask: (N,) bool over the entry's per-request rows.
         config: resamples and seed of the intervals.
     """
-    del subset  # the mask decides; kept in the signature so that callers name what they ask for
-    return {c.key: _estimate(entry, c, mask, config) for c in COLUMNS}
+    table = entry.per_request
+    present = [c for c in COLUMNS if c.metric in table.columns]
+    cells = {c.key: Estimate.undefined() for c in COLUMNS}
+    if not mask.any():
+        return cells
+    uncertainty = table["uncertainty"].to_numpy(np.float64)[mask]
+    scenes = table["scene_id"].to_numpy()[mask]
+    column = {c.metric: table[c.metric].to_numpy(np.float64)[mask] for c in present}
+    boot = metrics.scene_bootstrap(
+        scenes, uncertainty=uncertainty, n_resamples=config.n_resamples, seed=config.seed,
+        means={c.metric: column[c.metric] for c in present if c.statistic == "mean"},
+        r_auc_errors={c.metric: column[c.metric] for c in present if c.statistic == "r_auc"},
+    )
+    resampling = {"n_resamples": config.n_resamples, "seed": config.seed}
+    for c in present:
+        if c.subset_only is not None and c.subset_only != subset:
+            continue
+        if c.statistic in ("mean", "r_auc"):
+            found = (boot.means if c.statistic == "mean" else boot.r_auc)[c.metric]
+            cells[c.key] = _with_interval(found.estimate, found.interval)
+        elif c.statistic == "f_auc":
+            value = metrics.f_beta_retention(column[c.metric], uncertainty).f_auc
+            cells[c.key] = _with_interval(value, f_auc_interval(column[c.metric], uncertainty, scenes, **resampling)
+                                          if math.isfinite(value) else metrics.Interval(math.nan, math.nan))
+        else:
+            is_ood = table["is_ood"].to_numpy(bool)[mask]
+            value = metrics.ood_roc_auc(uncertainty, is_ood)
+            cells[c.key] = _with_interval(value, ood_roc_auc_interval(uncertainty, is_ood, scenes, **resampling)
+                                          if math.isfinite(value) else metrics.Interval(math.nan, math.nan))
+    return cells
 
 
 def paired_rank_test(leader: ScoredEntry, entry: ScoredEntry, mask: np.ndarray,
                      config: LeaderboardConfig) -> PairedTest:
-    """Paired scene bootstrap of R-AUC cNLL: ``entry`` minus ``leader`` on the same resampled scenes."""
-    values_a, uncertainty_a, scenes = _arrays(leader, mask, "cnll")
-    values_b, uncertainty_b, _ = _arrays(entry, mask, "cnll")
+    """Paired scene bootstrap of R-AUC cNLL: ``entry`` minus ``leader``, both on the same resampled scenes."""
+    values_entry, uncertainty_entry, scenes = _arrays(entry, mask, "cnll")
+    values_leader, uncertainty_leader, _ = _arrays(leader, mask, "cnll")
     result = metrics.paired_bootstrap(
-        values_a, values_b, scenes, n_resamples=config.n_resamples, seed=config.seed,
-        statistic="r_auc", uncertainty_a=uncertainty_a, uncertainty_b=uncertainty_b,
+        values_entry, values_leader, scenes, statistic="r_auc", uncertainty_a=uncertainty_entry,
+        uncertainty_b=uncertainty_leader, n_resamples=config.n_resamples, seed=config.seed,
     )
     return PairedTest(float(result.difference), float(result.interval.low), float(result.interval.high),
                       float(result.p_value))
