@@ -55,8 +55,10 @@ class LeaderboardConfig:
     curve_points: int = 201
 
     def scoring_config(self) -> dict[str, Any]:
-        """The part of the config that changes an entry's evaluation (and so its cache key)."""
-        return {"n_resamples": self.n_resamples, "seed": self.seed}
+        """The ``evaluate`` options of a leaderboard entry (they are part of its cache key)."""
+        # R-AUC intervals for both ranked R-AUC columns; F-beta for the F1-AUC column only
+        return {"n_resamples": self.n_resamples, "seed": self.seed, "r_auc_intervals": ["cnll", "weighted_ade"],
+                "f_metrics": ["weighted_ade"]}
 
 
 @dataclass(frozen=True, eq=False)
@@ -294,7 +296,9 @@ def score_submission(path: Path, submission_sha256: str, ground_truth: Any, grou
     if cache is not None and (hit := cache.get(key)) is not None:
         return hit
     submission = load_submission(path)
-    result = evaluate(submission, ground_truth, **config.scoring_config())
+    options = config.scoring_config()
+    result = evaluate(submission, ground_truth, n_resamples=options["n_resamples"], seed=options["seed"],
+                      r_auc_intervals=tuple(options["r_auc_intervals"]), f_metrics=tuple(options["f_metrics"]))
     score = CachedScore(result=result.to_json_dict(), metadata=_json_safe(dict(submission.metadata)),
                         per_request=_normalise_per_request(result.per_request))
     if cache is not None:

@@ -14,7 +14,10 @@ challenge_app = typer.Typer(help="Run a challenge: publish scenes without future
                             no_args_is_help=True)
 app.add_typer(challenge_app, name="challenge")
 
-console = Console(highlight=False)
+
+
+def _console() -> Console:
+    return Console(highlight=False)  # made per command: it reads the terminal width then
 
 Submissions = Annotated[list[Path] | None, typer.Argument(
     help="Submission files (.npz, .pb) or folders of them; default: submissions/.", show_default=False)]
@@ -50,6 +53,7 @@ def leaderboard_command(
     from benchmark.report.writers import rich_tables, write_tables
 
     board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache)
+    console = _console()
     for table in rich_tables(board):
         console.print(table)
     paths = write_tables(board, out)
@@ -73,7 +77,7 @@ def report_command(
 
     board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache)
     paths = write_report(board, out, title=title)
-    console.print(f"wrote {paths['html']} ({len(board.entries)} entries)", markup=False)
+    _console().print(f"wrote {paths['html']} ({len(board.entries)} entries)", markup=False)
 
 
 @challenge_app.command("prepare")
@@ -87,5 +91,5 @@ def challenge_prepare_command(
     from benchmark.challenge import prepare_challenge
 
     summary = prepare_challenge(dataset, out, ground_truth, split=split)
-    console.print(f"wrote {summary.n_scenes} scenes ({summary.n_requests} requests) to {summary.public_dir}; "
+    _console().print(f"wrote {summary.n_scenes} scenes ({summary.n_requests} requests) to {summary.public_dir}; "
                   f"ground truth {summary.ground_truth_path} (keep it private)", markup=False)

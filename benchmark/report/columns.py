@@ -1,15 +1,16 @@
 """The columns of the leaderboard tables and how each cell and its 95% interval is obtained.
 
-Every cell is computed from an entry's per-request table on one subset with the functions of
-:mod:`benchmark.metrics`; every interval is a scene bootstrap (requests of one scene resampled
-together) with the leaderboard's ``n_resamples`` and ``seed``.
+Cells come from an entry's evaluation record and per-request table; every interval is a scene
+bootstrap (requests of one scene resampled together) with the leaderboard's ``n_resamples`` and
+``seed``. Paired comparisons use :func:`benchmark.metrics.paired_bootstrap`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -93,56 +94,57 @@ def _arrays(entry: ScoredEntry, mask: np.ndarray, metric: str) -> tuple[np.ndarr
     return values, table["uncertainty"].to_numpy(np.float64)[mask], table["scene_id"].to_numpy()[mask]
 
 
-def _with_interval(value: float, interval: metrics.Interval) -> Estimate:
-    if not math.isfinite(value):
+def _with_interval(value: float | None, interval: Any) -> Estimate:
+    """An estimate from a value and an interval given as ``Interval`` or ``{"low", "high"}`` (None: no interval)."""
+    if value is None or not math.isfinite(value):
         return Estimate.undefined()
-    return Estimate(float(value), float(interval.low), float(interval.high))
+    if interval is None:
+        return Estimate(float(value), math.nan, math.nan)
+    low, high = (interval["low"], interval["high"]) if isinstance(interval, Mapping) else (interval.low, interval.high)
+    return Estimate(float(value), math.nan if low is None else float(low), math.nan if high is None else float(high))
 
 
 def estimate_cells(entry: ScoredEntry, subset: str, mask: np.ndarray,
                    config: LeaderboardConfig) -> dict[str, Estimate]:
-    """Every column's estimate and 95% scene-bootstrap interval for ``entry`` on the requests of ``mask``.
+    """Every column's estimate and 95% scene-bootstrap interval for ``entry`` on one subset.
 
-    Means and R-AUCs share one :func:`benchmark.metrics.scene_bootstrap` call (the same resamples);
-    F1-AUC and OOD ROC-AUC use :mod:`benchmark.report.intervals` with the same seed. A column whose
-    per-request metric the evaluation did not produce, or that is undefined on the subset (OOD ROC-AUC
-    needs both kinds of request), is NaN.
+    Means, R-AUCs and their intervals, F1-AUC and OOD ROC-AUC are read from the entry's evaluation
+    record (``subsets.<subset>.metrics.<name>``: computed by :func:`benchmark.evaluate.evaluate` with
+    the leaderboard's resamples and seed); the intervals of F1-AUC and OOD ROC-AUC, which the record
+    lacks, come from :mod:`benchmark.report.intervals` on the per-request table with the same settings.
+    A column whose metric the evaluation did not produce, or that is undefined on the subset, is NaN.
 
     Args:
         entry: a scored entry.
-        subset: the subset ``mask`` selects; columns restricted to another subset are undefined.
-        mask: (N,) bool over the entry's per-request rows.
+        subset: ``"full"``, ``"in_distribution"`` or ``"shifted"``.
+        mask: (N,) bool over the entry's per-request rows selecting the subset.
         config: resamples and seed of the intervals.
     """
-    table = entry.per_request
-    present = [c for c in COLUMNS if c.metric in table.columns]
+    record = entry.result["subsets"][subset]
     cells = {c.key: Estimate.undefined() for c in COLUMNS}
     if not mask.any():
         return cells
-    uncertainty = table["uncertainty"].to_numpy(np.float64)[mask]
-    scenes = table["scene_id"].to_numpy()[mask]
-    column = {c.metric: table[c.metric].to_numpy(np.float64)[mask] for c in present}
-    boot = metrics.scene_bootstrap(
-        scenes, uncertainty=uncertainty, n_resamples=config.n_resamples, seed=config.seed,
-        means={c.metric: column[c.metric] for c in present if c.statistic == "mean"},
-        r_auc_errors={c.metric: column[c.metric] for c in present if c.statistic == "r_auc"},
-    )
     resampling = {"n_resamples": config.n_resamples, "seed": config.seed}
-    for c in present:
+    for c in COLUMNS:
         if c.subset_only is not None and c.subset_only != subset:
             continue
-        if c.statistic in ("mean", "r_auc"):
-            found = (boot.means if c.statistic == "mean" else boot.r_auc)[c.metric]
-            cells[c.key] = _with_interval(found.estimate, found.interval)
-        elif c.statistic == "f_auc":
-            value = metrics.f_beta_retention(column[c.metric], uncertainty).f_auc
-            cells[c.key] = _with_interval(value, f_auc_interval(column[c.metric], uncertainty, scenes, **resampling)
-                                          if math.isfinite(value) else metrics.Interval(math.nan, math.nan))
-        else:
-            is_ood = table["is_ood"].to_numpy(bool)[mask]
-            value = metrics.ood_roc_auc(uncertainty, is_ood)
-            cells[c.key] = _with_interval(value, ood_roc_auc_interval(uncertainty, is_ood, scenes, **resampling)
-                                          if math.isfinite(value) else metrics.Interval(math.nan, math.nan))
+        if c.statistic == "ood_roc_auc":
+            value = record.get("ood_roc_auc")
+            if value is not None:
+                u, _, scenes = _arrays(entry, mask, "uncertainty")
+                is_ood = entry.per_request["is_ood"].to_numpy(bool)[mask]
+                cells[c.key] = _with_interval(value, ood_roc_auc_interval(u, is_ood, scenes, **resampling))
+            continue
+        summary = record["metrics"].get(c.metric)
+        if summary is None:
+            continue
+        if c.statistic == "mean":
+            cells[c.key] = _with_interval(summary["mean"], summary.get("ci95"))
+        elif c.statistic == "r_auc":
+            cells[c.key] = _with_interval(summary["r_auc"], summary.get("r_auc_ci95"))
+        elif summary.get("f_auc") is not None:
+            errors, u, scenes = _arrays(entry, mask, c.metric)
+            cells[c.key] = _with_interval(summary["f_auc"], f_auc_interval(errors, u, scenes, **resampling))
     return cells
 
 

@@ -182,16 +182,21 @@ def shift_gaps(tables: Mapping[str, SubsetTable]) -> tuple[Gap, ...]:
     return tuple(gaps)
 
 
+def _tag_column(per_request: pd.DataFrame, tag: str) -> str | None:
+    """The column of ``tag``: ``tag_<tag>`` as :func:`benchmark.evaluate.evaluate` names it, or ``<tag>``."""
+    return next((c for c in (f"tag_{tag}", tag) if c in per_request.columns), None)
+
+
 def _tag_rows(per_request: pd.DataFrame) -> list[tuple[str, str, np.ndarray]]:
     """(tag, value, mask) for every scene-tag value and every trajectory tag present."""
     rows = []
     for tag in SCENE_TAGS:
-        if tag in per_request.columns:
-            column = per_request[tag].astype(str).to_numpy()
+        if (name := _tag_column(per_request, tag)) is not None:
+            column = per_request[name].astype(str).to_numpy()
             rows += [(tag, value, column == value) for value in sorted(set(column))]
     for tag in TRAJECTORY_TAGS:
-        if tag in per_request.columns:
-            rows.append(("trajectory", tag, per_request[tag].to_numpy(bool)))
+        if (name := _tag_column(per_request, tag)) is not None:
+            rows.append(("trajectory", tag, per_request[name].to_numpy(bool)))
     return rows
 
 
