@@ -87,12 +87,22 @@ def ood_roc_auc_interval(uncertainty: np.ndarray, is_ood: np.ndarray, groups: np
     order = sort_uncertainty(uncertainty)
     shifted = np.asarray(is_ood, bool)[order.order]
     codes_sorted = codes[order.order]
-    replicates = []
+    # for each sorted request, the first and one-past-last sorted position of its run of equal U
+    run_start = order.group_starts[order.group_of_sorted]
+    run_end = np.append(order.group_starts[1:], order.n)[order.group_of_sorted]
+    negative, positive = (~shifted).astype(np.float64), shifted.astype(np.float64)
+    replicates = np.empty(n_resamples)
+    done = 0
+    cum = np.zeros(order.n + 1)
     for counts in iter_resample_counts(n_scenes, n_resamples, np.random.default_rng(seed)):
-        w = counts[:, codes_sorted].astype(np.float64)  # (B, N) copies of each sorted request
-        pos = np.add.reduceat(w * shifted, order.group_starts, axis=1)
-        neg = np.add.reduceat(w * ~shifted, order.group_starts, axis=1)
-        below = np.cumsum(neg, axis=1) - neg
-        with np.errstate(invalid="ignore", divide="ignore"):
-            replicates.append((pos * (below + neg / 2.0)).sum(axis=1) / (pos.sum(axis=1) * neg.sum(axis=1)))
-    return _percentile(np.concatenate(replicates), confidence)
+        for row in counts:  # one resample at a time: its arrays stay in cache
+            w = np.take(row.astype(np.float64), codes_sorted)  # copies of each sorted request
+            neg = w * negative
+            np.cumsum(neg, out=cum[1:])
+            # in-distribution copies below each request; within a run of equal U half of the run's
+            below = 0.5 * (cum[run_start] + cum[run_end]) if order.has_ties else cum[:-1]
+            n_neg = cum[-1]
+            n_pos = w.sum() - n_neg
+            replicates[done] = ((w * positive) * below).sum() / (n_pos * n_neg) if n_pos and n_neg else np.nan
+            done += 1
+    return _percentile(replicates, confidence)
