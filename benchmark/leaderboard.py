@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ from benchmark.errors import BenchmarkError
 from benchmark.provenance import provenance
 from benchmark.report.cache import DEFAULT_CACHE_DIR, CachedScore, ScoreCache, cache_key, file_sha256
 from benchmark.report.columns import COLUMNS, RANK_COLUMN, Estimate, estimate_cells, paired_rank_test
+from benchmark.report.parallel import parallel_map
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_RESULTS
 from benchmark.report.shift import ShiftAnalysis, shift_analysis
 from benchmark.report.text import clean_text
@@ -307,8 +308,8 @@ def score_submission(path: Path, submission_sha256: str, ground_truth: Any, grou
 
 
 def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: LeaderboardConfig,
-                  cache: ScoreCache | None) -> tuple[list[ScoredEntry], GroundTruthInfo]:
-    """Load the ground truth once and score every submission file (each once, cached).
+                  cache: ScoreCache | None, workers: int | None = None) -> tuple[list[ScoredEntry], GroundTruthInfo]:
+    """Load the ground truth once and score every submission file (each once, cached), in ``workers`` processes.
 
     Returns:
         The entries, in the order of ``paths``, and the ground truth's identity.
@@ -321,10 +322,11 @@ def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: 
     gt_sha = file_sha256(gt_path)
     ground_truth = load_ground_truth(gt_path)
     gt_keys = pd.DataFrame({"scene_id": ground_truth.scene_id.astype(str), "track_id": ground_truth.track_id})
+    shas = [file_sha256(p) for p in paths]
+    jobs = [(path, sha, ground_truth, gt_sha, config, cache) for path, sha in zip(paths, shas, strict=True)]
+    scores = parallel_map(score_submission, jobs, workers)
     entries = []
-    for entry_id, path in zip(_entry_ids(paths), paths, strict=True):
-        sha = file_sha256(path)
-        score = score_submission(path, sha, ground_truth, gt_sha, config, cache)
+    for entry_id, path, sha, score in zip(_entry_ids(paths), paths, shas, scores, strict=True):
         per_request = gt_keys.merge(score.per_request, on=["scene_id", "track_id"], how="left", validate="1:1")
         entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
                                    score.metadata, score.result, per_request))
@@ -344,43 +346,69 @@ def _subset_mask(per_request: pd.DataFrame, subset: str) -> np.ndarray:
     return {"full": np.ones_like(is_ood), "in_distribution": ~is_ood, "shifted": is_ood}[subset]
 
 
-def rank_subset(entries: Sequence[ScoredEntry], subset: str, config: LeaderboardConfig) -> SubsetTable:
-    """Rank ``entries`` on one subset and test each against that subset's leader.
+_CELL_COLUMNS = ("scene_id", "is_ood", "uncertainty", "weighted_ade")  # what estimate_cells reads
+_PAIR_COLUMNS = ("scene_id", "is_ood", "uncertainty", "cnll")  # what paired_rank_test reads
+
+
+def _slim(entry: ScoredEntry, columns: Sequence[str]) -> ScoredEntry:
+    """``entry`` with only ``columns`` of its table: what a worker process is sent."""
+    return replace(entry, per_request=entry.per_request[[c for c in columns if c in entry.per_request.columns]])
+
+
+def _entry_cells(entry: ScoredEntry, config: LeaderboardConfig) -> dict[str, dict[str, Estimate]]:
+    return {s: estimate_cells(entry, s, _subset_mask(entry.per_request, s), config) for s in SUBSETS}
+
+
+def _versus(leader: ScoredEntry, entry: ScoredEntry, subset: str, config: LeaderboardConfig) -> PairedComparison:
+    test = paired_rank_test(leader, entry, _subset_mask(entry.per_request, subset), config)
+    return PairedComparison(test.difference, test.low, test.high, test.p_value, bool(test.p_value < config.alpha))
+
+
+def rank_entries(entries: Sequence[ScoredEntry], config: LeaderboardConfig,
+                 workers: int | None = None) -> dict[str, SubsetTable]:
+    """Rank ``entries`` on every subset and test each against its table's leader.
 
     Args:
         entries: scored on the same ground truth (same requests in the same order).
-        subset: ``"full"``, ``"in_distribution"`` or ``"shifted"``.
         config: resamples, seed and alpha.
+        workers: processes for the intervals and paired tests (None: one per CPU); the result does not
+            depend on it.
+
+    Returns:
+        subset -> ranked table, for ``"full"``, ``"in_distribution"`` and ``"shifted"``.
     """
-    mask = _subset_mask(entries[0].per_request, subset)
-    cells = {e.entry_id: estimate_cells(e, subset, mask, config) for e in entries}
-    ordered = sorted(entries, key=lambda e: _rank_key(cells[e.entry_id], e.entry_id))
-    leader = ordered[0]
-    rows = []
-    for rank, entry in enumerate(ordered, start=1):
-        comparison = None
-        if entry is not leader:
-            test = paired_rank_test(leader, entry, mask, config)
-            comparison = PairedComparison(test.difference, test.low, test.high, test.p_value,
-                                          bool(test.p_value < config.alpha))
-        rows.append(Row(entry.entry_id, rank, cells[entry.entry_id], comparison))
-    scenes = entries[0].per_request["scene_id"].to_numpy()[mask]
-    return SubsetTable(subset, int(mask.sum()), int(len(np.unique(scenes))), tuple(rows))
+    ids = [e.entry_id for e in entries]
+    cells = dict(zip(ids, parallel_map(_entry_cells, [(_slim(e, _CELL_COLUMNS), config) for e in entries], workers),
+                     strict=True))
+    ordered = {s: sorted(entries, key=lambda e, s=s: _rank_key(cells[e.entry_id][s], e.entry_id)) for s in SUBSETS}
+    jobs = [(s, order[0], e) for s, order in ordered.items() for e in order[1:]]
+    tests = parallel_map(_versus, [(_slim(lead, _PAIR_COLUMNS), _slim(e, _PAIR_COLUMNS), s, config)
+                                   for s, lead, e in jobs], workers)
+    versus = {(s, e.entry_id): t for (s, _, e), t in zip(jobs, tests, strict=True)}
+    tables = {}
+    for subset, order in ordered.items():
+        mask = _subset_mask(entries[0].per_request, subset)
+        rows = tuple(Row(e.entry_id, rank, cells[e.entry_id][subset], versus.get((subset, e.entry_id)))
+                     for rank, e in enumerate(order, start=1))
+        scenes = entries[0].per_request["scene_id"].to_numpy()[mask]
+        tables[subset] = SubsetTable(subset, int(mask.sum()), int(len(np.unique(scenes))), rows)
+    return tables
 
 
 def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthInfo,
-                      config: LeaderboardConfig = LeaderboardConfig()) -> Leaderboard:
+                      config: LeaderboardConfig = LeaderboardConfig(), workers: int | None = None) -> Leaderboard:
     """Rank scored entries and compute the shift analysis.
 
     Args:
         entries: at least one, all scored against ``ground_truth``.
         ground_truth: identity of the ground truth.
         config: the leaderboard configuration.
+        workers: processes for the per-entry work (None: one per CPU).
     """
     entries = list(entries)
     if not entries:
         raise BenchmarkError("a leaderboard needs at least one scored submission; got none")
-    tables = {s: rank_subset(entries, s, config) for s in SUBSETS}
+    tables = rank_entries(entries, config, workers)
     by_id = {e.entry_id: e for e in entries}
     ranked = tuple(by_id[row.entry_id] for row in tables["full"].rows)
     return Leaderboard(ranked, tables, shift_analysis(ranked, tables, config), ground_truth, config)
@@ -388,7 +416,7 @@ def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthI
 
 def leaderboard(submissions: Sequence[str | Path] = (), *, ground_truth: str | Path,
                 config: LeaderboardConfig = LeaderboardConfig(),
-                cache_dir: str | Path | None = DEFAULT_CACHE_DIR) -> Leaderboard:
+                cache_dir: str | Path | None = DEFAULT_CACHE_DIR, workers: int | None = None) -> Leaderboard:
     """Collect, score (cached) and rank submissions against one ground truth: the ``bench leaderboard`` call.
 
     Args:
@@ -396,8 +424,9 @@ def leaderboard(submissions: Sequence[str | Path] = (), *, ground_truth: str | P
         ground_truth: the ground-truth file.
         config: the leaderboard configuration.
         cache_dir: where scored entries are cached; None disables the cache.
+        workers: processes for scoring and intervals (None: one per CPU); results do not depend on it.
     """
     paths = collect_submissions(submissions)
     cache = ScoreCache(cache_dir) if cache_dir is not None else None
-    entries, info = score_entries(paths, ground_truth, config, cache)
-    return build_leaderboard(entries, info, config)
+    entries, info = score_entries(paths, ground_truth, config, cache, workers)
+    return build_leaderboard(entries, info, config, workers)

@@ -29,19 +29,19 @@ def counted(monkeypatch):
 
 def test_second_run_reads_the_cache_and_gives_the_same_board(benchmark_files, tmp_path, counted):
     gt_path, folder = benchmark_files({"a.npz": (0.2, {}), "b.npz": (1.0, {})})
-    first = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+    first = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     assert len(counted) == 2
-    second = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+    second = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     assert len(counted) == 2
     assert second.to_json_dict()["tables"] == first.to_json_dict()["tables"]
 
 
 def test_changed_submission_is_scored_again(benchmark_files, tmp_path, counted):
     gt_path, folder = benchmark_files({"a.npz": (0.2, {}), "b.npz": (1.0, {})})
-    first = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+    first = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     gt = make_ground_truth()
     save_submission(noisy_submission(gt, 5.0, seed=1), folder / "a.npz")  # a gets much worse
-    second = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+    second = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     assert len(counted) == 3  # only a.npz again
     assert [r.entry_id for r in first.tables["full"].rows] == ["a.npz", "b.npz"]
     assert [r.entry_id for r in second.tables["full"].rows] == ["b.npz", "a.npz"]
@@ -49,21 +49,21 @@ def test_changed_submission_is_scored_again(benchmark_files, tmp_path, counted):
 
 def test_changed_ground_truth_or_config_is_scored_again(benchmark_files, tmp_path, counted):
     gt_path, folder = benchmark_files({"a.npz": (0.2, {})})
-    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     leaderboard([folder], ground_truth=gt_path, config=LeaderboardConfig(n_resamples=50, seed=1),
-                cache_dir=tmp_path / "cache")
+                cache_dir=tmp_path / "cache", workers=1)
     assert len(counted) == 2
     gt = make_ground_truth()
     moved = type(gt)(gt.scene_id, gt.track_id, gt.trajectory + 0.5, gt.is_ood, gt.tags, gt.metadata)
     save_ground_truth(moved, gt_path)
-    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     assert len(counted) == 3
 
 
 def test_damaged_cache_entry_is_scored_again(benchmark_files, tmp_path, counted):
     gt_path, folder = benchmark_files({"a.npz": (0.2, {})})
-    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     (result,) = (tmp_path / "cache").glob("*/result.json")
     result.write_text("{not json")
-    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache")
+    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     assert len(counted) == 2

@@ -75,10 +75,10 @@ def test_submission_from_public_scenes_scores_as_from_full_scenes(dataset, tmp_p
     save_submission(full, tmp_path / "subs" / "full.npz")
     board = leaderboard([tmp_path / "subs"], ground_truth=tmp_path / "gt.npz",
                         config=LeaderboardConfig(n_resamples=50), cache_dir=None)
-    for table in board.tables.values():
-        a, b = (row.cells for row in table.rows)
-        assert a == b
-        assert not table.rows[1].versus_leader.significant
+    for subset, table in board.to_json_dict()["tables"].items():  # JSON form: NaN (undefined) as None
+        a, b = (row["cells"] for row in table["rows"])
+        assert a == b, subset
+        assert not board.tables[subset].rows[1].versus_leader.significant
     assert board.tables["shifted"].n_requests > 0 and board.tables["in_distribution"].n_requests > 0
 
 

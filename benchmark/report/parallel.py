@@ -1,0 +1,25 @@
+"""Independent per-entry work spread over processes (results in input order, identical to a serial run)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, TypeVar
+
+R = TypeVar("R")
+
+
+def parallel_map(fn: Callable[..., R], jobs: Sequence[tuple[Any, ...]], workers: int | None = None) -> list[R]:
+    """``[fn(*job) for job in jobs]``, in up to ``workers`` processes.
+
+    Args:
+        fn: a module-level function (it is pickled by reference).
+        jobs: argument tuples; they and the results are pickled, so pass only what ``fn`` needs.
+        workers: processes; None means one per CPU; 0 or 1 runs in this process.
+    """
+    workers = (os.cpu_count() or 1) if workers is None else workers
+    if workers <= 1 or len(jobs) <= 1:
+        return [fn(*job) for job in jobs]
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        return list(pool.map(fn, *zip(*jobs, strict=True)))
