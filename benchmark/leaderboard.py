@@ -25,16 +25,21 @@ import pandas as pd
 from benchmark.errors import BenchmarkError
 from benchmark.provenance import provenance
 from benchmark.report.cache import DEFAULT_CACHE_DIR, CachedScore, ScoreCache, cache_key, file_sha256
+from benchmark.report.collect import (
+    DEFAULT_SUBMISSIONS_DIR,
+    SUBMISSION_SUFFIXES,
+    collect_submissions,
+    display_name,
+    entry_ids,
+    json_safe,
+)
 from benchmark.report.columns import COLUMNS, RANK_COLUMN, Estimate, estimate_cells, paired_rank_test
 from benchmark.report.parallel import parallel_map
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_RESULTS
 from benchmark.report.shift import ShiftAnalysis, shift_analysis
-from benchmark.report.text import clean_text
 
 LEADERBOARD_SCHEMA_VERSION = 1
 SUBSETS = ("full", "in_distribution", "shifted")
-SUBMISSION_SUFFIXES = (".npz", ".pb")
-DEFAULT_SUBMISSIONS_DIR = Path("submissions")
 
 
 @dataclass(frozen=True)
@@ -181,7 +186,7 @@ class Leaderboard:
 
     def to_json_dict(self) -> dict[str, Any]:
         """A JSON-able dict of the whole record (NaN written as null)."""
-        return _json_safe(
+        return json_safe(
             {
                 "schema_version": self.schema_version,
                 **{k: v for k, v in self.provenance.items() if k != "schema_version"},
@@ -208,65 +213,6 @@ class Leaderboard:
                 },
             }
         )
-
-
-def _json_safe(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return None if not math.isfinite(float(value)) else float(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.ndarray):
-        return _json_safe(value.tolist())
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def collect_submissions(paths: Sequence[str | Path] = ()) -> list[Path]:
-    """The submission files named by ``paths``: files as given, folders searched (not recursively).
-
-    Args:
-        paths: files and folders; empty means the ``submissions/`` folder.
-
-    Returns:
-        Unique files ending in ``.npz`` or ``.pb``, in the order given (a folder's files sorted).
-
-    Raises:
-        BenchmarkError: a path does not exist, or nothing was found.
-    """
-    paths = list(paths) or [DEFAULT_SUBMISSIONS_DIR]
-    found: list[Path] = []
-    for raw in paths:
-        path = Path(raw)
-        if path.is_dir():
-            found += sorted(p for p in path.iterdir() if p.is_file() and p.suffix in SUBMISSION_SUFFIXES)
-        elif path.is_file():
-            found.append(path)
-        else:
-            raise BenchmarkError(f"submission path {str(path)!r} does not exist")
-    unique = list(dict.fromkeys(p.resolve() for p in found))
-    if not unique:
-        raise BenchmarkError(
-            f"no submission files (*{', *'.join(SUBMISSION_SUFFIXES)}) found in {', '.join(map(str, paths))}"
-        )
-    return unique
-
-
-def display_name(metadata: Mapping[str, Any], path: Path) -> str:
-    """"team / method" from the metadata when given, else the file stem."""
-    parts = [str(metadata[k]).strip() for k in ("team", "method") if str(metadata.get(k, "")).strip()]
-    return clean_text(" / ".join(parts) if parts else path.stem)
-
-
-def _entry_ids(paths: Sequence[Path]) -> list[str]:
-    names = [p.name for p in paths]
-    return [p.name if names.count(p.name) == 1 else str(p) for p in paths]
 
 
 def _normalise_per_request(table: pd.DataFrame) -> pd.DataFrame:
@@ -300,7 +246,7 @@ def score_submission(path: Path, submission_sha256: str, ground_truth: Any, grou
     options = config.scoring_config()
     result = evaluate(submission, ground_truth, n_resamples=options["n_resamples"], seed=options["seed"],
                       r_auc_intervals=tuple(options["r_auc_intervals"]), f_metrics=tuple(options["f_metrics"]))
-    score = CachedScore(result=result.to_json_dict(), metadata=_json_safe(dict(submission.metadata)),
+    score = CachedScore(result=result.to_json_dict(), metadata=json_safe(dict(submission.metadata)),
                         per_request=_normalise_per_request(result.per_request))
     if cache is not None:
         cache.put(key, score)
@@ -326,7 +272,7 @@ def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: 
     jobs = [(path, sha, ground_truth, gt_sha, config, cache) for path, sha in zip(paths, shas, strict=True)]
     scores = parallel_map(score_submission, jobs, workers)
     entries = []
-    for entry_id, path, sha, score in zip(_entry_ids(paths), paths, shas, scores, strict=True):
+    for entry_id, path, sha, score in zip(entry_ids(paths), paths, shas, scores, strict=True):
         per_request = gt_keys.merge(score.per_request, on=["scene_id", "track_id"], how="left", validate="1:1")
         entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
                                    score.metadata, score.result, per_request))
