@@ -190,7 +190,7 @@ class Leaderboard:
             {
                 "schema_version": self.schema_version,
                 **{k: v for k, v in self.provenance.items() if k != "schema_version"},
-                "config": asdict(self.config),
+                "config": {**asdict(self.config), "evaluate": self.config.scoring_config()},
                 "ground_truth": asdict(self.ground_truth),
                 "ranking": {"metric": "cnll", "statistic": "r_auc", "subset": "full", "lower_is_better": True},
                 "columns": [asdict(c) for c in COLUMNS],

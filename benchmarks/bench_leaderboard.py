@@ -12,6 +12,7 @@ first with an empty cache and then again with the cache filled. Prints the figur
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -56,11 +57,18 @@ def synthetic_submission(gt: GroundTruth, noise_m: float, rng: np.random.Generat
     )
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished worker processes."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--submissions", type=int, default=10)
     parser.add_argument("--requests", type=int, default=100_000)
     parser.add_argument("--resamples", type=int, default=1000)
+    parser.add_argument("--workers", type=int, default=None, help="processes (default: one per CPU)")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory(prefix="bench-leaderboard-") as tmp:
@@ -74,13 +82,14 @@ def main() -> None:
         print(f"wrote {args.submissions} submissions x {args.requests:,} requests in {time.perf_counter() - start:.1f} s")
         config = LeaderboardConfig(n_resamples=args.resamples)
         for label in ("empty cache", "warm cache"):
-            start = time.perf_counter()
-            board = leaderboard([root / "subs"], ground_truth=root / "gt.npz", config=config, cache_dir=root / "cache")
+            cpu, start = _cpu_s(), time.perf_counter()
+            board = leaderboard([root / "subs"], ground_truth=root / "gt.npz", config=config, cache_dir=root / "cache",
+                                workers=args.workers)
             scored = time.perf_counter()
             write_report(board, root / "report")
             done = time.perf_counter()
             print(f"{label}: leaderboard {scored - start:.1f} s + report {done - scored:.1f} s = {done - start:.1f} s "
-                  f"({args.resamples} resamples; leader {board.entries[0].name!r})")
+                  f"wall, {_cpu_s() - cpu:.1f} s CPU ({args.resamples} resamples; leader {board.entries[0].name!r})")
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ def retention_figure(curves: Sequence[RetentionCurves], labels: Mapping[str, str
     columns = min(len(chosen), 3) or 1
     rows = math.ceil(len(chosen) / columns) or 1
     figure = Figure(figsize=(4.2 * columns, 3.2 * rows), layout="constrained")
-    axes = figure.subplots(rows, columns, squeeze=False, sharey=True)
+    axes = figure.subplots(rows, columns, squeeze=False)  # own y scale: a good entry is not flattened
     for ax, curve in zip(axes.flat, chosen, strict=False):
         ax.plot(curve.submitted.retained, curve.submitted.value, color="tab:blue", label="submitted uncertainty")
         ax.plot(curve.random.retained, curve.random.value, color="tab:gray", linestyle="--", label="random")
