@@ -19,8 +19,13 @@ FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
          "--window-size=1400,2400")
 
 
+def _find(path: str) -> str | None:
+    return path if Path(path).exists() else shutil.which(Path(path).name)
+
+
 def _driver():
-    missing = [p for p in (CHROMIUM, CHROMEDRIVER) if not (Path(p).exists() or shutil.which(Path(p).name))]
+    chromium, chromedriver = _find(CHROMIUM), _find(CHROMEDRIVER)
+    missing = [p for p, found in ((CHROMIUM, chromium), (CHROMEDRIVER, chromedriver)) if found is None]
     try:
         from selenium import webdriver
         from selenium.webdriver.chrome.service import Service
@@ -32,13 +37,13 @@ def _driver():
             pytest.fail(message + " (CI=true: not skipped)")
         pytest.skip(message)
     options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
+    options.binary_location = chromium
     for flag in FLAGS:
         options.add_argument(flag)
     options.add_argument(f"--user-data-dir={tempfile.mkdtemp(prefix='chromium-')}")
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     # an explicit driver path: selenium-manager never runs (and never downloads anything)
-    return webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
+    return webdriver.Chrome(service=Service(chromedriver), options=options)
 
 
 @pytest.mark.browser
