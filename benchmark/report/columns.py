@@ -1,0 +1,161 @@
+"""The columns of the leaderboard tables and how each cell and its 95% interval is obtained.
+
+Cells come from an entry's evaluation record and per-request table; every interval is a scene
+bootstrap (requests of one scene resampled together) with the leaderboard's ``n_resamples`` and
+``seed``. Paired comparisons use :func:`benchmark.metrics.paired_bootstrap`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from benchmark import metrics
+from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
+
+if TYPE_CHECKING:
+    from benchmark.leaderboard import LeaderboardConfig, ScoredEntry
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of the ranked tables.
+
+    Attributes:
+        key: identifier used in CSV/JSON headers and data attributes.
+        label: human-readable header.
+        metric: the per-request column it is computed from (``uncertainty`` for OOD ROC-AUC).
+        statistic: ``"mean"``, ``"r_auc"`` (area under the retention curve), ``"f_auc"`` (area under the
+            F1 retention curve) or ``"ood_roc_auc"`` (ROC-AUC of uncertainty for is_ood).
+        lower_is_better: the direction in which the column is better.
+        subset_only: the only subset on which the column is defined, None for all subsets
+            (OOD ROC-AUC needs both in-distribution and shifted requests).
+    """
+
+    key: str
+    label: str
+    metric: str
+    statistic: str
+    lower_is_better: bool
+    subset_only: str | None = None
+
+    @property
+    def direction(self) -> str:
+        """"lower" or "higher" (is better)."""
+        return "lower" if self.lower_is_better else "higher"
+
+
+COLUMNS: tuple[Column, ...] = (
+    Column("r_auc_cnll", "R-AUC cNLL", "cnll", "r_auc", True),
+    Column("cnll", "cNLL", "cnll", "mean", True),
+    Column("min_ade", "minADE (m)", "min_ade", "mean", True),
+    Column("min_fde", "minFDE (m)", "min_fde", "mean", True),
+    Column("weighted_ade", "weightedADE (m)", "weighted_ade", "mean", True),
+    Column("r_auc_weighted_ade", "R-AUC weightedADE", "weighted_ade", "r_auc", True),
+    Column("f1_auc_weighted_ade", "F1-AUC weightedADE", "weighted_ade", "f_auc", False),
+    Column("ood_roc_auc", "OOD ROC-AUC", "uncertainty", "ood_roc_auc", False, subset_only="full"),
+    Column("miss_rate_2m", "miss rate 2 m", "miss_rate_2m", "mean", True),
+)
+COLUMNS_BY_KEY = {c.key: c for c in COLUMNS}
+RANK_COLUMN = "r_auc_cnll"  # the Shifts challenge's headline metric
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A value with its 95% scene-bootstrap interval; NaN where undefined on the subset."""
+
+    value: float
+    low: float
+    high: float
+
+    @classmethod
+    def undefined(cls) -> Estimate:
+        """The estimate of a column not defined on a subset."""
+        return cls(math.nan, math.nan, math.nan)
+
+
+@dataclass(frozen=True)
+class PairedTest:
+    """Difference ``b - a`` of a statistic on the same requests, with interval and p-value."""
+
+    difference: float
+    low: float
+    high: float
+    p_value: float
+
+
+def _arrays(entry: ScoredEntry, mask: np.ndarray, metric: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    table = entry.per_request
+    values = table[metric].to_numpy(np.float64)[mask]
+    return values, table["uncertainty"].to_numpy(np.float64)[mask], table["scene_id"].to_numpy()[mask]
+
+
+def _with_interval(value: float | None, interval: Any) -> Estimate:
+    """An estimate from a value and an interval given as ``Interval`` or ``{"low", "high"}`` (None: no interval)."""
+    if value is None or not math.isfinite(value):
+        return Estimate.undefined()
+    if interval is None:
+        return Estimate(float(value), math.nan, math.nan)
+    low, high = (interval["low"], interval["high"]) if isinstance(interval, Mapping) else (interval.low, interval.high)
+    return Estimate(float(value), math.nan if low is None else float(low), math.nan if high is None else float(high))
+
+
+def estimate_cells(entry: ScoredEntry, subset: str, mask: np.ndarray,
+                   config: LeaderboardConfig) -> dict[str, Estimate]:
+    """Every column's estimate and 95% scene-bootstrap interval for ``entry`` on one subset.
+
+    Means, R-AUCs and their intervals, F1-AUC and OOD ROC-AUC are read from the entry's evaluation
+    record (``subsets.<subset>.metrics.<name>``: computed by :func:`benchmark.evaluate.evaluate` with
+    the leaderboard's resamples and seed); the intervals of F1-AUC and OOD ROC-AUC, which the record
+    lacks, come from :mod:`benchmark.report.intervals` on the per-request table with the same settings.
+    A column whose metric the evaluation did not produce, or that is undefined on the subset, is NaN.
+
+    Args:
+        entry: a scored entry.
+        subset: ``"full"``, ``"in_distribution"`` or ``"shifted"``.
+        mask: (N,) bool over the entry's per-request rows selecting the subset.
+        config: resamples and seed of the intervals.
+    """
+    record = entry.result["subsets"][subset]
+    cells = {c.key: Estimate.undefined() for c in COLUMNS}
+    if not mask.any():
+        return cells
+    resampling = {"n_resamples": config.n_resamples, "seed": config.seed}
+    for c in COLUMNS:
+        if c.subset_only is not None and c.subset_only != subset:
+            continue
+        if c.statistic == "ood_roc_auc":
+            value = record.get("ood_roc_auc")
+            if value is not None:
+                u, _, scenes = _arrays(entry, mask, "uncertainty")
+                is_ood = entry.per_request["is_ood"].to_numpy(bool)[mask]
+                cells[c.key] = _with_interval(value, ood_roc_auc_interval(u, is_ood, scenes, **resampling))
+            continue
+        summary = record["metrics"].get(c.metric)
+        if summary is None:
+            continue
+        if c.statistic == "mean":
+            cells[c.key] = _with_interval(summary["mean"], summary.get("ci95"))
+        elif c.statistic == "r_auc":
+            cells[c.key] = _with_interval(summary["r_auc"], summary.get("r_auc_ci95"))
+        elif summary.get("f_auc") is not None:
+            errors, u, scenes = _arrays(entry, mask, c.metric)
+            cells[c.key] = _with_interval(summary["f_auc"], f_auc_interval(errors, u, scenes, **resampling))
+    return cells
+
+
+def paired_rank_test(leader: ScoredEntry, entry: ScoredEntry, mask: np.ndarray,
+                     config: LeaderboardConfig) -> PairedTest:
+    """Paired scene bootstrap of R-AUC cNLL: ``entry`` minus ``leader``, both on the same resampled scenes."""
+    values_entry, uncertainty_entry, scenes = _arrays(entry, mask, "cnll")
+    values_leader, uncertainty_leader, _ = _arrays(leader, mask, "cnll")
+    result = metrics.paired_bootstrap(
+        values_entry, values_leader, scenes, statistic="r_auc", uncertainty_a=uncertainty_entry,
+        uncertainty_b=uncertainty_leader, n_resamples=config.n_resamples, seed=config.seed,
+    )
+    return PairedTest(float(result.difference), float(result.interval.low), float(result.interval.high),
+                      float(result.p_value))
