@@ -65,7 +65,7 @@ def render(
     scene: Annotated[str, typer.Option("--scene", help="scene id")],
     out: Annotated[Optional[Path], typer.Option("--out", help="PNG picture to write")] = None,
     raw: Annotated[Optional[Path], typer.Option("--raw", help=".npy file for the raw (C, H, W) float32 raster")] = None,
-    track: Annotated[Optional[int], typer.Option("--track", help="vehicle track id (default: first valid request)")] = None,
+    track: Annotated[Optional[int], typer.Option("--track", help="vehicle track id (default: first valid one)")] = None,
     split: Annotated[Optional[str], typer.Option("--split", help="split or folder to look in (default: all)")] = None,
     size: Annotated[int, typer.Option("--size", help="raster height and width in pixels")] = 128,
     resolution: Annotated[float, typer.Option("--resolution", help="metres per pixel")] = 1.0,
@@ -90,8 +90,8 @@ def render(
     if out is not None:
         write_png(pic.rgb, out, scale=scale)
     if raw is not None:
-        with atomic_path(raw) as tmp:
-            np.save(tmp, pic.raster)
+        with atomic_path(raw) as tmp, open(tmp, "wb") as f:  # a file object: np.save adds no suffix
+            np.save(f, pic.raster)
     r = pic.request
     console.print(f"scene {r.scene_id!r} track {r.track_id} ({pic.split}): raster {tuple(pic.raster.shape)}, "
                   f"speed {r.speed:.2f} m/s, state from past step {r.state.offset}"

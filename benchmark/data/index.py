@@ -30,7 +30,7 @@ from benchmark.data.arrays import (
 )
 from benchmark.data.errors import SceneError
 from benchmark.data.folders import list_scene_files, read_tags_file, tags_path
-from benchmark.data.requests import future_complete, latest_step
+from benchmark.data.requests import FOUND, future_complete, latest_step, latest_steps
 from benchmark.data.scene_io import read_scene
 from benchmark.errors import InvalidInputError, Problem
 from benchmark.io import atomic_path
@@ -97,7 +97,9 @@ def fingerprint(root: Path, folder: str, files: Sequence[tuple[str, int, int]]) 
     return digest.hexdigest()
 
 
-def parallel_map(fn: Callable[[list[T]], list[R]], items: Sequence[T], workers: int | None, chunk: int = 256) -> Iterator[R]:
+def parallel_map(
+    fn: Callable[[list[T]], list[R]], items: Sequence[T], workers: int | None, chunk: int = 256
+) -> Iterator[R]:
     """``fn`` over chunks of ``items`` in ``workers`` processes (in this one for 0/1); results in order."""
     chunks = [list(items[i : i + chunk]) for i in range(0, len(items), chunk)]
     if workers is None:
@@ -111,6 +113,13 @@ def parallel_map(fn: Callable[[list[T]], list[R]], items: Sequence[T], workers: 
             yield from result
 
 
+def _step_ids(steps: list) -> tuple[np.ndarray, np.ndarray]:
+    """(grid step, track id) of every track in a list of per-step track lists: two (n,) int64 arrays."""
+    counts = [len(step.tracks) for step in steps]
+    ids = [t.track_id for step in steps for t in step.tracks]
+    return np.repeat(np.arange(len(steps), dtype=np.int64), counts), np.array(ids, dtype=np.int64)
+
+
 def _scan(job: tuple[str, str, dict[str, str], int]) -> tuple:
     """Summarise one scene file: (scene id, has future, usable, track ids, tags, incomplete, problems)."""
     root, rel, line_tags, line_no = job
@@ -121,19 +130,18 @@ def _scan(job: tuple[str, str, dict[str, str], int]) -> tuple:
         sid = scene.id
         check_steps(scene, sid)
         own = scene_tags_dict(scene.scene_tags, sid)
-        if own != line_tags:
+        # a scene that carries no tags of its own takes the tags file's; one that does must agree
+        if scene.scene_tags.ByteSize() and own != line_tags:
             differ = ", ".join(f"{k}: {own[k]} vs {line_tags[k]}" for k in SCENE_TAG_FIELDS if own[k] != line_tags[k])
             raise SceneError("tags_mismatch", f"scene_tags differ from line {line_no} of the tags file ({differ})",
                              scene_id=sid)
         has_future = len(scene.future_vehicle_tracks) > 0
-        steps = list(scene.past_vehicle_tracks) + list(scene.future_vehicle_tracks)
-        keys = np.array([(s, t.track_id) for s, step in enumerate(steps) for t in step.tracks], np.int64).reshape(-1, 2)
-        ids, rows = track_grid(keys[:, 0], keys[:, 1], sid, "vehicle")
+        steps, track_ids = _step_ids(list(scene.past_vehicle_tracks) + list(scene.future_vehicle_tracks))
+        ids, rows = track_grid(steps, track_ids, sid, "vehicle")
         valid = np.zeros((ids.shape[0], NUM_STEPS), dtype=bool)
-        valid[rows, keys[:, 0]] = True
-        ped_steps = list(scene.past_pedestrian_tracks) + list(scene.future_pedestrian_tracks)
-        ped = np.array([(s, t.track_id) for s, step in enumerate(ped_steps) for t in step.tracks], np.int64)
-        track_grid(ped.reshape(-1, 2)[:, 0], ped.reshape(-1, 2)[:, 1], sid, "pedestrian")
+        valid[rows, steps] = True
+        track_grid(*_step_ids(list(scene.past_pedestrian_tracks) + list(scene.future_pedestrian_tracks)), sid,
+                   "pedestrian")
         requested = np.array([r.track_id for r in scene.prediction_requests], dtype=np.int64)
         tags = request_tags(scene.prediction_requests, sid)
     except SceneError as error:
@@ -146,10 +154,16 @@ def _scan(job: tuple[str, str, dict[str, str], int]) -> tuple:
         problems.append(SceneError("duplicate_request", "the scene requests this track more than once",
                                    path=rel, scene_id=sid, track_id=int(track)).problem())
         keep[requested == track] = False
-    for q in np.flatnonzero(keep):
+    kept = np.flatnonzero(keep)
+    rows_q = np.minimum(np.searchsorted(ids, requested[kept]), max(ids.shape[0] - 1, 0))
+    presence = np.zeros((kept.shape[0], NUM_STEPS), dtype=bool)
+    known = ids[rows_q] == requested[kept] if ids.shape[0] else np.zeros(kept.shape[0], bool)
+    presence[known] = valid[rows_q[known]]  # a requested track that never appears: all False
+    _, outcome = latest_steps(presence, has_future)
+    for q, row in zip(kept[outcome != FOUND], presence[outcome != FOUND]):
         try:
-            latest_step(valid[np.searchsorted(ids, requested[q])], has_future, sid, int(requested[q]))
-        except SceneError as error:
+            latest_step(row, has_future, sid, int(requested[q]))
+        except SceneError as error:  # always raised here: the same rule, now with its message
             problems.append(error.at(rel).problem())
             keep[q] = False
     return sid, has_future, True, requested[keep], tags[keep], int((~complete).sum()), problems
@@ -263,5 +277,6 @@ def load_folder_index(
             except OSError as error:
                 log.warning("cannot write index cache %s: %s", path, error)
     if index.problems and not skip_invalid:
-        raise InvalidInputError(f"{root / (folder + '_pb')} (use --skip-invalid to leave these out)", list(index.problems))
+        source = f"{root / (folder + '_pb')} (use --skip-invalid to leave these out)"
+        raise InvalidInputError(source, list(index.problems))
     return index
