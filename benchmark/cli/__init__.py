@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 
 import typer
 from rich.console import Console
@@ -33,9 +34,23 @@ EXIT_INVALID_INPUT = 2
 DEFAULT_WORKERS = max(1, min(2, os.cpu_count() or 1))
 
 
+def resolve_ground_truth(path: Path | None) -> Path:
+    """``path``, or when it is None the embedded default benchmark's evaluation ground truth.
+
+    The default benchmark is simulated on first use (minutes; progress on stderr), saying so.
+    """
+    if path is not None:
+        return path
+    from benchmark.world.default import default_ground_truth
+
+    err_console.print("no --ground-truth given: scoring against the embedded default benchmark's evaluation split",
+                      markup=False, soft_wrap=True)
+    return default_ground_truth("default", "eval")
+
+
 def _register_commands() -> None:
     # imported for their side effect of adding commands; none imports torch or SUMO at module level
-    from benchmark.cli import baselines, data, leaderboard, scoring, world  # noqa: F401
+    from benchmark.cli import baselines, data, leaderboard, pipeline, scoring, world  # noqa: F401
 
 
 def main() -> None:

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
-from benchmark.cli import app
+from benchmark.cli import app, resolve_ground_truth
 
 challenge_app = typer.Typer(help="Run a challenge: publish scenes without futures, keep the ground truth.",
                             no_args_is_help=True)
@@ -21,7 +21,10 @@ def _console() -> Console:
 
 Submissions = Annotated[list[Path] | None, typer.Argument(
     help="Submission files (.npz, .pb) or folders of them; default: submissions/.", show_default=False)]
-GroundTruthOption = Annotated[Path, typer.Option("--ground-truth", "-g", help="The ground-truth file to score against.")]
+GroundTruthOption = Annotated[
+    Path | None,
+    typer.Option("--ground-truth", "-g", help="The ground-truth file to score against; default: the embedded benchmark's eval split."),
+]
 Resamples = Annotated[int, typer.Option(help="Scene-bootstrap resamples of every interval and paired test.")]
 Seed = Annotated[int, typer.Option(help="Seed of all resampling.")]
 MinTagCount = Annotated[int, typer.Option(help="Hide per-tag cells with fewer requests than this.")]
@@ -29,19 +32,19 @@ CacheDir = Annotated[Path, typer.Option(help="Where scored submissions are cache
 NoCache = Annotated[bool, typer.Option("--no-cache", help="Score every submission again; write no cache.")]
 
 
-def _board(submissions: list[Path] | None, ground_truth: Path, n_resamples: int, seed: int, min_tag_count: int,
+def _board(submissions: list[Path] | None, ground_truth: Path | None, n_resamples: int, seed: int, min_tag_count: int,
            cache_dir: Path, no_cache: bool):  # noqa: ANN202  (the Leaderboard type is imported lazily)
     from benchmark.leaderboard import LeaderboardConfig, leaderboard
 
     config = LeaderboardConfig(n_resamples=n_resamples, seed=seed, min_tag_count=min_tag_count)
-    return leaderboard(submissions or (), ground_truth=ground_truth, config=config,
+    return leaderboard(submissions or (), ground_truth=resolve_ground_truth(ground_truth), config=config,
                        cache_dir=None if no_cache else cache_dir)
 
 
 @app.command("leaderboard")
 def leaderboard_command(
     submissions: Submissions = None,
-    ground_truth: GroundTruthOption = ...,
+    ground_truth: GroundTruthOption = None,
     out: Annotated[Path, typer.Option(help="Folder for leaderboard.csv/.json/.md.")] = Path("reports/leaderboard"),
     n_resamples: Resamples = 1000,
     seed: Seed = 0,
@@ -63,7 +66,7 @@ def leaderboard_command(
 @app.command("report")
 def report_command(
     submissions: Submissions = None,
-    ground_truth: GroundTruthOption = ...,
+    ground_truth: GroundTruthOption = None,
     out: Annotated[Path, typer.Option(help="Report folder (index.html and the tables).")] = Path("reports/latest"),
     title: Annotated[str, typer.Option(help="Page title.")] = "Shifts motion prediction leaderboard",
     n_resamples: Resamples = 1000,

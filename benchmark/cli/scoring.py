@@ -14,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from benchmark.cli import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console
+from benchmark.cli import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
 from benchmark.errors import BenchmarkError, InvalidInputError
 
 MAX_LISTED = 1000  # problems printed in full before the report summarises the rest (counts stay exact)
@@ -53,7 +53,9 @@ def _say(message: str, *, to_stderr: bool = False) -> None:
 @app.command()
 def validate(
     file: Path = typer.Argument(..., help="Submission file (.npz or .pb)."),
-    ground_truth: Path = typer.Option(..., "--ground-truth", "-g", help="Ground truth (.npz or .pb)."),
+    ground_truth: Path | None = typer.Option(
+        None, "--ground-truth", "-g", help="Ground truth (.npz or .pb); default: the embedded benchmark's eval split."
+    ),
     normalize_weights: Normalization | None = typer.Option(
         None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
     ),
@@ -62,7 +64,7 @@ def validate(
     from benchmark.formats import load_ground_truth, validate_submission
 
     try:
-        gt = load_ground_truth(ground_truth)
+        gt = load_ground_truth(resolve_ground_truth(ground_truth))
         report = validate_submission(file, gt, normalize_weights=normalize_weights.value if normalize_weights else None)
     except BenchmarkError as error:
         _fail(error)
@@ -94,7 +96,9 @@ def convert(
 @app.command()
 def evaluate(
     submission: Path = typer.Argument(..., help="Submission file (.npz or .pb)."),
-    ground_truth: Path = typer.Option(..., "--ground-truth", "-g", help="Ground truth (.npz or .pb)."),
+    ground_truth: Path | None = typer.Option(
+        None, "--ground-truth", "-g", help="Ground truth (.npz or .pb); default: the embedded benchmark's eval split."
+    ),
     json_out: Path | None = typer.Option(None, "--json", help="Write the result as JSON here."),
     per_request: Path | None = typer.Option(
         None, "--per-request", help="Write per-request metrics (.parquet or .csv)."
@@ -117,7 +121,7 @@ def evaluate(
                 check_output_path(path, suffixes)
         result = evaluate_files(
             submission,
-            ground_truth,
+            resolve_ground_truth(ground_truth),
             normalize_weights=normalize_weights.value if normalize_weights else None,
             n_resamples=resamples,
             seed=seed,

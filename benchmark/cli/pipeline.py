@@ -1,0 +1,43 @@
+"""``bench reproduce``: the whole pipeline on the embedded benchmark in one command."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from benchmark.cli import app
+
+
+@app.command("reproduce")
+def reproduce_command(
+    preset: Annotated[str, typer.Option("--preset", help="Simulated benchmark preset: tiny, small or default.")] = "default",
+    submissions_dir: Annotated[
+        Path, typer.Option("--submissions-dir", help="Where the baselines' eval submissions are written.")
+    ] = Path("runs/reproduce/submissions"),
+    out: Annotated[Path, typer.Option("--out", help="Report folder (index.html and the tables).")] = Path("reports/default"),
+    runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Training runs and checkpoints (reused when they match).")] = Path("runs"),
+    device: Annotated[str, typer.Option("--device", help="cpu or cuda.")] = "cpu",
+    seed: Annotated[int, typer.Option("--seed", help="Seed of every baseline run and of the resampling.")] = 0,
+) -> None:
+    """Simulate the benchmark (first use), run every baseline on it, rank them and write the HTML report."""
+    if device not in ("cpu", "cuda"):
+        raise typer.BadParameter(f"--device must be cpu or cuda; got {device!r}")
+    from baselines.reproduce import reproduce
+
+    console = Console(highlight=False)
+
+    def announce(entry, result) -> None:  # noqa: ANN001 (typed in baselines.reproduce)
+        figures = result.eval_metrics if result is not None else {}
+        shown = ", ".join(f"{k} {v:.3f}" for k, v in figures.items() if k in ("r_auc_cnll_all", "cnll_all", "min_ade_all"))
+        console.print(f"{entry.baseline}: wrote {result.submission_path} {shown}", markup=False)
+
+    result = reproduce(preset=preset, submissions_dir=submissions_dir, report_dir=out, runs_dir=runs_dir,
+                       device=device, seed=seed, on_entry=announce)
+    from benchmark.report.writers import rich_tables
+
+    for table in rich_tables(result.board):
+        console.print(table)
+    console.print(f"wrote {result.report['html']}", markup=False)
