@@ -54,6 +54,7 @@ class ReproduceResult:
 def reproduce(
     *,
     preset: str = "default",
+    root: str | os.PathLike[str] | None = None,
     submissions_dir: str | os.PathLike[str] = "runs/reproduce/submissions",
     report_dir: str | os.PathLike[str] = "reports/default",
     runs_dir: str | os.PathLike[str] = "runs",
@@ -67,6 +68,7 @@ def reproduce(
     Args:
         preset: simulated benchmark preset (``tiny``, ``small`` or ``default``); on ``tiny`` the
             baselines run their ``tiny`` presets, elsewhere their default presets.
+        root: the benchmark folder; default the preset's folder in the user cache.
         submissions_dir: where the eval submissions are written (``<file_stem>.npz``).
         report_dir: where the HTML report and the tables are written.
         runs_dir: training runs and checkpoints (reused when config and data match).
@@ -82,8 +84,8 @@ def reproduce(
     from benchmark.world.default import default_ground_truth
     from benchmark.world.generate import ensure_benchmark
 
-    data_dir = Path(ensure_benchmark(preset, progress=progress))
-    ground_truth = default_ground_truth(preset, "eval", progress=progress)
+    data_dir = Path(ensure_benchmark(preset, root=root, progress=progress))
+    ground_truth = default_ground_truth(preset, "eval", root=data_dir, progress=progress)
     paths = []
     for entry in REFERENCE_ENTRIES:
         out = Path(submissions_dir) / f"{entry.file_stem}.npz"
