@@ -59,6 +59,7 @@ def reproduce(
     report_dir: str | os.PathLike[str] = "reports/default",
     runs_dir: str | os.PathLike[str] = "runs",
     device: str = "cpu",
+    epochs: int | None = None,
     seed: int = 0,
     progress: bool = True,
     on_entry: Callable[[ReferenceEntry, object], None] | None = None,
@@ -73,6 +74,7 @@ def reproduce(
         report_dir: where the HTML report and the tables are written.
         runs_dir: training runs and checkpoints (reused when config and data match).
         device: ``cpu`` or ``cuda``.
+        epochs: total training epochs of the learned baselines (None: their presets' own).
         seed: run seed of every baseline and of the leaderboard's resampling.
         progress: progress bars for generation and training.
         on_entry: called with each entry and its :class:`baselines.run.RunResult` as it finishes.
@@ -93,7 +95,8 @@ def reproduce(
         # the tiny benchmark holds fewer requests than one batch of the CPU presets
         baseline_preset = "tiny" if preset == "tiny" and "tiny" in spec.presets else None
         log.info("running %s -> %s", entry.baseline, out)
-        result = run_baseline(entry.baseline, baseline_preset, data_dir=data_dir, device=device, out=out, seed=seed,
+        result = run_baseline(entry.baseline, baseline_preset, data_dir=data_dir,
+                              epochs=epochs if spec.trains else None, device=device, out=out, seed=seed,
                               runs_dir=runs_dir, team=entry.team, progress=progress)
         if on_entry is not None:
             on_entry(entry, result)

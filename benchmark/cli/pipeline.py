@@ -20,6 +20,9 @@ def reproduce_command(
     out: Annotated[Path, typer.Option("--out", help="Report folder (index.html and the tables).")] = Path("reports/default"),
     runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Training runs and checkpoints (reused when they match).")] = Path("runs"),
     device: Annotated[str, typer.Option("--device", help="cpu or cuda.")] = "cpu",
+    epochs: Annotated[
+        int | None, typer.Option("--epochs", help="Training epochs of the learned baselines (default: their presets').")
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every baseline run and of the resampling.")] = 0,
 ) -> None:
     """Simulate the benchmark (first use), run every baseline on it, rank them and write the HTML report."""
@@ -35,7 +38,7 @@ def reproduce_command(
         console.print(f"{entry.baseline}: wrote {result.submission_path} {shown}", markup=False)
 
     result = reproduce(preset=preset, submissions_dir=submissions_dir, report_dir=out, runs_dir=runs_dir,
-                       device=device, seed=seed, on_entry=announce)
+                       device=device, epochs=epochs, seed=seed, on_entry=announce)
     from benchmark.report.writers import rich_tables
 
     for table in rich_tables(result.board):
