@@ -6,7 +6,9 @@ app and turns the library's :class:`~benchmark.errors.BenchmarkError` into a mes
 
 from __future__ import annotations
 
+import os
 import sys
+from pathlib import Path
 
 import typer
 from rich.console import Console
@@ -28,11 +30,27 @@ app.add_typer(list_app, name="list")
 err_console = Console(stderr=True, highlight=False)
 
 EXIT_INVALID_INPUT = 2
+# threads for scoring and the bootstrap: all cores, at most two (the results do not depend on it)
+DEFAULT_WORKERS = max(1, min(2, os.cpu_count() or 1))
+
+
+def resolve_ground_truth(path: Path | None) -> Path:
+    """``path``, or when it is None the embedded default benchmark's evaluation ground truth.
+
+    The default benchmark is simulated on first use (minutes; progress on stderr), saying so.
+    """
+    if path is not None:
+        return path
+    from benchmark.world.default import default_ground_truth
+
+    err_console.print("no --ground-truth given: scoring against the embedded default benchmark's evaluation split",
+                      markup=False, soft_wrap=True)
+    return default_ground_truth("default", "eval")
 
 
 def _register_commands() -> None:
     # imported for their side effect of adding commands; none imports torch or SUMO at module level
-    from benchmark.cli import baselines, data, leaderboard, scoring, world  # noqa: F401
+    from benchmark.cli import baselines, data, leaderboard, pipeline, scoring, world  # noqa: F401
 
 
 def main() -> None:
@@ -41,7 +59,7 @@ def main() -> None:
     try:
         app()
     except BenchmarkError as error:
-        err_console.print(f"error: {error}", markup=False)
+        err_console.print(f"error: {error}", markup=False, soft_wrap=True)
         sys.exit(EXIT_INVALID_INPUT)
     except KeyboardInterrupt:
         err_console.print("interrupted", markup=False)
