@@ -6,6 +6,7 @@ Importing this package loads nothing heavy; ``ensure_benchmark`` and ``generate`
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 __all__ = ["ensure_benchmark", "generate", "default_root"]
@@ -13,7 +14,8 @@ __all__ = ["ensure_benchmark", "generate", "default_root"]
 
 def __getattr__(name: str) -> Any:
     if name in __all__:
-        from benchmark.world import generate as _generate
-
-        return getattr(_generate, name)
+        # import_module, not "from benchmark.world import generate": that would ask this hook for
+        # the attribute "generate" again before the submodule is bound, and recurse
+        module = importlib.import_module("benchmark.world.generate")
+        return getattr(module, name)
     raise AttributeError(f"module 'benchmark.world' has no attribute {name!r}")
