@@ -19,13 +19,13 @@ from benchmark.metrics.bootstrap import (
     Interval,
     PairedBootstrapResult,
     SceneBootstrapResult,
-    iter_resample_counts,
     paired_bootstrap,
+    paired_result,
     scene_bootstrap,
-    scene_codes,
 )
+from benchmark.metrics.resampling import iter_resample_counts, scene_codes, scene_resampled_scores
 from benchmark.metrics.displacement import HORIZONS_S, ade, displacement_errors, fde, horizon_steps
-from benchmark.metrics.fbeta import FBetaResult, f_beta_retention
+from benchmark.metrics.fbeta import FBetaResult, f_beta_retention, official_retention_order
 from benchmark.metrics.ood import ood_roc_auc
 from benchmark.metrics.per_request import (
     EXTENSION_METRICS,
@@ -39,16 +39,15 @@ from benchmark.metrics.per_request import (
 from benchmark.metrics.ranking import UncertaintyOrder, sort_uncertainty
 from benchmark.metrics.retention import (
     prediction_rejection_ratio,
+    prr_of,
     r_auc,
     r_auc_many,
     r_auc_optimal,
     r_auc_random,
     r_auc_weighted,
-    CountsLayout,
-    counts_layout,
-    r_auc_of_counts,
     retention_curve,
 )
+from benchmark.metrics.multiplicity import CountScores, CountsLayout, counts_layout, r_auc_of_counts, score_counts
 
 __all__ = [
     "EXTENSION_METRICS",
@@ -73,18 +72,24 @@ __all__ = [
     "metric_names",
     "ood_roc_auc",
     "paired_bootstrap",
+    "paired_result",
     "per_request_metrics",
+    "official_retention_order",
     "prediction_rejection_ratio",
+    "prr_of",
     "r_auc",
     "r_auc_many",
     "r_auc_optimal",
     "r_auc_random",
     "r_auc_weighted",
+    "CountScores",
     "CountsLayout",
     "counts_layout",
     "r_auc_of_counts",
+    "score_counts",
     "retention_curve",
     "scene_bootstrap",
     "scene_codes",
+    "scene_resampled_scores",
     "sort_uncertainty",
 ]

@@ -8,7 +8,7 @@ call on the generator) and keeps every request of a drawn scene, as many times a
 Each resample is scored exactly, without building the duplicated arrays: with c_s the times scene s was
 drawn, a mean is ``sum_s c_s X_s / sum_s c_s n_s`` (X_s, n_s: the scene's sum and request count, one
 matrix product for all resamples of a batch), and an R-AUC is the multiplicity form of
-:func:`benchmark.metrics.retention.r_auc_weighted` over one shared sort of U.
+:mod:`benchmark.metrics.multiplicity` over one shared sort of U, several resamples at a time.
 
 Intervals are percentile intervals: the ``(1 - confidence) / 2`` and ``(1 + confidence) / 2`` quantiles of
 the replicates (``numpy.quantile``, linear interpolation).
@@ -16,20 +16,17 @@ the replicates (``numpy.quantile``, linear interpolation).
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import partial
 from types import MappingProxyType
 
 import numpy as np
 
-from benchmark.metrics._checks import MetricInputError, as_finite_vector, as_vector
-from benchmark.metrics.ranking import UncertaintyOrder, sort_uncertainty
-from benchmark.metrics.retention import CountsLayout, counts_layout, r_auc, r_auc_of_counts
-
-_BATCH_ELEMENTS = 1 << 21  # resamples x scenes per count matrix: bounds memory at about 16 MB
-
+from benchmark.metrics._checks import MetricInputError, as_finite_vector
+from benchmark.metrics.multiplicity import counts_layout
+from benchmark.metrics.ranking import sort_uncertainty
+from benchmark.metrics.resampling import replicates, scene_codes
+from benchmark.metrics.retention import r_auc
 
 @dataclass(frozen=True)
 class Interval:
@@ -109,29 +106,6 @@ class PairedBootstrapResult:
     seed: int | None
 
 
-def scene_codes(groups: np.ndarray) -> tuple[np.ndarray, int]:
-    """Integer scene codes 0 .. G - 1 (in sorted order of the ids) for (N,) scene ids of any dtype."""
-    ids = as_vector(groups, "groups")
-    if ids.shape[0] == 0:
-        raise MetricInputError("groups must name the scene of at least one request; got N = 0")
-    uniques, codes = np.unique(ids, return_inverse=True)
-    return codes.reshape(-1).astype(np.intp), int(uniques.shape[0])
-
-
-def iter_resample_counts(n_scenes: int, n_resamples: int, rng: np.random.Generator) -> Iterator[np.ndarray]:
-    """Yields (B, G) int64 arrays: how often each scene is drawn in each resample, in batches.
-
-    Resample j draws ``rng.integers(0, G, size=G)``; a batch holds at most ``2**21 // G`` resamples.
-    """
-    batch = max(1, _BATCH_ELEMENTS // n_scenes)
-    for first in range(0, n_resamples, batch):
-        size = min(batch, n_resamples - first)
-        counts = np.empty((size, n_scenes), dtype=np.int64)
-        for row in counts:
-            row[:] = np.bincount(rng.integers(0, n_scenes, size=n_scenes), minlength=n_scenes)
-        yield counts
-
-
 def scene_bootstrap(
     groups: np.ndarray,
     *,
@@ -171,15 +145,16 @@ def scene_bootstrap(
     rauc_items = {name: as_finite_vector(v, f"r_auc_errors[{name!r}]", n) for name, v in (r_auc_errors or {}).items()}
     if not mean_items and not rauc_items:
         raise MetricInputError("nothing to bootstrap: pass means and/or r_auc_errors")
-    order = None
+    order = layouts = None
     if rauc_items:
         if uncertainty is None:
             raise MetricInputError("r_auc_errors needs the uncertainty it is ranked by")
-        order = sort_uncertainty(as_finite_vector(uncertainty, "uncertainty", n))
-    mean_reps, rauc_reps = _replicates(
-        codes, n_scenes, rng, n_resamples, list(mean_items.values()),
-        [(order, list(rauc_items.values()))] if rauc_items else [], workers,
-    )
+        u = as_finite_vector(uncertainty, "uncertainty", n)
+        order = sort_uncertainty(u)
+        layouts = [counts_layout(u, codes, n_scenes, errors=list(rauc_items.values()))]
+    mean_reps, rauc_reps = replicates(codes, n_scenes, rng, n_resamples, list(mean_items.values()), layouts or [],
+                                       workers)
+    rauc_reps = [scores.r_auc for scores in rauc_reps]
     mean_out = {
         name: _estimate(float(np.mean(v)), mean_reps[i], confidence) for i, (name, v) in enumerate(mean_items.items())
     }
@@ -237,88 +212,50 @@ def paired_bootstrap(
     a = as_finite_vector(values_a, "values_a", n)
     b = as_finite_vector(values_b, "values_b", n)
     if statistic == "mean":
-        reps, _ = _replicates(codes, n_scenes, rng, n_resamples, [a, b], [], workers)
+        reps, _ = replicates(codes, n_scenes, rng, n_resamples, [a, b], [], workers)
         est_a, est_b = float(np.mean(a)), float(np.mean(b))
     else:
         if uncertainty_a is None:
             raise MetricInputError("statistic 'r_auc' needs uncertainty_a (and uncertainty_b if it differs)")
-        order_a = sort_uncertainty(as_finite_vector(uncertainty_a, "uncertainty_a", n))
-        order_b = order_a
-        if uncertainty_b is not None:
-            order_b = sort_uncertainty(as_finite_vector(uncertainty_b, "uncertainty_b", n))
-        _, per_order = _replicates(codes, n_scenes, rng, n_resamples, [], [(order_a, [a]), (order_b, [b])], workers)
-        reps = np.vstack([per_order[0][0], per_order[1][0]])
-        est_a, est_b = r_auc(a, order=order_a), r_auc(b, order=order_b)
-    diffs = reps[0] - reps[1]
+        u_a = as_finite_vector(uncertainty_a, "uncertainty_a", n)
+        u_b = u_a if uncertainty_b is None else as_finite_vector(uncertainty_b, "uncertainty_b", n)
+        layouts = [counts_layout(u_a, codes, n_scenes, errors=[a]), counts_layout(u_b, codes, n_scenes, errors=[b])]
+        _, scores = replicates(codes, n_scenes, rng, n_resamples, [], layouts, workers)
+        reps = np.vstack([scores[0].r_auc[0], scores[1].r_auc[0]])
+        est_a, est_b = r_auc(a, u_a), r_auc(b, u_b)
+    return paired_result(statistic, est_a, est_b, reps[0], reps[1], confidence=confidence, n_scenes=n_scenes,
+                         seed=recorded_seed)
+
+
+def paired_result(statistic: str, estimate_a: float, estimate_b: float, replicates_a: np.ndarray,
+                  replicates_b: np.ndarray, *, confidence: float, n_scenes: int,
+                  seed: int | None) -> PairedBootstrapResult:
+    """The paired comparison of two statistics' replicates on the same resamples (as :func:`paired_bootstrap`).
+
+    Args:
+        statistic: ``"mean"`` or ``"r_auc"`` (recorded).
+        estimate_a, estimate_b: the statistic of submissions a and b on the observed requests.
+        replicates_a, replicates_b: (n_resamples,) the statistic of each on the same scene resamples.
+        confidence, n_scenes, seed: as in :class:`PairedBootstrapResult`.
+    """
+    diffs = np.asarray(replicates_a, dtype=np.float64) - np.asarray(replicates_b, dtype=np.float64)
     diffs.flags.writeable = False
+    n_resamples = diffs.shape[0]
     at_most, at_least = int(np.sum(diffs <= 0)), int(np.sum(diffs >= 0))
     p_value = min(1.0, 2.0 * (min(at_most, at_least) + 1) / (n_resamples + 1))
     return PairedBootstrapResult(
         statistic=statistic,
-        estimate_a=est_a,
-        estimate_b=est_b,
-        difference=est_a - est_b,
+        estimate_a=estimate_a,
+        estimate_b=estimate_b,
+        difference=estimate_a - estimate_b,
         interval=_percentile_interval(diffs, confidence),
         p_value=p_value,
         replicates=diffs,
         n_resamples=int(n_resamples),
         confidence=float(confidence),
         n_scenes=n_scenes,
-        seed=recorded_seed,
+        seed=seed,
     )
-
-
-def _replicates(
-    codes: np.ndarray,
-    n_scenes: int,
-    rng: np.random.Generator,
-    n_resamples: int,
-    mean_values: Sequence[np.ndarray],
-    rauc_specs: Sequence[tuple[UncertaintyOrder, Sequence[np.ndarray]]],
-    workers: int,
-) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Statistics on every resample: (len(mean_values), B) means, and per spec (len(errors), B) R-AUCs.
-
-    Everything linear in the scene counts (sums, request counts, and the R-AUC terms ``sum e c`` and
-    ``sum e c^2``) is one matrix product per batch of resamples; only the rank term of an R-AUC walks the
-    N requests of each resample, the batch split over ``workers`` threads.
-    """
-
-    def per_scene(values: Sequence[np.ndarray]) -> np.ndarray:  # (G, len(values)) sums over each scene
-        return np.column_stack([np.bincount(codes, weights=v, minlength=n_scenes) for v in values])
-
-    scene_size = np.bincount(codes, minlength=n_scenes).astype(np.float64)
-    scene_sums = np.column_stack([per_scene(mean_values), scene_size]) if mean_values else scene_size[:, None]
-    specs = [(counts_layout(order, errors, codes, n_scenes), per_scene(errors)) for order, errors in rauc_specs]
-    mean_reps = np.empty((len(mean_values), n_resamples))
-    rauc_reps = [np.empty((len(errors), n_resamples)) for _, errors in rauc_specs]
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        done = 0
-        for counts in iter_resample_counts(n_scenes, n_resamples, rng):
-            weights = counts.astype(np.float64)  # (B, G)
-            stop = done + weights.shape[0]
-            if mean_values:
-                sums = weights @ scene_sums  # (B, m + 1): resampled sums, then request counts
-                mean_reps[:, done:stop] = (sums[:, :-1] / sums[:, -1:]).T
-            for (layout, errors_per_scene), out in zip(specs, rauc_reps):
-                sum_ec = weights @ errors_per_scene  # (B, m)
-                sum_ec2 = (weights * weights) @ errors_per_scene
-                parts = np.array_split(np.arange(weights.shape[0]), min(workers, weights.shape[0]))
-                scored = pool.map(
-                    partial(_r_auc_rows, layout),
-                    [weights[rows] for rows in parts],
-                    [sum_ec[rows] for rows in parts],
-                    [sum_ec2[rows] for rows in parts],
-                )
-                out[:, done:stop] = np.concatenate(list(scored), axis=1)
-            done = stop
-    for arr in (mean_reps, *rauc_reps):
-        arr.flags.writeable = False
-    return mean_reps, rauc_reps
-
-
-def _r_auc_rows(layout: CountsLayout, weights: np.ndarray, sum_ec: np.ndarray, sum_ec2: np.ndarray) -> np.ndarray:
-    return r_auc_of_counts(layout, weights, sum_ec=sum_ec, sum_ec2=sum_ec2)
 
 
 def _percentile_interval(replicates: np.ndarray, confidence: float) -> Interval:

@@ -34,6 +34,11 @@ from benchmark.metrics.ranking import sort_uncertainty
 F_EPS = 1e-10  # the devkit's term in the F denominator
 
 
+def official_retention_order(uncertainty: np.ndarray) -> np.ndarray:
+    """(N,) the devkit's retention order: ascending U, among equal U the later request first."""
+    return np.argsort(-np.asarray(uncertainty, dtype=np.float64), kind="mergesort")[::-1]
+
+
 @dataclass(frozen=True, eq=False)
 class FBetaResult:
     """F-beta retention of one error array (module docstring for every convention).
@@ -65,6 +70,7 @@ def f_beta_retention(
     threshold: float = 1.0,
     beta: float = 1.0,
     group_ties: bool = False,
+    retention_order: np.ndarray | None = None,
 ) -> FBetaResult:
     """F-beta retention curve, F-AUC and F95 of ``errors`` ranked by ``uncertainty``.
 
@@ -75,6 +81,8 @@ def f_beta_retention(
         beta: F-beta's beta (1 = F1).
         group_ties: False (default) reproduces the official order among equal U; True is the
             order-independent extension.
+        retention_order: (N,) the official retention order of this U, ``argsort(-U, kind="mergesort")[::-1]``,
+            when the caller has it (shared by several error arrays); computed here otherwise.
 
     Returns:
         An :class:`FBetaResult`.
@@ -95,7 +103,9 @@ def f_beta_retention(
             fraction = np.add.reduceat(accepted, order.group_starts) / order.group_sizes
             accepted = fraction[order.group_of_sorted]
     else:
-        accepted = acceptable[np.argsort(-u, kind="mergesort")[::-1]].astype(np.float64)
+        if retention_order is None:
+            retention_order = official_retention_order(u)
+        accepted = acceptable[retention_order].astype(np.float64)
     true_pos = np.cumsum(accepted)
     retention = np.arange(n + 1) / (n + 1)
     curve = np.full(n + 1, np.nan)

@@ -15,32 +15,31 @@ Closed form used here: with 1-based ascending ranks r and a tie group's ranks re
 ``R-AUC = sum_i e_i (N + 1 - r_i) / (N (N + 1))``; it equals the mean of the curve exactly in exact
 arithmetic (each request is counted by N + 1 - r points) and to about 1e-15 relative in floating point.
 The same form with multiplicities c_i (M = sum c) scores a bootstrap resample without duplicating it:
-a tie group g holding C_g copies after S_{g-1} earlier copies has average rank S_{g-1} + (C_g + 1) / 2.
+a tie group g holding C_g copies after S_{g-1} earlier copies has average rank S_{g-1} + (C_g + 1) / 2
+(:mod:`benchmark.metrics.multiplicity`).
 
 Sorting U once (:func:`sort_uncertainty`) serves every metric, since they all share U.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping
 
 import numpy as np
 
 from benchmark.metrics._checks import MetricInputError, as_counts, as_finite_vector
 from benchmark.metrics.fbeta import FBetaResult, f_beta_retention
+from benchmark.metrics.multiplicity import counts_layout, score_counts
 from benchmark.metrics.ranking import UncertaintyOrder, sort_uncertainty
 
 __all__ = [
-    "CountsLayout",
     "FBetaResult",
     "UncertaintyOrder",
-    "counts_layout",
     "f_beta_retention",
     "prediction_rejection_ratio",
+    "prr_of",
     "r_auc",
     "r_auc_many",
-    "r_auc_of_counts",
     "r_auc_optimal",
     "r_auc_random",
     "r_auc_weighted",
@@ -176,141 +175,19 @@ def prediction_rejection_ratio(
     NaN when optimal equals random (e.g. all errors equal) or N = 0.
     """
     rand = r_auc_random(errors)
-    denominator = r_auc_optimal(errors) - rand
+    optimal = r_auc_optimal(errors)
+    if not optimal - rand:
+        return float("nan")
+    return prr_of(r_auc(errors, uncertainty, order=order), rand, optimal)
+
+
+def prr_of(r_auc_value: float, random: float, optimal: float) -> float:
+    """PRR from the three R-AUCs already at hand: ``100 (R-AUC - random) / (optimal - random)``, NaN if
+    optimal equals random (as :func:`prediction_rejection_ratio`, which computes all three)."""
+    denominator = optimal - random
     if not denominator:
         return float("nan")
-    return 100.0 * (r_auc(errors, uncertainty, order=order) - rand) / denominator
-
-
-_LANES = 8192  # sorted positions advanced together by one step of the prefix-sum loop
-
-
-@dataclass(frozen=True, eq=False)
-class CountsLayout:
-    """Errors sorted by U, arranged to score many multiplicity vectors fast (one per bootstrap resample).
-
-    Sorted position ``i`` sits at cell ``(i % P, i // P)`` of a (P, L) grid: each column is a run of P
-    consecutive positions, so the running count over all N positions is one vectorised add per row plus a
-    per-column offset, instead of a slow sequential ``np.cumsum``. Padding cells point at an extra
-    count-table entry that is always 0. Build with :func:`counts_layout`.
-
-    Attributes:
-        order: the sort of U.
-        table_index: (P, L) intp, for each cell the entry of the count table giving its multiplicity.
-        errors: (m, P, L) float64 errors of the sorted requests (0 in padding).
-        table_size: number of entries of the count table (e.g. scenes).
-        start_cells, end_cells: (G,) flat cells of the first and last position of each tie group
-            (None without ties).
-        group_of_cell: (P, L) tie group of each cell (None without ties).
-    """
-
-    order: UncertaintyOrder
-    table_index: np.ndarray
-    errors: np.ndarray
-    table_size: int
-    start_cells: np.ndarray | None
-    end_cells: np.ndarray | None
-    group_of_cell: np.ndarray | None
-
-
-def counts_layout(
-    order: UncertaintyOrder, errors: Sequence[np.ndarray], table_index: np.ndarray, table_size: int
-) -> CountsLayout:
-    """Prepares :func:`r_auc_of_counts` for one U, several error arrays and a count table.
-
-    Args:
-        order: the sort of U (N requests).
-        errors: (N,) finite error arrays in input order.
-        table_index: (N,) int in [0, table_size), the count-table entry of each request (its scene for a
-            scene bootstrap, itself for per-request counts).
-        table_size: number of count-table entries.
-    """
-    n = order.n
-    rows = max(1, -(-n // _LANES))
-    lanes = max(1, -(-n // rows))
-    pad = rows * lanes - n
-
-    def grid(sorted_values: np.ndarray, fill: float | int) -> np.ndarray:
-        padded = np.concatenate([sorted_values, np.full(pad, fill, dtype=sorted_values.dtype)])
-        return np.ascontiguousarray(padded.reshape(lanes, rows).T)
-
-    cells = grid(np.arange(n), -1).ravel()  # sorted position held by each cell, -1 for padding
-    cell_of_position = np.empty(n, dtype=np.intp)
-    cell_of_position[cells[cells >= 0]] = np.flatnonzero(cells >= 0)
-    ties = order.has_ties
-    return CountsLayout(
-        order=order,
-        table_index=grid(np.asarray(table_index, dtype=np.intp)[order.order], table_size),
-        errors=np.stack([grid(np.asarray(e, dtype=np.float64)[order.order], 0.0) for e in errors]),
-        table_size=int(table_size),
-        start_cells=cell_of_position[order.group_starts] if ties else None,
-        end_cells=cell_of_position[order.group_starts + order.group_sizes - 1] if ties else None,
-        group_of_cell=grid(order.group_of_sorted, 0) if ties else None,
-    )
-
-
-def r_auc_of_counts(
-    layout: CountsLayout,
-    table_counts: np.ndarray,
-    *,
-    sum_ec: np.ndarray | None = None,
-    sum_ec2: np.ndarray | None = None,
-) -> np.ndarray:
-    """R-AUC of every error array of ``layout`` with request i repeated ``table_counts[table_index[i]]`` times.
-
-    With S_i the copies at sorted positions up to and including i, M = S_N, and a tie group g holding
-    C_g copies that ends at S = S_g, the copies' average rank is ``r_g = S_g - (C_g - 1) / 2``, so
-
-        M (M + 1) R-AUC = sum_i e_i c_i (M + 1 - r_g(i))
-                        = (M + 1/2) sum_i e_i c_i - 1/2 sum_i e_i c_i (2 S_g(i) - C_g(i)),
-
-    which without ties is ``(M + 1/2) sum e c - sum e c S + 1/2 sum e c^2``.
-
-    Args:
-        layout: from :func:`counts_layout`.
-        table_counts: (B, table_size) float64 non-negative integer counts, one row per count vector
-            (a bootstrap resample); a single (table_size,) vector is accepted too.
-        sum_ec, sum_ec2: optional (B, m) ``sum_i e_i c_i`` and ``sum_i e_i c_i^2`` when the caller has them
-            cheaper (the bootstrap gets them per scene); computed here otherwise.
-
-    Returns:
-        (m, B) float64 R-AUC, or (m,) for a single vector; NaN where every count is 0.
-    """
-    counts = np.asarray(table_counts, dtype=np.float64)
-    single = counts.ndim == 1
-    counts = counts.reshape(-1, layout.table_size)
-    table = np.zeros(layout.table_size + 1)  # the extra entry is the padding cells' count, always 0
-    index = layout.table_index.ravel()
-    c = np.empty(layout.table_index.shape)  # (P, L) multiplicity of each sorted position
-    s = np.empty_like(c)  # copies up to and including each position
-    out = np.empty((layout.errors.shape[0], counts.shape[0]))
-    for b, row in enumerate(counts):
-        table[:-1] = row
-        np.take(table, index, out=c.reshape(-1), mode="clip")  # 'clip' keeps take's fast path with out=
-        column_totals = c.sum(axis=0)
-        m = float(column_totals.sum())
-        if m == 0:
-            out[:, b] = np.nan
-            continue
-        offsets = np.cumsum(column_totals)
-        offsets -= column_totals
-        np.add(offsets, c[0], out=s[0])
-        for p in range(1, c.shape[0]):
-            np.add(s[p - 1], c[p], out=s[p])
-        if layout.group_of_cell is not None:
-            flat_s, flat_c = s.reshape(-1), c.reshape(-1)
-            # 2 S_g - C_g = S at the group's end + S just before its start
-            v = flat_s[layout.end_cells] + (flat_s[layout.start_cells] - flat_c[layout.start_cells])
-            v_cells = v[layout.group_of_cell]
-        for k, e in enumerate(layout.errors):
-            ec = np.einsum("pl,pl->", e, c) if sum_ec is None else sum_ec[b, k]
-            if layout.group_of_cell is not None:
-                half_ecv = 0.5 * np.einsum("pl,pl,pl->", e, c, v_cells)
-            else:
-                ec2 = np.einsum("pl,pl,pl->", e, c, c) if sum_ec2 is None else sum_ec2[b, k]
-                half_ecv = np.einsum("pl,pl,pl->", e, c, s) - 0.5 * ec2
-            out[k, b] = ((m + 0.5) * ec - half_ecv) / (m * (m + 1.0))
-    return out[:, 0] if single else out
+    return 100.0 * (r_auc_value - random) / denominator
 
 
 def r_auc_weighted(
@@ -323,8 +200,8 @@ def r_auc_weighted(
     """R-AUC of the requests repeated ``counts[i]`` times each, without building the repeated arrays.
 
     Equal to ``r_auc(np.repeat(errors, counts), np.repeat(uncertainty, counts))`` (copies of a request
-    share its U and so join its tie group); see :func:`r_auc_of_counts` for the closed form. This is how
-    a scene bootstrap resample is scored.
+    share its U and so join its tie group); see :mod:`benchmark.metrics.multiplicity` for the closed
+    form, which also scores scene-bootstrap resamples.
 
     Args:
         errors: (N,) finite per-request errors.
@@ -340,4 +217,13 @@ def r_auc_weighted(
     c = as_counts(counts, "counts", o.n)
     if o.n == 0:
         return float("nan")
-    return float(r_auc_of_counts(counts_layout(o, [e], np.arange(o.n), o.n), c)[0])
+    u = as_finite_vector(uncertainty, "uncertainty") if uncertainty is not None else _group_values(o)
+    layout = counts_layout(u, np.arange(o.n), o.n, errors=[e])
+    return float(score_counts(layout, c.astype(np.int64)).r_auc[0])
+
+
+def _group_values(order: UncertaintyOrder) -> np.ndarray:
+    """(N,) a stand-in for U with the same order and ties: each request's ascending tie-group index."""
+    values = np.empty(order.n)
+    values[order.order] = order.group_of_sorted
+    return values

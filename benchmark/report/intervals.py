@@ -1,30 +1,32 @@
 """Scene-bootstrap intervals of F1-AUC and OOD ROC-AUC, which :func:`benchmark.metrics.scene_bootstrap` lacks.
 
-Resamples are drawn as in :mod:`benchmark.metrics.bootstrap` (scenes uniformly with replacement, a
-drawn scene keeps all of its requests, as many times as it was drawn: multiplicities from
-:func:`~benchmark.metrics.bootstrap.iter_resample_counts`). Each resample is scored on one shared sort of
-U, without sorting again:
+Resamples are drawn as in :mod:`benchmark.metrics.resampling` (scenes uniformly with replacement, a drawn
+scene keeps all of its requests, as many times as it was drawn: multiplicities from
+:func:`~benchmark.metrics.iter_resample_counts`), so the same seed gives the same resamples as every
+other interval and paired test. Each resample is scored from its multiplicities on one sort of U
+(:mod:`benchmark.metrics.multiplicity`), in O(N):
 
 - F-beta AUC, in the official retention order (ascending U, among equal U the later request first;
   copies of a request are adjacent). With TP_r the acceptable requests among the r retained and T all
   acceptable ones, ``F_r = (1 + b^2) TP_r / (b^2 T + r)`` (the devkit's P-R form, whose 1e-10 term
   changes nothing at this precision); the area is the trapezoid over fractions ``r / (M + 1)``, r = 0..M,
-  with F_0 = 0, i.e. ``(sum_{r=1..M} F_r - F_M / 2) / (M + 1)`` for M copies in all.
+  with F_0 = 0, i.e. ``(sum_{r=1..M} F_r - F_M / 2) / (M + 1)`` for M copies in all. The closed form
+  needs an integer b^2; any other beta is scored on the duplicated resample, one at a time.
 - OOD ROC-AUC as the weighted Mann-Whitney statistic: ``sum_g P_g (N_<g + N_g / 2) / (P N)`` over runs g
   of equal U, with P_g, N_g the shifted / in-distribution copies in run g and N_<g those in lower runs.
 
-Intervals are percentile intervals (``numpy.quantile``, linear), as elsewhere.
+Intervals are percentile intervals (``numpy.quantile``, linear) of the defined replicates, as elsewhere.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from benchmark.metrics import Interval, sort_uncertainty
-from benchmark.metrics.bootstrap import iter_resample_counts, scene_codes
+from benchmark.metrics import Interval, iter_resample_counts, scene_codes, scene_resampled_scores
 
 
-def _percentile(replicates: np.ndarray, confidence: float) -> Interval:
+def percentile_interval(replicates: np.ndarray, confidence: float) -> Interval:
+    """The percentile interval of the finite replicates; NaN ends when none is finite."""
     finite = replicates[np.isfinite(replicates)]
     if finite.size == 0:
         return Interval(float("nan"), float("nan"))
@@ -49,6 +51,35 @@ def f_auc_interval(errors: np.ndarray, uncertainty: np.ndarray, groups: np.ndarr
     Returns:
         The percentile interval; NaN ends when no resample has an acceptable request.
     """
+    if float(beta) ** 2 != round(float(beta) ** 2):
+        return percentile_interval(_f_auc_duplicated(errors, uncertainty, groups, threshold, beta, n_resamples, seed),
+                                   confidence)
+    scores = scene_resampled_scores(groups, uncertainty, f_errors=errors, f_threshold=threshold, f_beta=beta,
+                                    n_resamples=n_resamples, seed=seed)
+    return percentile_interval(scores.f_auc, confidence)
+
+
+def ood_roc_auc_interval(uncertainty: np.ndarray, is_ood: np.ndarray, groups: np.ndarray, *,
+                         n_resamples: int = 1000, confidence: float = 0.95, seed: int = 0) -> Interval:
+    """Scene-bootstrap interval of the ROC-AUC of U as a detector of shifted requests (ties count 1/2).
+
+    Args:
+        uncertainty: (N,) U.
+        is_ood: (N,) bool, True for shifted requests.
+        groups: (N,) scene of each request.
+        n_resamples, confidence, seed: as :func:`f_auc_interval`.
+
+    Returns:
+        The percentile interval; NaN ends when resamples lack one of the two classes.
+    """
+    scores = scene_resampled_scores(groups, uncertainty, is_ood=np.asarray(is_ood, bool), n_resamples=n_resamples,
+                                    seed=seed)
+    return percentile_interval(scores.roc_auc, confidence)
+
+
+def _f_auc_duplicated(errors: np.ndarray, uncertainty: np.ndarray, groups: np.ndarray, threshold: float,
+                      beta: float, n_resamples: int, seed: int) -> np.ndarray:
+    """(n_resamples,) F-beta AUC of each resample built out explicitly (any beta)."""
     codes, n_scenes = scene_codes(groups)
     retention = np.argsort(-np.asarray(uncertainty, np.float64), kind="mergesort")[::-1]
     accepted = (np.asarray(errors, np.float64) <= threshold)[retention].astype(np.float64)
@@ -67,42 +98,4 @@ def f_auc_interval(errors: np.ndarray, uncertainty: np.ndarray, groups: np.ndarr
                 f = (1.0 + b2) * tp / (b2 * total + np.arange(1, m + 1))
                 replicates[done] = (f.sum() - f[-1] / 2.0) / (m + 1.0)
             done += 1
-    return _percentile(replicates, confidence)
-
-
-def ood_roc_auc_interval(uncertainty: np.ndarray, is_ood: np.ndarray, groups: np.ndarray, *,
-                         n_resamples: int = 1000, confidence: float = 0.95, seed: int = 0) -> Interval:
-    """Scene-bootstrap interval of the ROC-AUC of U as a detector of shifted requests (ties count 1/2).
-
-    Args:
-        uncertainty: (N,) U.
-        is_ood: (N,) bool, True for shifted requests.
-        groups: (N,) scene of each request.
-        n_resamples, confidence, seed: as :func:`f_auc_interval`.
-
-    Returns:
-        The percentile interval; NaN ends when resamples lack one of the two classes.
-    """
-    codes, n_scenes = scene_codes(groups)
-    order = sort_uncertainty(uncertainty)
-    shifted = np.asarray(is_ood, bool)[order.order]
-    codes_sorted = codes[order.order]
-    # for each sorted request, the first and one-past-last sorted position of its run of equal U
-    run_start = order.group_starts[order.group_of_sorted]
-    run_end = np.append(order.group_starts[1:], order.n)[order.group_of_sorted]
-    negative, positive = (~shifted).astype(np.float64), shifted.astype(np.float64)
-    replicates = np.empty(n_resamples)
-    done = 0
-    cum = np.zeros(order.n + 1)
-    for counts in iter_resample_counts(n_scenes, n_resamples, np.random.default_rng(seed)):
-        for row in counts:  # one resample at a time: its arrays stay in cache
-            w = np.take(row.astype(np.float64), codes_sorted)  # copies of each sorted request
-            neg = w * negative
-            np.cumsum(neg, out=cum[1:])
-            # in-distribution copies below each request; within a run of equal U half of the run's
-            below = 0.5 * (cum[run_start] + cum[run_end]) if order.has_ties else cum[:-1]
-            n_neg = cum[-1]
-            n_pos = w.sum() - n_neg
-            replicates[done] = ((w * positive) * below).sum() / (n_pos * n_neg) if n_pos and n_neg else np.nan
-            done += 1
-    return _percentile(replicates, confidence)
+    return replicates

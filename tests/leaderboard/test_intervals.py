@@ -49,3 +49,13 @@ def test_nothing_acceptable_gives_an_undefined_interval(data):
     errors, uncertainty, groups, _ = data
     interval = f_auc_interval(errors + 100.0, uncertainty, groups, n_resamples=20)
     assert np.isnan(interval.low) and np.isnan(interval.high)
+
+
+@pytest.mark.parametrize("beta", [2.0, 0.5], ids=["integer-beta-squared", "other-beta"])
+def test_f_beta_auc_interval_of_another_beta_matches_explicit_resamples(data, beta):
+    errors, uncertainty, groups, _ = data
+    reference = [f_beta_retention(errors[i], uncertainty[i], beta=beta).f_auc
+                 for i in explicit_resamples(groups, 100, 6)]
+    low, high = np.quantile(reference, [0.025, 0.975])
+    interval = f_auc_interval(errors, uncertainty, groups, beta=beta, n_resamples=100, seed=6)
+    assert interval.low == pytest.approx(low, abs=1e-8) and interval.high == pytest.approx(high, abs=1e-8)

@@ -1,0 +1,377 @@
+"""R-AUC, F-beta AUC and OOD ROC-AUC of requests repeated by integer multiplicities, many vectors at once.
+
+A scene-bootstrap resample repeats request i ``c_i`` times (``c_i``: how often its scene was drawn). The
+statistics here score such resamples exactly, without building the repeated arrays, for a batch of B
+count vectors at a time, in O(N) per vector.
+
+Order. Positions j = 0 .. N - 1 sort U descending, equal U in input order (``argsort(-U, kind="stable")``).
+Read backwards this is the official F-beta retention order (ascending U, among equal U the later request
+first); R-AUC and ROC-AUC group ties, so the order among equal U does not matter to them. With c_j the
+copies at position j, ``P_j = c_0 + ... + c_j`` (the copies at least as uncertain as j, j included),
+``P_{-1} = 0`` and ``M = P_{N-1}``, all exact integers. Sums over "entries" s are over the count table
+(scenes), with c_s the count of entry s.
+
+- R-AUC (:mod:`benchmark.metrics.retention`): the copies of j have average ascending rank
+  ``M - P_j + (c_j + 1) / 2``, so ``M (M + 1) R-AUC = sum_j e_j c_j (M + 1 - rank_j)``
+  ``= sum_j e_j c_j P_j - 1/2 sum_s (c_s^2 - c_s) E_s`` (E_s: the errors of entry s summed). The first sum
+  has only non-negative terms, so nothing cancels. In a tie group at positions a .. b every copy has the
+  group's average rank: ``e_j c_j (P_{a-1} + P_b + 1) / 2`` replaces ``e_j c_j (2 P_j - c_j + 1) / 2``.
+- ROC-AUC of U for is_ood (weighted Mann-Whitney, :mod:`benchmark.metrics.ood`): with Q shifted copies,
+  D = M - Q others and Q_j the shifted copies up to j, the shifted copies at j outrank the
+  ``(M - P_j) - (Q - Q_j)`` other copies after j; summing (``sum_shifted c_j Q_j = (Q^2 + sum c_j^2) / 2``),
+  ``W = D Q + (Q^2 + sum_s c_s^2 q_s) / 2 - sum_{j shifted} c_j P_j`` (q_s: shifted requests of entry s),
+  and ROC-AUC = W / (Q D); every term is an integer below 2**53, so W is exact. A tie group with Q_g
+  shifted and D_g other copies counts each of their pairs 1/2: W gains ``Q_g D_g / 2`` minus the
+  number of its pairs with the shifted copy first.
+- F-beta AUC in the official order: with r copies retained, ``F_r = (1 + b^2) TP_r / (b^2 T + r)``
+  (T acceptable copies in all, K = b^2 T) and the area is ``(sum_{r=1..M} F_r - F_M / 2) / (M + 1)``,
+  as :func:`benchmark.report.intervals.f_auc_interval` states. The c_j copies of j follow
+  ``R_j = M - P_j`` retained copies of which A_j acceptable; with ``x_j = K + R_j``, a_j = 1 for an
+  acceptable request and H the harmonic numbers, their terms sum to
+  ``sum_{k=1..c_j} (A_j + a_j k) / (x_j + k) = a_j c_j + (A_j - a_j x_j) (H(x_j + c_j) - H(x_j))``.
+  Since ``x_j + c_j = x_{j-1}``, summing by parts leaves, with ``G(n) = n H(n)``,
+  ``sum_r TP_r / (K + r) = T + T H(K + M) - sum_runs (G(K + M - P_{s-1}) - G(K + M - P_e))``
+  over the maximal runs s .. e of consecutive acceptable positions. For an integer b^2 every argument
+  of G is an integer: G is tabulated from a cumulative sum in extended precision and kept as two
+  float64 parts (hi + lo), so differences of nearby entries keep full precision.
+
+Layout: positions are cut into blocks of ``span = rows * lanes`` consecutive positions, small enough for
+the cache; within a block, position j sits at row ``j % rows``, lane ``j // rows`` of a (rows, lanes)
+grid with the B count vectors innermost, so that a block's prefix sums are ``rows`` vectorised adds.
+A block is scored completely (counts gathered, prefix sums, R-AUC products, P read at the few
+positions that the runs and tie groups need) before the next one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from benchmark.metrics._checks import MetricInputError, as_finite_vector
+from benchmark.metrics._workspace import Workspace
+from benchmark.metrics.harmonic import NTimesHarmonic, f_auc_of_runs
+
+_BLOCK_CELLS = 1 << 16  # positions x count vectors of one block: 256 KiB per int32 array, in cache
+_ROWS = 16  # rows of a block's grid: its prefix sums take this many vectorised adds
+_BATCH_CELLS = 1 << 22  # positions x count vectors that :func:`batch_size` aims at
+_MAX_BATCH = 16
+
+
+@dataclass(frozen=True, eq=False)
+class _Ties:
+    """Positions in groups of two or more equal U, in position order, with their groups."""
+
+    probe: np.ndarray  # (t,) probe of each tied position
+    entry: np.ndarray  # (t,) its count-table entry
+    group: np.ndarray  # (t,) its group, 0 .. g - 1
+    group_first: np.ndarray  # (g,) index into ``probe`` of each group's first position
+    end: np.ndarray  # (g,) probe of each group's last position
+    errors: np.ndarray  # (m, t) errors of the tied positions
+    shifted: np.ndarray  # (t,) int64, 1 for a shifted request
+
+
+@dataclass(frozen=True, eq=False)
+class CountsLayout:
+    """N requests sorted by U in cache-sized blocks, ready to score batches of multiplicity vectors.
+
+    Build with :func:`counts_layout`; score with :func:`score_counts`.
+
+    Attributes:
+        n: number of requests N.
+        table_size: entries of the count table (scenes for a scene bootstrap, N for per-request counts).
+        order: (N,) descending stable argsort of U (position j holds request ``order[j]``).
+        rows, lanes: grid of one block (module docstring); a block holds ``rows * lanes`` positions.
+        cell_entry: (blocks, rows, lanes) intp count-table entry of each cell (``table_size`` for the
+            padding after position N - 1, whose count is 0).
+        n_errors: m, the error arrays whose R-AUC is computed.
+        cell_weights: (m + s, blocks, rows * lanes) float64 per cell: the m error arrays, then (s = 1, with
+            ROC-AUC) 1 for a shifted request; 0 in padding.
+        entry_weights: (m + s, table_size) float64 the same summed per count-table entry.
+        largest_entry: most requests of one count-table entry.
+        probe_cells: (p,) intp cell within its block of each position whose P is read (runs, ties).
+        probe_bounds: (blocks + 1,) block k's probes are ``probe_cells[probe_bounds[k]:probe_bounds[k + 1]]``.
+        accepted_runs: (2, r) probes of the position before each run of acceptable positions (p, standing
+            for P_{-1} = 0, before position 0) and of its last position; None without F-beta AUC.
+        beta2: b^2 of the F-beta AUC, an integer.
+        ties: tie groups of U, or None when all U differ.
+        harmonic: the table of ``G(n) = n H(n)`` (grown on demand), or None without F-beta AUC.
+    """
+
+    n: int
+    table_size: int
+    order: np.ndarray
+    rows: int
+    lanes: int
+    cell_entry: np.ndarray
+    n_errors: int
+    cell_weights: np.ndarray
+    entry_weights: np.ndarray
+    largest_entry: int
+    probe_cells: np.ndarray
+    probe_bounds: np.ndarray
+    accepted_runs: np.ndarray | None
+    beta2: int
+    ties: _Ties | None
+    harmonic: NTimesHarmonic | None
+
+    @property
+    def roc(self) -> bool:
+        """Whether the ROC-AUC of U for is_ood is computed."""
+        return self.cell_weights.shape[0] > self.n_errors
+
+
+@dataclass(frozen=True, eq=False)
+class CountScores:
+    """Statistics of a batch of B multiplicity vectors (NaN where a statistic is undefined).
+
+    Attributes:
+        r_auc: (m, B) R-AUC of each error array of the layout; NaN where every count is 0.
+        roc_auc: (B,) ROC-AUC of U for is_ood, or None; NaN where a class has no copy.
+        f_auc: (B,) F-beta AUC, or None; NaN where no copy is acceptable.
+    """
+
+    r_auc: np.ndarray
+    roc_auc: np.ndarray | None
+    f_auc: np.ndarray | None
+
+
+def descending_order(uncertainty: np.ndarray) -> np.ndarray:
+    """(N,) intp: U descending, equal U in input order; reversed, the official F-beta retention order."""
+    return np.argsort(-np.asarray(uncertainty, dtype=np.float64), kind="stable")
+
+
+def batch_size(n: int) -> int:
+    """How many count vectors to give :func:`score_counts` at once for N requests (about 2**22 cells, at most 16)."""
+    return int(min(_MAX_BATCH, max(1, _BATCH_CELLS // max(n, 1))))
+
+
+def counts_layout(
+    uncertainty: np.ndarray,
+    table_index: np.ndarray,
+    table_size: int,
+    *,
+    errors: Sequence[np.ndarray] = (),
+    is_ood: np.ndarray | None = None,
+    f_errors: np.ndarray | None = None,
+    f_threshold: float = 1.0,
+    f_beta: float = 1.0,
+) -> CountsLayout:
+    """Sorts U once and arranges what :func:`score_counts` needs.
+
+    Args:
+        uncertainty: (N,) finite U, higher = less certain.
+        table_index: (N,) int in [0, table_size): the count-table entry of each request (its scene).
+        table_size: number of count-table entries.
+        errors: (N,) finite error arrays whose R-AUC is wanted.
+        is_ood: (N,) bool, True for shifted requests: the ROC-AUC of U for it is wanted.
+        f_errors: (N,) finite errors whose F-beta AUC is wanted (acceptable: ``f_errors <= f_threshold``).
+        f_threshold: F-beta's acceptable error.
+        f_beta: F-beta's beta; ``f_beta ** 2`` must be an integer (1 for F1).
+
+    Raises:
+        MetricInputError: lengths differ, a value is not finite, or ``f_beta ** 2`` is not an integer.
+    """
+    u = as_finite_vector(uncertainty, "uncertainty")
+    n = u.shape[0]
+    index = np.asarray(table_index, dtype=np.intp).reshape(-1)
+    if index.shape[0] != n:
+        raise MetricInputError(f"table_index must have length N = {n}; got {index.shape[0]}")
+    beta2 = float(f_beta) ** 2
+    if f_errors is not None and beta2 != round(beta2):
+        raise MetricInputError(f"f_beta ** 2 must be an integer for the multiplicity F-beta AUC; got {beta2!r}")
+    order = descending_order(u)
+    rows = max(1, min(_ROWS, n))
+    lanes = max(1, min(_BLOCK_CELLS // (rows * batch_size(n)), -(-n // rows)))
+    span = rows * lanes
+    blocks = max(1, -(-n // span))
+
+    def grid(values: np.ndarray, fill: float | int) -> np.ndarray:  # input order -> (blocks, rows, lanes)
+        padded = np.concatenate([values[order], np.full(blocks * span - n, fill, dtype=values.dtype)])
+        return np.ascontiguousarray(padded.reshape(blocks, lanes, rows).transpose(0, 2, 1))
+
+    weights = [as_finite_vector(e, f"errors[{k}]", n) for k, e in enumerate(errors)]
+    n_errors = len(weights)
+    shifted = np.zeros(n, dtype=bool)
+    if is_ood is not None:
+        shifted = np.asarray(is_ood, dtype=bool).reshape(-1)
+        if shifted.shape[0] != n:
+            raise MetricInputError(f"is_ood must have length N = {n}; got {shifted.shape[0]}")
+        weights.append(shifted.astype(np.float64))
+    before_runs = last_runs = np.zeros(0, dtype=np.intp)
+    if f_errors is not None:
+        accepted = (as_finite_vector(f_errors, "f_errors", n) <= f_threshold)[order]
+        edges = np.diff(np.concatenate([[0], accepted.astype(np.int8), [0]]))
+        before_runs, last_runs = np.flatnonzero(edges == 1) - 1, np.flatnonzero(edges == -1) - 1
+    tie_positions, tie_group = _tie_positions(u[order])
+    positions = np.unique(np.concatenate([tie_positions, before_runs[before_runs >= 0], last_runs]))
+    local = positions % span
+
+    def probe(at: np.ndarray) -> np.ndarray:  # position -> probe; position -1 -> the extra probe P_{-1} = 0
+        return np.where(at >= 0, np.searchsorted(positions, at), positions.shape[0])
+
+    ties = None
+    if tie_positions.size:
+        first = np.flatnonzero(np.diff(np.concatenate([[-1], tie_group])) != 0)
+        last = np.append(first[1:], tie_positions.size) - 1
+        ties = _Ties(
+            probe=probe(tie_positions), entry=index[order][tie_positions], group=tie_group, group_first=first,
+            end=probe(tie_positions[last]),
+            errors=np.array([e[order][tie_positions] for e in weights[:n_errors]]).reshape(n_errors, tie_positions.size),
+            shifted=shifted[order][tie_positions].astype(np.int64),
+        )
+    return CountsLayout(
+        n=n,
+        table_size=int(table_size),
+        order=order,
+        rows=rows,
+        lanes=lanes,
+        cell_entry=grid(index, int(table_size)),
+        n_errors=n_errors,
+        cell_weights=np.array([grid(w, 0.0).reshape(blocks, span) for w in weights]).reshape(len(weights), blocks, span),
+        entry_weights=np.array([np.bincount(index, weights=w, minlength=table_size) for w in weights]).reshape(
+            len(weights), int(table_size)),
+        largest_entry=int(np.bincount(index, minlength=1).max()) if n else 0,
+        probe_cells=(local % rows) * lanes + local // rows,
+        probe_bounds=np.searchsorted(positions, np.arange(blocks + 1) * span),
+        accepted_runs=np.stack([probe(before_runs), probe(last_runs)]) if f_errors is not None else None,
+        beta2=int(round(beta2)),
+        ties=ties,
+        harmonic=NTimesHarmonic((1 + int(round(beta2))) * n + 2) if f_errors is not None else None,
+    )
+
+
+def _tie_positions(u_sorted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions in runs of two or more equal U, and the run (0, 1, ...) of each."""
+    same = u_sorted[1:] == u_sorted[:-1]  # position j + 1 continues the run of equal U of position j
+    if not same.any():
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    tied = np.zeros(u_sorted.shape[0], dtype=bool)
+    tied[1:] |= same
+    tied[:-1] |= same
+    positions = np.flatnonzero(tied)
+    starts = np.ones(positions.shape[0], dtype=bool)
+    starts[1:] = ~same[positions[1:] - 1]  # a tied position not equal to its predecessor starts a run
+    return positions, np.cumsum(starts) - 1
+
+
+def score_counts(layout: CountsLayout, counts: np.ndarray, workspace: Workspace | None = None) -> CountScores:
+    """Every statistic of ``layout`` for each multiplicity vector (module docstring for the formulas).
+
+    Args:
+        layout: from :func:`counts_layout`.
+        counts: (B, table_size) non-negative integer counts, one row per vector (e.g. a resample); one
+            (table_size,) vector is accepted too. Request i is repeated ``counts[table_index[i]]`` times.
+        workspace: scratch memory to reuse across calls (one per thread); a fresh one when None.
+
+    Returns:
+        :class:`CountScores`: (m, B) and (B,) arrays; (m,) and 0-d arrays for a single vector.
+    """
+    ws = Workspace() if workspace is None else workspace
+    counts = np.asarray(counts)
+    single = counts.ndim == 1
+    counts = counts.reshape(-1, layout.table_size)
+    b = counts.shape[0]
+    widest = int(counts.max()) if counts.size else 0
+    bound = widest * layout.n  # >= M
+    dtype = np.int32 if (bound + 1) * (widest + 2 + layout.beta2) < 2**31 else np.int64
+    table = ws.array("table", (layout.table_size + 1, b), dtype)
+    table[:-1] = counts.T
+    table[-1] = 0  # the padding cells' count
+    probe_p, copies, dots = _walk(layout, table, ws)
+
+    m_f = copies.astype(np.float64)
+    as_float = ws.array("counts", counts.shape, np.float64)
+    np.copyto(as_float, counts)
+    pairs = np.multiply(as_float, as_float, out=ws.array("pairs", counts.shape, np.float64))
+    pairs -= as_float  # c_s^2 - c_s
+    pair_sums = np.array([np.einsum("bg,g->b", pairs, w) for w in layout.entry_weights]).reshape(-1, b)
+    tie_sides = _tie_sides(layout.ties, table, probe_p) if layout.ties is not None else None
+    n_err = layout.n_errors
+    with np.errstate(invalid="ignore", divide="ignore"):
+        numerator = dots[:n_err] - 0.5 * pair_sums[:n_err]
+        if tie_sides is not None:
+            numerator += _tie_r_auc(layout.ties, *tie_sides)
+        r_auc = numerator / (m_f * (m_f + 1.0))
+        r_auc[:, copies == 0] = np.nan
+        roc = f_auc = None
+        if layout.roc:
+            q = np.einsum("bg,g->b", as_float, layout.entry_weights[n_err])
+            d = m_f - q
+            wins = d * q + 0.5 * (q * q + pair_sums[n_err] + q) - dots[n_err]
+            if tie_sides is not None:
+                wins += _tie_wins(layout.ties, *tie_sides)
+            roc = np.where((q > 0) & (d > 0), wins / (q * d), np.nan)
+        if layout.accepted_runs is not None:
+            before, last = layout.accepted_runs
+            f_auc = f_auc_of_runs(layout.harmonic, layout.beta2, probe_p, before, last, copies, ws)
+    if single:
+        return CountScores(r_auc[:, 0], None if roc is None else roc[0], None if f_auc is None else f_auc[0])
+    return CountScores(r_auc, roc, f_auc)
+
+
+def r_auc_of_counts(layout: CountsLayout, counts: np.ndarray) -> np.ndarray:
+    """(m, B) R-AUC of the layout's error arrays for each count vector ((m,) for one): ``score_counts(...).r_auc``."""
+    return score_counts(layout, counts).r_auc
+
+
+def _walk(layout: CountsLayout, table: np.ndarray, ws: Workspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Walks the blocks: (p + 1, B) P at the probes (the last row P_{-1} = 0), (B,) M, and the (m + s, B)
+    ``sum_j w_j c_j P_j`` of each cell weight w."""
+    b, dtype = table.shape[1], table.dtype
+    rows, lanes = layout.rows, layout.lanes
+    c = ws.array("c", (rows, lanes, b), dtype)
+    prefix = ws.array("prefix", (rows, lanes, b), dtype)
+    c_flat, p_flat = c.reshape(-1, b), prefix.reshape(-1, b)
+    n_weights = layout.cell_weights.shape[0]
+    product = ws.array("product", c_flat.shape, dtype) if n_weights else None
+    as_float = ws.array("as_float", c_flat.shape, np.float64) if n_weights else None
+    probe_p = ws.array("probe_p", (layout.probe_cells.shape[0] + 1, b), dtype)
+    probe_p[-1] = 0
+    dots = np.zeros((n_weights, b))
+    before = np.zeros(b, dtype=dtype)  # copies in the blocks before
+    for k in range(layout.cell_entry.shape[0]):
+        np.take(table, layout.cell_entry[k], axis=0, out=c, mode="clip")
+        totals = c.sum(axis=0, dtype=dtype)  # (lanes, B) copies in each lane of the block
+        offsets = np.cumsum(totals, axis=0, dtype=dtype)
+        offsets -= totals
+        offsets += before  # copies before each lane
+        np.add(offsets, c[0], out=prefix[0])
+        for r in range(1, rows):
+            np.add(prefix[r - 1], c[r], out=prefix[r])
+        before = prefix[rows - 1, lanes - 1].copy()
+        if n_weights:
+            np.multiply(c_flat, p_flat, out=product)  # c_j P_j, exact
+            as_float[...] = product
+            for w in range(n_weights):
+                dots[w] += np.einsum("nb,n->b", as_float, layout.cell_weights[w, k])
+        lo, hi = layout.probe_bounds[k], layout.probe_bounds[k + 1]
+        if hi > lo:
+            np.take(p_flat, layout.probe_cells[lo:hi], axis=0, out=probe_p[lo:hi], mode="clip")
+    return probe_p, before.astype(np.int64), dots
+
+
+def _tie_sides(ties: _Ties, table: np.ndarray, probe_p: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(t, B) int64 c and P of the tied positions; (g, B) P at each group's end and copies before it."""
+    c_t = np.take(table, ties.entry, axis=0).astype(np.int64)
+    p_t = np.take(probe_p, ties.probe, axis=0).astype(np.int64)
+    end = np.take(probe_p, ties.end, axis=0).astype(np.int64)
+    before = p_t[ties.group_first] - c_t[ties.group_first]
+    return c_t, p_t, end, before
+
+
+def _tie_r_auc(ties: _Ties, c_t: np.ndarray, p_t: np.ndarray, end: np.ndarray, before: np.ndarray) -> np.ndarray:
+    """(m, B) what the tie groups add to the R-AUC numerators."""
+    weight = (c_t * ((before + end)[ties.group] - 2 * p_t + c_t)).astype(np.float64)  # 2 (tied - untied) / e
+    return 0.5 * np.array([np.einsum("tb,t->b", weight, e) for e in ties.errors]).reshape(len(ties.errors), c_t.shape[1])
+
+
+def _tie_wins(ties: _Ties, c_t: np.ndarray, p_t: np.ndarray, end: np.ndarray, before: np.ndarray) -> np.ndarray:
+    """(B,) what the tie groups add to the Mann-Whitney count W: Q_g D_g / 2 - #{shifted copy first}."""
+    q_t = c_t * ties.shifted[:, None]  # shifted copies at each tied position
+    q_g = np.add.reduceat(q_t, ties.group_first, axis=0)
+    squares_g = np.add.reduceat(q_t * c_t, ties.group_first, axis=0)
+    others_g = (end - before) - q_g
+    twice = (q_g * others_g - 2 * end * q_g + q_g * q_g - squares_g).sum(axis=0) + 2 * (q_t * p_t).sum(axis=0)
+    return 0.5 * twice.astype(np.float64)
