@@ -389,19 +389,24 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
     errors = {m: v for m, v in sub_values.items() if metrics.LOWER_IS_BETTER[m]}
     r_aucs = metrics.r_auc_many(errors, order=order)
     intervals = _bootstrap(sub_values, u, scene_index, config)
+    retention = metrics.official_retention_order(u) if config.f_metrics else None  # shared by every F-beta
     summaries = {}
     for m, v in sub_values.items():
         lower = metrics.LOWER_IS_BETTER[m]
         f_auc = f95 = None
         if m in config.f_metrics:
-            f = metrics.f_beta_retention(v, u, threshold=config.f_threshold, beta=config.f_beta)
+            f = metrics.f_beta_retention(v, u, threshold=config.f_threshold, beta=config.f_beta,
+                                         retention_order=retention)
             f_auc, f95 = _num(f.f_auc), _num(f.f95)
+        random = optimal = None
+        if lower:  # each computed once: the PRR is made of these and of the R-AUC
+            random, optimal = metrics.r_auc_random(v), metrics.r_auc_optimal(v)
         summaries[m] = MetricSummary(
             mean=_num(v.mean()),
             r_auc=_num(r_aucs[m]) if lower else None,
-            r_auc_random=_num(metrics.r_auc_random(v)) if lower else None,
-            r_auc_optimal=_num(metrics.r_auc_optimal(v)) if lower else None,
-            prr=_num(metrics.prediction_rejection_ratio(v, order=order)) if lower else None,
+            r_auc_random=_num(random) if lower else None,
+            r_auc_optimal=_num(optimal) if lower else None,
+            prr=_num(metrics.prr_of(r_aucs[m], random, optimal)) if lower else None,
             ci95=intervals.get((m, "mean")),
             lower_is_better=lower,
             r_auc_ci95=intervals.get((m, "r_auc")),
@@ -410,7 +415,7 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
         )
     ood = None
     if name == "full" and 0 < is_ood.sum() < is_ood.size:
-        ood = _num(metrics.ood_roc_auc(u, is_ood[mask]))
+        ood = _num(metrics.ood_roc_auc(u, is_ood[mask], order=order))
     return SubsetResult(name, n, int(scene_index.max()) + 1, summaries, ood)
 
 
