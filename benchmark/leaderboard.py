@@ -33,7 +33,15 @@ from benchmark.report.collect import (
     entry_ids,
     json_safe,
 )
-from benchmark.report.columns import COLUMNS, RANK_COLUMN, Estimate, estimate_cells, paired_rank_test
+from benchmark.report.columns import (
+    COLUMNS,
+    RANK_COLUMN,
+    Estimate,
+    RankReplicates,
+    estimate_cells,
+    paired_rank_test,
+    paired_test,
+)
 from benchmark.report.parallel import parallel_map
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_RESULTS
 from benchmark.report.shift import ShiftAnalysis, shift_analysis
@@ -292,7 +300,7 @@ def _subset_mask(per_request: pd.DataFrame, subset: str) -> np.ndarray:
     return {"full": np.ones_like(is_ood), "in_distribution": ~is_ood, "shifted": is_ood}[subset]
 
 
-_CELL_COLUMNS = ("scene_id", "is_ood", "uncertainty", "weighted_ade")  # what estimate_cells reads
+_CELL_COLUMNS = ("scene_id", "is_ood", "uncertainty", "cnll", "weighted_ade")  # what estimate_cells reads
 _PAIR_COLUMNS = ("scene_id", "is_ood", "uncertainty", "cnll")  # what paired_rank_test reads
 
 
@@ -301,18 +309,29 @@ def _slim(entry: ScoredEntry, columns: Sequence[str]) -> ScoredEntry:
     return replace(entry, per_request=entry.per_request[[c for c in columns if c in entry.per_request.columns]])
 
 
-def _entry_cells(entry: ScoredEntry, config: LeaderboardConfig) -> dict[str, dict[str, Estimate]]:
+def _entry_cells(entry: ScoredEntry,
+                 config: LeaderboardConfig) -> dict[str, tuple[dict[str, Estimate], RankReplicates | None]]:
     return {s: estimate_cells(entry, s, _subset_mask(entry.per_request, s), config) for s in SUBSETS}
 
 
-def _versus(leader: ScoredEntry, entry: ScoredEntry, subset: str, config: LeaderboardConfig) -> PairedComparison:
-    test = paired_rank_test(leader, entry, _subset_mask(entry.per_request, subset), config)
+def _versus(leader: ScoredEntry, entry: ScoredEntry, subset: str, config: LeaderboardConfig,
+            replicates: Mapping[str, RankReplicates | None]) -> PairedComparison:
+    """The paired test of ``entry`` against ``leader`` on ``subset``, from both entries' R-AUC replicates."""
+    lead, other = replicates[leader.entry_id], replicates[entry.entry_id]
+    if lead is None or other is None:  # an empty subset: the direct paired bootstrap says what is wrong
+        test = paired_rank_test(leader, entry, _subset_mask(entry.per_request, subset), config)
+    else:
+        test = paired_test(lead, other, config)
     return PairedComparison(test.difference, test.low, test.high, test.p_value, bool(test.p_value < config.alpha))
 
 
 def rank_entries(entries: Sequence[ScoredEntry], config: LeaderboardConfig,
                  workers: int | None = None) -> dict[str, SubsetTable]:
     """Rank ``entries`` on every subset and test each against its table's leader.
+
+    Each entry's cells and its R-AUC cNLL replicates (on the scene resamples every entry shares) are
+    computed in one job per entry, in ``workers`` processes; the paired tests then only compare
+    replicates.
 
     Args:
         entries: scored on the same ground truth (same requests in the same order).
@@ -324,13 +343,12 @@ def rank_entries(entries: Sequence[ScoredEntry], config: LeaderboardConfig,
         subset -> ranked table, for ``"full"``, ``"in_distribution"`` and ``"shifted"``.
     """
     ids = [e.entry_id for e in entries]
-    cells = dict(zip(ids, parallel_map(_entry_cells, [(_slim(e, _CELL_COLUMNS), config) for e in entries], workers),
-                     strict=True))
+    scored = dict(zip(ids, parallel_map(_entry_cells, [(_slim(e, _CELL_COLUMNS), config) for e in entries], workers),
+                      strict=True))
+    cells = {i: {s: scored[i][s][0] for s in SUBSETS} for i in ids}
     ordered = {s: sorted(entries, key=lambda e, s=s: _rank_key(cells[e.entry_id][s], e.entry_id)) for s in SUBSETS}
-    jobs = [(s, order[0], e) for s, order in ordered.items() for e in order[1:]]
-    tests = parallel_map(_versus, [(_slim(lead, _PAIR_COLUMNS), _slim(e, _PAIR_COLUMNS), s, config)
-                                   for s, lead, e in jobs], workers)
-    versus = {(s, e.entry_id): t for (s, _, e), t in zip(jobs, tests, strict=True)}
+    versus = {(s, e.entry_id): _versus(order[0], e, s, config, {i: scored[i][s][1] for i in ids})
+              for s, order in ordered.items() for e in order[1:]}
     tables = {}
     for subset, order in ordered.items():
         mask = _subset_mask(entries[0].per_request, subset)

@@ -2,7 +2,10 @@
 
 Cells come from an entry's evaluation record and per-request table; every interval is a scene
 bootstrap (requests of one scene resampled together) with the leaderboard's ``n_resamples`` and
-``seed``. Paired comparisons use :func:`benchmark.metrics.paired_bootstrap`.
+``seed``, so every entry and every statistic of a subset sees the same resamples. Paired comparisons
+are those of :func:`benchmark.metrics.paired_bootstrap`, computed from each entry's R-AUC cNLL
+replicates (:func:`paired_test`), which :func:`estimate_cells` scores on the same resamples as the
+F1-AUC and OOD ROC-AUC intervals.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from benchmark import metrics
-from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
+from benchmark.report.intervals import f_auc_interval, percentile_interval
 
 if TYPE_CHECKING:
     from benchmark.leaderboard import LeaderboardConfig, ScoredEntry
@@ -78,6 +81,21 @@ class Estimate:
         return cls(math.nan, math.nan, math.nan)
 
 
+@dataclass(frozen=True, eq=False)
+class RankReplicates:
+    """An entry's R-AUC cNLL on one subset, observed and on each scene resample.
+
+    Attributes:
+        estimate: R-AUC of cNLL on the subset's requests (each once).
+        replicates: (n_resamples,) float64, the same on each scene resample of the leaderboard's seed.
+        n_scenes: scenes in the subset.
+    """
+
+    estimate: float
+    replicates: np.ndarray
+    n_scenes: int
+
+
 @dataclass(frozen=True)
 class PairedTest:
     """Difference ``b - a`` of a statistic on the same requests, with interval and p-value."""
@@ -105,35 +123,48 @@ def _with_interval(value: float | None, interval: Any) -> Estimate:
 
 
 def estimate_cells(entry: ScoredEntry, subset: str, mask: np.ndarray,
-                   config: LeaderboardConfig) -> dict[str, Estimate]:
+                   config: LeaderboardConfig) -> tuple[dict[str, Estimate], RankReplicates | None]:
     """Every column's estimate and 95% scene-bootstrap interval for ``entry`` on one subset.
 
     Means, R-AUCs and their intervals, F1-AUC and OOD ROC-AUC are read from the entry's evaluation
     record (``subsets.<subset>.metrics.<name>``: computed by :func:`benchmark.evaluate.evaluate` with
-    the leaderboard's resamples and seed); the intervals of F1-AUC and OOD ROC-AUC, which the record
-    lacks, come from :mod:`benchmark.report.intervals` on the per-request table with the same settings.
-    A column whose metric the evaluation did not produce, or that is undefined on the subset, is NaN.
+    the leaderboard's resamples and seed). The intervals of F1-AUC and OOD ROC-AUC, which the record
+    lacks, and the R-AUC cNLL replicates of the paired tests are scored together on the per-request
+    table's scene resamples (:func:`benchmark.metrics.scene_resampled_scores`), equal to
+    :func:`benchmark.report.intervals.f_auc_interval`, :func:`~benchmark.report.intervals.ood_roc_auc_interval`
+    and :func:`benchmark.metrics.paired_bootstrap` with the same settings. A column whose metric the
+    evaluation did not produce, or that is undefined on the subset, is NaN.
 
     Args:
         entry: a scored entry.
         subset: ``"full"``, ``"in_distribution"`` or ``"shifted"``.
         mask: (N,) bool over the entry's per-request rows selecting the subset.
         config: resamples and seed of the intervals.
+
+    Returns:
+        column key -> estimate, and the entry's R-AUC cNLL replicates on the subset (None when empty).
     """
     record = entry.result["subsets"][subset]
     cells = {c.key: Estimate.undefined() for c in COLUMNS}
     if not mask.any():
-        return cells
+        return cells, None
+    cnll, u, scenes = _arrays(entry, mask, "cnll")
+    ood_columns = [c for c in COLUMNS if c.statistic == "ood_roc_auc" and c.subset_only in (None, subset)
+                   and record.get("ood_roc_auc") is not None]
+    f_columns = [c for c in COLUMNS if c.statistic == "f_auc" and (record["metrics"].get(c.metric) or {}).get("f_auc")
+                 is not None]
     resampling = {"n_resamples": config.n_resamples, "seed": config.seed}
+    scores = metrics.scene_resampled_scores(
+        scenes, u, errors=[cnll],
+        is_ood=entry.per_request["is_ood"].to_numpy(bool)[mask] if ood_columns else None,
+        f_errors=_arrays(entry, mask, f_columns[0].metric)[0] if f_columns else None, **resampling,
+    )
     for c in COLUMNS:
         if c.subset_only is not None and c.subset_only != subset:
             continue
         if c.statistic == "ood_roc_auc":
-            value = record.get("ood_roc_auc")
-            if value is not None:
-                u, _, scenes = _arrays(entry, mask, "uncertainty")
-                is_ood = entry.per_request["is_ood"].to_numpy(bool)[mask]
-                cells[c.key] = _with_interval(value, ood_roc_auc_interval(u, is_ood, scenes, **resampling))
+            if c in ood_columns:
+                cells[c.key] = _with_interval(record["ood_roc_auc"], percentile_interval(scores.roc_auc, 0.95))
             continue
         summary = record["metrics"].get(c.metric)
         if summary is None:
@@ -142,10 +173,21 @@ def estimate_cells(entry: ScoredEntry, subset: str, mask: np.ndarray,
             cells[c.key] = _with_interval(summary["mean"], summary.get("ci95"))
         elif c.statistic == "r_auc":
             cells[c.key] = _with_interval(summary["r_auc"], summary.get("r_auc_ci95"))
-        elif summary.get("f_auc") is not None:
-            errors, u, scenes = _arrays(entry, mask, c.metric)
+        elif c in f_columns[:1]:
+            cells[c.key] = _with_interval(summary["f_auc"], percentile_interval(scores.f_auc, 0.95))
+        elif c in f_columns:  # one F-beta AUC is scored with the others; any further one on its own
+            errors = _arrays(entry, mask, c.metric)[0]
             cells[c.key] = _with_interval(summary["f_auc"], f_auc_interval(errors, u, scenes, **resampling))
-    return cells
+    return cells, RankReplicates(metrics.r_auc(cnll, u), scores.r_auc[0], int(len(np.unique(scenes))))
+
+
+def paired_test(leader: RankReplicates, entry: RankReplicates, config: LeaderboardConfig) -> PairedTest:
+    """Paired scene bootstrap of R-AUC cNLL, ``entry`` minus ``leader``, from their replicates on the same
+    resamples: equal to :func:`paired_rank_test` (the same resamples, the same p-value rule)."""
+    result = metrics.paired_result("r_auc", entry.estimate, leader.estimate, entry.replicates, leader.replicates,
+                                   confidence=0.95, n_scenes=entry.n_scenes, seed=config.seed)
+    return PairedTest(float(result.difference), float(result.interval.low), float(result.interval.high),
+                      float(result.p_value))
 
 
 def paired_rank_test(leader: ScoredEntry, entry: ScoredEntry, mask: np.ndarray,

@@ -91,3 +91,17 @@ def test_collect_reports_missing_and_empty(tmp_path):
         collect_submissions([tmp_path / "nope.npz"])
     with pytest.raises(BenchmarkError, match=r"no submission files \(\*\.npz, \*\.pb\) found"):
         collect_submissions([tmp_path])
+
+
+def test_paired_tests_equal_the_direct_paired_bootstrap_of_each_pair(ranked):
+    from benchmark.leaderboard import _subset_mask
+    from benchmark.report.columns import paired_rank_test
+
+    for subset, table in ranked.tables.items():
+        leader = ranked.entry(table.rows[0].entry_id)
+        for row in table.rows[1:]:
+            entry = ranked.entry(row.entry_id)
+            direct = paired_rank_test(leader, entry, _subset_mask(entry.per_request, subset), CONFIG)
+            got = row.versus_leader
+            assert (got.difference, got.low, got.high, got.p_value) == (
+                direct.difference, direct.low, direct.high, direct.p_value), (subset, row.entry_id)
