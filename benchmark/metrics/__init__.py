@@ -23,7 +23,12 @@ from benchmark.metrics.bootstrap import (
     paired_result,
     scene_bootstrap,
 )
-from benchmark.metrics.resampling import iter_resample_counts, scene_codes, scene_resampled_scores
+from benchmark.metrics.resampling import (
+    iter_resample_counts,
+    scene_codes,
+    scene_resampled_scores,
+    scene_resampled_scores_of,
+)
 from benchmark.metrics.displacement import HORIZONS_S, ade, displacement_errors, fde, horizon_steps
 from benchmark.metrics.fbeta import FBetaResult, f_beta_retention, official_retention_order
 from benchmark.metrics.ood import ood_roc_auc
@@ -91,5 +96,6 @@ __all__ = [
     "scene_bootstrap",
     "scene_codes",
     "scene_resampled_scores",
+    "scene_resampled_scores_of",
     "sort_uncertainty",
 ]

@@ -256,6 +256,15 @@ def _tie_positions(u_sorted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return positions, np.cumsum(starts) - 1
 
 
+@dataclass(frozen=True, eq=False)
+class _Batch:
+    """A batch of B count vectors prepared once for every layout scored on it."""
+
+    table: np.ndarray  # (table_size + 1, B) int counts by entry, the last row 0 (padding)
+    as_float: np.ndarray  # (B, table_size) float64 counts
+    pairs: np.ndarray  # (B, table_size) float64 c_s^2 - c_s
+
+
 def score_counts(layout: CountsLayout, counts: np.ndarray, workspace: Workspace | None = None) -> CountScores:
     """Every statistic of ``layout`` for each multiplicity vector (module docstring for the formulas).
 
@@ -268,26 +277,45 @@ def score_counts(layout: CountsLayout, counts: np.ndarray, workspace: Workspace 
     Returns:
         :class:`CountScores`: (m, B) and (B,) arrays; (m,) and 0-d arrays for a single vector.
     """
-    ws = Workspace() if workspace is None else workspace
     counts = np.asarray(counts)
-    single = counts.ndim == 1
-    counts = counts.reshape(-1, layout.table_size)
-    b = counts.shape[0]
+    scores = score_many([layout], counts.reshape(-1, layout.table_size), workspace)[0]
+    if counts.ndim == 1:
+        return CountScores(scores.r_auc[:, 0], None if scores.roc_auc is None else scores.roc_auc[0],
+                           None if scores.f_auc is None else scores.f_auc[0])
+    return scores
+
+
+def score_many(layouts: Sequence[CountsLayout], counts: np.ndarray,
+               workspace: Workspace | None = None) -> list[CountScores]:
+    """:func:`score_counts` of several layouts over the same count table (e.g. one per submission scored
+    on the same requests), the counts prepared once; each result equals that layout's own.
+
+    Args:
+        layouts: layouts with the same ``table_size``.
+        counts: (B, table_size) non-negative integer counts.
+        workspace: scratch memory to reuse across calls (one per thread); a fresh one when None.
+    """
+    ws = Workspace() if workspace is None else workspace
     widest = int(counts.max()) if counts.size else 0
-    bound = widest * layout.n  # >= M
-    dtype = np.int32 if (bound + 1) * (widest + 2 + layout.beta2) < 2**31 else np.int64
-    table = ws.array("table", (layout.table_size + 1, b), dtype)
+    # int32 holds every prefix count (M <= widest N) and the products of score and f_auc_of_runs
+    small = all((widest * lay.n + 1) * (widest + 2 + lay.beta2) < 2**31 for lay in layouts)
+    table = ws.array("table", (counts.shape[1] + 1, counts.shape[0]), np.int32 if small else np.int64)
     table[:-1] = counts.T
     table[-1] = 0  # the padding cells' count
-    probe_p, copies, dots = _walk(layout, table, ws)
-
-    m_f = copies.astype(np.float64)
     as_float = ws.array("counts", counts.shape, np.float64)
     np.copyto(as_float, counts)
     pairs = np.multiply(as_float, as_float, out=ws.array("pairs", counts.shape, np.float64))
-    pairs -= as_float  # c_s^2 - c_s
-    pair_sums = np.array([np.einsum("bg,g->b", pairs, w) for w in layout.entry_weights]).reshape(-1, b)
-    tie_sides = _tie_sides(layout.ties, table, probe_p) if layout.ties is not None else None
+    pairs -= as_float
+    batch = _Batch(table, as_float, pairs)
+    return [_score(layout, batch, ws) for layout in layouts]
+
+
+def _score(layout: CountsLayout, batch: _Batch, ws: Workspace) -> CountScores:
+    b = batch.as_float.shape[0]
+    probe_p, copies, dots = _walk(layout, batch.table, ws)
+    m_f = copies.astype(np.float64)
+    pair_sums = np.array([np.einsum("bg,g->b", batch.pairs, w) for w in layout.entry_weights]).reshape(-1, b)
+    tie_sides = _tie_sides(layout.ties, batch.table, probe_p) if layout.ties is not None else None
     n_err = layout.n_errors
     with np.errstate(invalid="ignore", divide="ignore"):
         numerator = dots[:n_err] - 0.5 * pair_sums[:n_err]
@@ -297,7 +325,7 @@ def score_counts(layout: CountsLayout, counts: np.ndarray, workspace: Workspace 
         r_auc[:, copies == 0] = np.nan
         roc = f_auc = None
         if layout.roc:
-            q = np.einsum("bg,g->b", as_float, layout.entry_weights[n_err])
+            q = np.einsum("bg,g->b", batch.as_float, layout.entry_weights[n_err])
             d = m_f - q
             wins = d * q + 0.5 * (q * q + pair_sums[n_err] + q) - dots[n_err]
             if tie_sides is not None:
@@ -306,8 +334,6 @@ def score_counts(layout: CountsLayout, counts: np.ndarray, workspace: Workspace 
         if layout.accepted_runs is not None:
             before, last = layout.accepted_runs
             f_auc = f_auc_of_runs(layout.harmonic, layout.beta2, probe_p, before, last, copies, ws)
-    if single:
-        return CountScores(r_auc[:, 0], None if roc is None else roc[0], None if f_auc is None else f_auc[0])
     return CountScores(r_auc, roc, f_auc)
 
 

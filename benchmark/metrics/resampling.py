@@ -10,13 +10,14 @@ computed from the scene counts without building the duplicated arrays (:mod:`ben
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 
 from benchmark.metrics._checks import MetricInputError, as_finite_vector, as_vector
-from benchmark.metrics.multiplicity import CountScores, CountsLayout, Workspace, batch_size, counts_layout, score_counts
+from benchmark.metrics.multiplicity import CountScores, CountsLayout, Workspace, batch_size, counts_layout, score_many
 
 _BATCH_ELEMENTS = 1 << 21  # resamples x scenes per count matrix: bounds memory at about 16 MB
 
@@ -74,13 +75,41 @@ def scene_resampled_scores(
         :class:`~benchmark.metrics.multiplicity.CountScores` with (m, n_resamples) R-AUCs and
         (n_resamples,) ROC-AUCs and F-beta AUCs (None where not asked for).
     """
+    spec = {"uncertainty": uncertainty, "errors": errors, "is_ood": is_ood, "f_errors": f_errors,
+            "f_threshold": f_threshold, "f_beta": f_beta}
+    return scene_resampled_scores_of(groups, [spec], n_resamples=n_resamples, seed=seed, workers=workers)[0]
+
+
+def scene_resampled_scores_of(
+    groups: np.ndarray,
+    specs: Sequence[Mapping[str, Any]],
+    *,
+    n_resamples: int = 1000,
+    seed: int | np.random.Generator = 0,
+    workers: int = 1,
+) -> list[CountScores]:
+    """:func:`scene_resampled_scores` of several sets of statistics on the same resamples, drawn once.
+
+    Args:
+        groups: (N,) scene id or group code of each request, shared by every set.
+        specs: per set, the keyword arguments of :func:`scene_resampled_scores` that say what to compute
+            (``uncertainty``, and any of ``errors``, ``is_ood``, ``f_errors``, ``f_threshold``, ``f_beta``),
+            e.g. one set per submission scored on the same requests.
+        n_resamples, seed, workers: as :func:`scene_resampled_scores`.
+
+    Returns:
+        One :class:`~benchmark.metrics.multiplicity.CountScores` per set, each equal to what
+        :func:`scene_resampled_scores` gives for it alone.
+    """
     codes, n_scenes = scene_codes(groups)
     n = codes.shape[0]
-    u = as_finite_vector(uncertainty, "uncertainty", n)
-    layout = counts_layout(u, codes, n_scenes, errors=errors, is_ood=is_ood, f_errors=f_errors,
-                           f_threshold=f_threshold, f_beta=f_beta)
+    layouts = []
+    for spec in specs:
+        options = dict(spec)
+        u = as_finite_vector(options.pop("uncertainty"), "uncertainty", n)
+        layouts.append(counts_layout(u, codes, n_scenes, **options))
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(int(seed))
-    return replicates(codes, n_scenes, rng, n_resamples, [], [layout], workers)[1][0]
+    return replicates(codes, n_scenes, rng, n_resamples, [], layouts, workers)[1]
 
 
 def replicates(
@@ -94,7 +123,8 @@ def replicates(
 ) -> tuple[np.ndarray, list[CountScores]]:
     """Statistics on every resample: (len(mean_values), n_resamples) means, and per layout its scores.
 
-    A mean is one matrix product per batch of resamples; the layouts' statistics are scored
+    A mean is one product of the counts with the scene sums per batch of resamples (``numpy.einsum``,
+    single-threaded); the layouts' statistics are scored
     :func:`~benchmark.metrics.multiplicity.batch_size` resamples at a time, split over ``workers``
     threads (each with its own scratch memory); the result does not depend on ``workers``.
     """
@@ -104,15 +134,16 @@ def replicates(
 
     scene_size = np.bincount(codes, minlength=n_scenes).astype(np.float64)
     scene_sums = np.column_stack([per_scene(mean_values), scene_size]) if mean_values else scene_size[:, None]
+    scene_sums_t = np.ascontiguousarray(scene_sums.T)  # (m + 1, G)
     mean_reps = np.empty((len(mean_values), n_resamples))
     outputs = [_Scores(layout, n_resamples) for layout in layouts]
     step = batch_size(codes.shape[0])
     local = threading.local()
 
-    def score(job: tuple[CountsLayout, np.ndarray]) -> CountScores:
+    def score(counts: np.ndarray) -> list[CountScores]:
         if not hasattr(local, "workspace"):
             local.workspace = Workspace()
-        return score_counts(job[0], job[1], local.workspace)
+        return score_many(layouts, counts, local.workspace)
 
     weights = None  # float64 copy of a batch of counts, its memory reused (fresh big arrays cost page faults)
     with ThreadPoolExecutor(max_workers=workers) as pool:
@@ -124,14 +155,17 @@ def replicates(
                     weights = np.empty(counts.shape)
                 batch = weights[:counts.shape[0]]
                 np.copyto(batch, counts)
-                sums = batch @ scene_sums  # (B, m + 1): resampled sums, then request counts
+                # (B, m + 1): resampled sums, then request counts; einsum, not BLAS, whose threads keep
+                # spinning on the other core after each call
+                sums = np.einsum("bg,kg->bk", batch, scene_sums_t)
                 mean_reps[:, done:stop] = (sums[:, :-1] / sums[:, -1:]).T
-            firsts = range(0, counts.shape[0], step)
-            jobs = [(out.layout, counts[i:i + step]) for out in outputs for i in firsts]
-            parts = iter(pool.map(score, jobs) if workers > 1 and len(jobs) > 1 else map(score, jobs))
-            for out in outputs:
-                for i in firsts:
-                    out.put(done + i, next(parts))
+            if layouts:
+                firsts = range(0, counts.shape[0], step)
+                parts = [counts[i:i + step] for i in firsts]
+                scored = pool.map(score, parts) if workers > 1 and len(parts) > 1 else map(score, parts)
+                for i, per_layout in zip(firsts, scored, strict=True):
+                    for out, part in zip(outputs, per_layout, strict=True):
+                        out.put(done + i, part)
             done = stop
     mean_reps.flags.writeable = False
     return mean_reps, [out.result() for out in outputs]
