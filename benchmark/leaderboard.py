@@ -38,9 +38,9 @@ from benchmark.report.columns import (
     RANK_COLUMN,
     Estimate,
     RankReplicates,
-    estimate_cells,
     paired_rank_test,
     paired_test,
+    subset_cells,
 )
 from benchmark.report.parallel import parallel_map
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_RESULTS
@@ -309,9 +309,9 @@ def _slim(entry: ScoredEntry, columns: Sequence[str]) -> ScoredEntry:
     return replace(entry, per_request=entry.per_request[[c for c in columns if c in entry.per_request.columns]])
 
 
-def _entry_cells(entry: ScoredEntry,
-                 config: LeaderboardConfig) -> dict[str, tuple[dict[str, Estimate], RankReplicates | None]]:
-    return {s: estimate_cells(entry, s, _subset_mask(entry.per_request, s), config) for s in SUBSETS}
+def _subset_cells(entries: Sequence[ScoredEntry], subset: str,
+                  config: LeaderboardConfig) -> list[tuple[dict[str, Estimate], RankReplicates | None]]:
+    return subset_cells(entries, subset, [_subset_mask(e.per_request, subset) for e in entries], config)
 
 
 def _versus(leader: ScoredEntry, entry: ScoredEntry, subset: str, config: LeaderboardConfig,
@@ -329,9 +329,9 @@ def rank_entries(entries: Sequence[ScoredEntry], config: LeaderboardConfig,
                  workers: int | None = None) -> dict[str, SubsetTable]:
     """Rank ``entries`` on every subset and test each against its table's leader.
 
-    Each entry's cells and its R-AUC cNLL replicates (on the scene resamples every entry shares) are
-    computed in one job per entry, in ``workers`` processes; the paired tests then only compare
-    replicates.
+    Every entry's cells and R-AUC cNLL replicates on one subset are computed in one job, all entries on
+    the same scene resamples drawn once (one job per subset, in ``workers`` processes); the paired tests
+    then only compare replicates.
 
     Args:
         entries: scored on the same ground truth (same requests in the same order).
@@ -343,8 +343,10 @@ def rank_entries(entries: Sequence[ScoredEntry], config: LeaderboardConfig,
         subset -> ranked table, for ``"full"``, ``"in_distribution"`` and ``"shifted"``.
     """
     ids = [e.entry_id for e in entries]
-    scored = dict(zip(ids, parallel_map(_entry_cells, [(_slim(e, _CELL_COLUMNS), config) for e in entries], workers),
-                      strict=True))
+    slim = [_slim(e, _CELL_COLUMNS) for e in entries]
+    per_subset = dict(zip(SUBSETS, parallel_map(_subset_cells, [(slim, s, config) for s in SUBSETS], workers),
+                          strict=True))  # the full set in one process, the two halves in the other
+    scored = {i: {s: per_subset[s][k] for s in SUBSETS} for k, i in enumerate(ids)}
     cells = {i: {s: scored[i][s][0] for s in SUBSETS} for i in ids}
     ordered = {s: sorted(entries, key=lambda e, s=s: _rank_key(cells[e.entry_id][s], e.entry_id)) for s in SUBSETS}
     versus = {(s, e.entry_id): _versus(order[0], e, s, config, {i: scored[i][s][1] for i in ids})

@@ -11,7 +11,7 @@ F1-AUC and OOD ROC-AUC intervals.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -144,26 +144,61 @@ def estimate_cells(entry: ScoredEntry, subset: str, mask: np.ndarray,
     Returns:
         column key -> estimate, and the entry's R-AUC cNLL replicates on the subset (None when empty).
     """
+    return subset_cells([entry], subset, [mask], config)[0]
+
+
+def subset_cells(entries: Sequence[ScoredEntry], subset: str, masks: Sequence[np.ndarray],
+                 config: LeaderboardConfig) -> list[tuple[dict[str, Estimate], RankReplicates | None]]:
+    """:func:`estimate_cells` of several entries on one subset; entries whose subset holds the same
+    scenes in the same order (entries of one leaderboard) share one drawing of the resamples."""
+    out: list[tuple[dict[str, Estimate], RankReplicates | None] | None] = [None] * len(entries)
+    groups: list[tuple[np.ndarray, list[int]]] = []  # scenes of the subset, the entries that have them
+    for k, (entry, mask) in enumerate(zip(entries, masks, strict=True)):
+        if not mask.any():
+            out[k] = ({c.key: Estimate.undefined() for c in COLUMNS}, None)
+            continue
+        scenes = entry.per_request["scene_id"].to_numpy()[mask]
+        for group_scenes, members in groups:
+            if group_scenes.shape == scenes.shape and np.array_equal(group_scenes, scenes):
+                members.append(k)
+                break
+        else:
+            groups.append((scenes, [k]))
+    for scenes, members in groups:
+        plans = [_plan(entries[k], subset, masks[k]) for k in members]
+        scores = metrics.scene_resampled_scores_of(scenes, [plan[1] for plan in plans], n_resamples=config.n_resamples,
+                                                   seed=config.seed)
+        for k, plan, score in zip(members, plans, scores, strict=True):
+            out[k] = _cells(entries[k], subset, masks[k], plan, score, config)
+    return out
+
+
+def _plan(entry: ScoredEntry, subset: str, mask: np.ndarray) -> tuple[list[Column], dict[str, Any]]:
+    """The F-beta columns an entry has on the subset, and what to score on its resamples."""
     record = entry.result["subsets"][subset]
-    cells = {c.key: Estimate.undefined() for c in COLUMNS}
-    if not mask.any():
-        return cells, None
-    cnll, u, scenes = _arrays(entry, mask, "cnll")
-    ood_columns = [c for c in COLUMNS if c.statistic == "ood_roc_auc" and c.subset_only in (None, subset)
-                   and record.get("ood_roc_auc") is not None]
+    ood = record.get("ood_roc_auc") is not None and any(
+        c.statistic == "ood_roc_auc" and c.subset_only in (None, subset) for c in COLUMNS)
     f_columns = [c for c in COLUMNS if c.statistic == "f_auc" and (record["metrics"].get(c.metric) or {}).get("f_auc")
                  is not None]
-    resampling = {"n_resamples": config.n_resamples, "seed": config.seed}
-    scores = metrics.scene_resampled_scores(
-        scenes, u, errors=[cnll],
-        is_ood=entry.per_request["is_ood"].to_numpy(bool)[mask] if ood_columns else None,
-        f_errors=_arrays(entry, mask, f_columns[0].metric)[0] if f_columns else None, **resampling,
-    )
+    cnll, u, _ = _arrays(entry, mask, "cnll")
+    spec = {
+        "uncertainty": u, "errors": [cnll],
+        "is_ood": entry.per_request["is_ood"].to_numpy(bool)[mask] if ood else None,
+        "f_errors": _arrays(entry, mask, f_columns[0].metric)[0] if f_columns else None,
+    }
+    return f_columns, spec
+
+
+def _cells(entry: ScoredEntry, subset: str, mask: np.ndarray, plan: tuple[list[Column], dict[str, Any]],
+           scores: metrics.CountScores, config: LeaderboardConfig) -> tuple[dict[str, Estimate], RankReplicates]:
+    record = entry.result["subsets"][subset]
+    f_columns, spec = plan
+    cells = {c.key: Estimate.undefined() for c in COLUMNS}
     for c in COLUMNS:
         if c.subset_only is not None and c.subset_only != subset:
             continue
         if c.statistic == "ood_roc_auc":
-            if c in ood_columns:
+            if spec["is_ood"] is not None:
                 cells[c.key] = _with_interval(record["ood_roc_auc"], percentile_interval(scores.roc_auc, 0.95))
             continue
         summary = record["metrics"].get(c.metric)
@@ -176,8 +211,10 @@ def estimate_cells(entry: ScoredEntry, subset: str, mask: np.ndarray,
         elif c in f_columns[:1]:
             cells[c.key] = _with_interval(summary["f_auc"], percentile_interval(scores.f_auc, 0.95))
         elif c in f_columns:  # one F-beta AUC is scored with the others; any further one on its own
-            errors = _arrays(entry, mask, c.metric)[0]
-            cells[c.key] = _with_interval(summary["f_auc"], f_auc_interval(errors, u, scenes, **resampling))
+            errors, u, scenes = _arrays(entry, mask, c.metric)
+            cells[c.key] = _with_interval(summary["f_auc"], f_auc_interval(
+                errors, u, scenes, n_resamples=config.n_resamples, seed=config.seed))
+    cnll, u, scenes = spec["errors"][0], spec["uncertainty"], entry.per_request["scene_id"].to_numpy()[mask]
     return cells, RankReplicates(metrics.r_auc(cnll, u), scores.r_auc[0], int(len(np.unique(scenes))))
 
 
