@@ -36,10 +36,20 @@ def iter_resample_counts(n_scenes: int, n_resamples: int, rng: np.random.Generat
 
     Resample j draws ``rng.integers(0, G, size=G)``; a batch holds at most ``2**21 // G`` resamples.
     """
+    for counts in _reused_resample_counts(n_scenes, n_resamples, rng):
+        yield counts.copy()
+
+
+def _reused_resample_counts(n_scenes: int, n_resamples: int, rng: np.random.Generator) -> Iterator[np.ndarray]:
+    """:func:`iter_resample_counts` filling one buffer again and again: each batch is valid until the next.
+
+    A fresh array of many megabytes costs more in page faults (transparent huge pages are zeroed on first
+    touch) than drawing the resamples does.
+    """
     batch = max(1, _BATCH_ELEMENTS // n_scenes)
+    buffer = np.empty((min(batch, n_resamples), n_scenes), dtype=np.int64)
     for first in range(0, n_resamples, batch):
-        size = min(batch, n_resamples - first)
-        counts = np.empty((size, n_scenes), dtype=np.int64)
+        counts = buffer[:min(batch, n_resamples - first)]
         for row in counts:
             row[:] = np.bincount(rng.integers(0, n_scenes, size=n_scenes), minlength=n_scenes)
         yield counts
@@ -148,7 +158,7 @@ def replicates(
     weights = None  # float64 copy of a batch of counts, its memory reused (fresh big arrays cost page faults)
     with ThreadPoolExecutor(max_workers=workers) as pool:
         done = 0
-        for counts in iter_resample_counts(n_scenes, n_resamples, rng):
+        for counts in _reused_resample_counts(n_scenes, n_resamples, rng):  # each batch used up at once
             stop = done + counts.shape[0]
             if mean_values:
                 if weights is None:
