@@ -23,7 +23,9 @@ from types import MappingProxyType
 import numpy as np
 
 from benchmark.metrics._checks import MetricInputError, as_finite_vector
+from benchmark.metrics.fbeta import f_beta_retention
 from benchmark.metrics.multiplicity import counts_layout
+from benchmark.metrics.ood import ood_roc_auc
 from benchmark.metrics.ranking import sort_uncertainty
 from benchmark.metrics.resampling import replicates, scene_codes
 from benchmark.metrics.retention import r_auc
@@ -58,7 +60,7 @@ class BootstrapEstimate:
 
 @dataclass(frozen=True, eq=False)
 class SceneBootstrapResult:
-    """Intervals of several means and R-AUCs from the same scene resamples.
+    """Intervals of several means, R-AUCs, F-beta AUCs and the OOD ROC-AUC from the same scene resamples.
 
     Attributes:
         means: name -> estimate of the mean of that per-request array.
@@ -67,6 +69,11 @@ class SceneBootstrapResult:
         confidence: coverage of every interval, e.g. 0.95.
         n_scenes: number of distinct scenes G.
         seed: the integer seed, or None when a Generator was passed in.
+        f_auc: name -> estimate of the F-beta AUC (official order) of that error array under U; its
+            replicates are NaN where a resample has no acceptable request, and its interval and standard
+            error are those of the defined replicates (NaN when none is).
+        ood_roc_auc: the ROC-AUC of U for is_ood, replicates and interval as for ``f_auc``; None unless
+            asked for.
     """
 
     means: Mapping[str, BootstrapEstimate]
@@ -75,6 +82,8 @@ class SceneBootstrapResult:
     confidence: float
     n_scenes: int
     seed: int | None
+    f_auc: Mapping[str, BootstrapEstimate] = field(default_factory=lambda: MappingProxyType({}))
+    ood_roc_auc: BootstrapEstimate | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,19 +121,28 @@ def scene_bootstrap(
     means: Mapping[str, np.ndarray] | None = None,
     r_auc_errors: Mapping[str, np.ndarray] | None = None,
     uncertainty: np.ndarray | None = None,
+    f_auc_errors: Mapping[str, np.ndarray] | None = None,
+    f_threshold: float = 1.0,
+    f_beta: float = 1.0,
+    is_ood: np.ndarray | None = None,
     n_resamples: int = 1000,
     confidence: float = 0.95,
     seed: int | np.random.Generator = 0,
     workers: int = 1,
 ) -> SceneBootstrapResult:
-    """Scene-bootstrap intervals of the means of per-request arrays and of R-AUCs under one U.
+    """Scene-bootstrap intervals of means, and of R-AUCs, F-beta AUCs and the OOD ROC-AUC under one U.
 
     Args:
         groups: (N,) scene id (any dtype) or integer group code of each request.
         means: name -> (N,) per-request values whose mean is wanted (e.g. the arrays of
             :func:`~benchmark.metrics.per_request_metrics`).
         r_auc_errors: name -> (N,) errors whose R-AUC under ``uncertainty`` is wanted (e.g. cnll).
-        uncertainty: (N,) U, required with ``r_auc_errors``.
+        uncertainty: (N,) U, required with ``r_auc_errors``, ``f_auc_errors`` or ``is_ood``.
+        f_auc_errors: name -> (N,) errors whose F-beta AUC under ``uncertainty`` is wanted
+            (:func:`~benchmark.metrics.f_beta_retention`, the official order); ``f_beta ** 2`` must be
+            an integer.
+        f_threshold, f_beta: F-beta's acceptable error and beta.
+        is_ood: (N,) bool: the ROC-AUC of ``uncertainty`` for it is wanted.
         n_resamples: number of scene resamples.
         confidence: interval coverage in (0, 1).
         seed: an integer seed (recorded in the result) or a ``numpy.random.Generator`` (consumed).
@@ -143,25 +161,37 @@ def scene_bootstrap(
     n = codes.shape[0]
     mean_items = {name: as_finite_vector(v, f"means[{name!r}]", n) for name, v in (means or {}).items()}
     rauc_items = {name: as_finite_vector(v, f"r_auc_errors[{name!r}]", n) for name, v in (r_auc_errors or {}).items()}
-    if not mean_items and not rauc_items:
+    f_items = {name: as_finite_vector(v, f"f_auc_errors[{name!r}]", n) for name, v in (f_auc_errors or {}).items()}
+    if not mean_items and not rauc_items and not f_items and is_ood is None:
         raise MetricInputError("nothing to bootstrap: pass means and/or r_auc_errors")
-    order = layouts = None
-    if rauc_items:
+    layouts = []
+    if rauc_items or f_items or is_ood is not None:
         if uncertainty is None:
-            raise MetricInputError("r_auc_errors needs the uncertainty it is ranked by")
+            what = "r_auc_errors" if rauc_items else "f_auc_errors" if f_items else "is_ood"
+            raise MetricInputError(f"{what} needs the uncertainty it is ranked by")
         u = as_finite_vector(uncertainty, "uncertainty", n)
-        order = sort_uncertainty(u)
-        layouts = [counts_layout(u, codes, n_scenes, errors=list(rauc_items.values()))]
-    mean_reps, rauc_reps = replicates(codes, n_scenes, rng, n_resamples, list(mean_items.values()), layouts or [],
-                                       workers)
-    rauc_reps = [scores.r_auc for scores in rauc_reps]
+        f_arrays = list(f_items.values()) or [None]
+        layouts = [counts_layout(u, codes, n_scenes, errors=list(rauc_items.values()), is_ood=is_ood,
+                                 f_errors=f_arrays[0], f_threshold=f_threshold, f_beta=f_beta)]
+        layouts += [counts_layout(u, codes, n_scenes, f_errors=f, f_threshold=f_threshold, f_beta=f_beta)
+                    for f in f_arrays[1:]]  # one F-beta array per layout
+    mean_reps, scores = replicates(codes, n_scenes, rng, n_resamples, list(mean_items.values()), layouts, workers)
     mean_out = {
         name: _estimate(float(np.mean(v)), mean_reps[i], confidence) for i, (name, v) in enumerate(mean_items.items())
     }
+    order = sort_uncertainty(u) if rauc_items or is_ood is not None else None
     rauc_out = {
-        name: _estimate(r_auc(e, order=order), rauc_reps[0][i], confidence)
+        name: _estimate(r_auc(e, order=order), scores[0].r_auc[i], confidence)
         for i, (name, e) in enumerate(rauc_items.items())
     }
+    f_out = {
+        name: _defined_estimate(f_beta_retention(e, u, threshold=f_threshold, beta=f_beta).f_auc, score.f_auc,
+                                confidence)
+        for (name, e), score in zip(f_items.items(), scores, strict=False)
+    }
+    ood_out = None
+    if is_ood is not None:
+        ood_out = _defined_estimate(ood_roc_auc(u, is_ood, order=order), scores[0].roc_auc, confidence)
     return SceneBootstrapResult(
         means=MappingProxyType(mean_out),
         r_auc=MappingProxyType(rauc_out),
@@ -169,6 +199,8 @@ def scene_bootstrap(
         confidence=float(confidence),
         n_scenes=n_scenes,
         seed=recorded_seed,
+        f_auc=MappingProxyType(f_out),
+        ood_roc_auc=ood_out,
     )
 
 
@@ -266,6 +298,21 @@ def _percentile_interval(replicates: np.ndarray, confidence: float) -> Interval:
 def _estimate(observed: float, replicates: np.ndarray, confidence: float) -> BootstrapEstimate:
     std = float(np.std(replicates, ddof=1)) if replicates.shape[0] > 1 else float("nan")
     return BootstrapEstimate(observed, _percentile_interval(replicates, confidence), std, replicates)
+
+
+def finite_percentile_interval(replicates: np.ndarray, confidence: float) -> Interval:
+    """The percentile interval of the finite replicates (a statistic undefined on some resamples); NaN ends
+    when none is finite."""
+    finite = replicates[np.isfinite(replicates)]
+    if finite.size == 0:
+        return Interval(float("nan"), float("nan"))
+    return _percentile_interval(finite, confidence)
+
+
+def _defined_estimate(observed: float, replicates: np.ndarray, confidence: float) -> BootstrapEstimate:
+    finite = replicates[np.isfinite(replicates)]
+    std = float(np.std(finite, ddof=1)) if finite.shape[0] > 1 else float("nan")
+    return BootstrapEstimate(observed, finite_percentile_interval(replicates, confidence), std, replicates)
 
 
 def _generator(seed: int | np.random.Generator) -> tuple[np.random.Generator, int | None]:

@@ -22,16 +22,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.metrics import Interval, iter_resample_counts, scene_codes, scene_resampled_scores
-
-
-def percentile_interval(replicates: np.ndarray, confidence: float) -> Interval:
-    """The percentile interval of the finite replicates; NaN ends when none is finite."""
-    finite = replicates[np.isfinite(replicates)]
-    if finite.size == 0:
-        return Interval(float("nan"), float("nan"))
-    low, high = np.quantile(finite, [(1.0 - confidence) / 2.0, (1.0 + confidence) / 2.0])
-    return Interval(float(low), float(high))
+from benchmark.metrics import (
+    Interval,
+    finite_percentile_interval,
+    iter_resample_counts,
+    scene_codes,
+    scene_resampled_scores,
+)
 
 
 def f_auc_interval(errors: np.ndarray, uncertainty: np.ndarray, groups: np.ndarray, *, threshold: float = 1.0,
@@ -52,11 +49,11 @@ def f_auc_interval(errors: np.ndarray, uncertainty: np.ndarray, groups: np.ndarr
         The percentile interval; NaN ends when no resample has an acceptable request.
     """
     if float(beta) ** 2 != round(float(beta) ** 2):
-        return percentile_interval(_f_auc_duplicated(errors, uncertainty, groups, threshold, beta, n_resamples, seed),
-                                   confidence)
+        replicates = _f_auc_duplicated(errors, uncertainty, groups, threshold, beta, n_resamples, seed)
+        return finite_percentile_interval(replicates, confidence)
     scores = scene_resampled_scores(groups, uncertainty, f_errors=errors, f_threshold=threshold, f_beta=beta,
                                     n_resamples=n_resamples, seed=seed)
-    return percentile_interval(scores.f_auc, confidence)
+    return finite_percentile_interval(scores.f_auc, confidence)
 
 
 def ood_roc_auc_interval(uncertainty: np.ndarray, is_ood: np.ndarray, groups: np.ndarray, *,
@@ -74,7 +71,7 @@ def ood_roc_auc_interval(uncertainty: np.ndarray, is_ood: np.ndarray, groups: np
     """
     scores = scene_resampled_scores(groups, uncertainty, is_ood=np.asarray(is_ood, bool), n_resamples=n_resamples,
                                     seed=seed)
-    return percentile_interval(scores.roc_auc, confidence)
+    return finite_percentile_interval(scores.roc_auc, confidence)
 
 
 def _f_auc_duplicated(errors: np.ndarray, uncertainty: np.ndarray, groups: np.ndarray, threshold: float,
