@@ -10,8 +10,10 @@ subset scored on its own requests alone):
 - ``ci95``: the scene-bootstrap interval of the mean (scenes resampled with replacement, their requests
   kept together, at ``confidence``, 0.95 by default), and ``r_auc_ci95`` for the metrics in
   ``EvaluationConfig.r_auc_intervals`` (cNLL by default);
-- ``f_auc`` and ``f95`` (F-beta retention, Shifts order among equal U) for ``f_metrics``;
-- on the full set, the ROC-AUC of uncertainty for detecting shifted requests.
+- ``f_auc`` and ``f95`` (F-beta retention, Shifts order among equal U) for ``f_metrics``, and
+  ``f_auc_ci95`` for those in ``EvaluationConfig.f_auc_intervals`` (none by default);
+- on the full set, the ROC-AUC of uncertainty for detecting shifted requests (``ood_roc_auc_ci95``
+  with ``EvaluationConfig.ood_interval``).
 
 A value that is undefined (an empty subset, F-beta with nothing acceptable, ROC-AUC with one class)
 is None, and JSON null, never a number.
@@ -26,7 +28,8 @@ JSON document (``EvaluationResult.to_json_dict()``), stable core::
 
 with ``<name>`` one of min_ade, min_fde, avg_ade, avg_fde, top1_ade, top1_fde, weighted_ade,
 weighted_fde, cnll (official), log_likelihood, and the extensions under their own names (miss_rate_2m,
-brier_min_fde, min_ade_1s .. min_fde_5s); ``r_auc_ci95``, ``f_auc``, ``f95`` where computed, and
+brier_min_fde, min_ade_1s .. min_fde_5s); ``r_auc_ci95``, ``f_auc``, ``f95``, ``f_auc_ci95`` and
+``ood_roc_auc_ci95`` where computed, and
 ``breakdown.<tag>.<value>.{n, metrics.<name>.{mean, r_auc}}`` when the ground truth has tags (extension).
 """
 
@@ -39,7 +42,7 @@ import os
 import sys
 import types
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +80,9 @@ class EvaluationConfig:
             min/avg/top1/weighted ADE and FDE).
         r_auc_intervals: metrics whose R-AUC also gets a bootstrap interval (each costs one weighted
             R-AUC per resample and subset).
+        f_auc_intervals: metrics of ``f_metrics`` whose F-beta AUC also gets a bootstrap interval
+            (``f_auc_ci95``, of the resamples where it is defined); ``f_beta ** 2`` must be an integer.
+        ood_interval: whether the full set's OOD ROC-AUC gets a bootstrap interval (``ood_roc_auc_ci95``).
         chunk_size: requests per chunk of the per-request metrics; does not change any result.
         workers: threads for the per-request metrics and the bootstrap R-AUCs; does not change any result.
         normalize_weights: the opt-in weight rule the submission was loaded with, or None.
@@ -92,6 +98,8 @@ class EvaluationConfig:
     chunk_size: int = 2048
     workers: int = 1
     normalize_weights: str | None = None
+    f_auc_intervals: tuple[str, ...] = ()
+    ood_interval: bool = False
 
 
 @dataclass(frozen=True)
@@ -108,17 +116,24 @@ class MetricSummary:
     r_auc_ci95: metrics.Interval | None = None
     f_auc: float | None = None
     f95: float | None = None
+    f_auc_ci95: metrics.Interval | None = None
 
 
 @dataclass(frozen=True)
 class SubsetResult:
-    """One subset: its size and the summary of every metric."""
+    """One subset: its size and the summary of every metric.
+
+    ``bootstrap`` holds the scene-bootstrap replicates behind its intervals (not written to JSON); its
+    resamples draw the subset's scenes coded in order of first appearance.
+    """
 
     name: str
     n: int
     n_scenes: int
     metrics: Mapping[str, MetricSummary]
     ood_roc_auc: float | None = None
+    ood_roc_auc_ci95: metrics.Interval | None = None
+    bootstrap: metrics.SceneBootstrapResult | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -173,6 +188,7 @@ class EvaluationResult:
                 "n": s.n,
                 "n_scenes": s.n_scenes,
                 "ood_roc_auc": s.ood_roc_auc,
+                **({"ood_roc_auc_ci95": _interval_json(s.ood_roc_auc_ci95)} if self.config.ood_interval else {}),
                 "metrics": {m: _summary_json(v, m, self.config) for m, v in s.metrics.items()},
             }
             for name, s in self.subsets.items()
@@ -210,6 +226,8 @@ def _summary_json(m: MetricSummary, name: str, config: EvaluationConfig) -> dict
         out["r_auc_ci95"] = _interval_json(m.r_auc_ci95)
     if name in config.f_metrics:
         out["f_auc"], out["f95"] = m.f_auc, m.f95
+    if name in config.f_auc_intervals:
+        out["f_auc_ci95"] = _interval_json(m.f_auc_ci95)
     return out
 
 
@@ -281,6 +299,8 @@ def evaluate(
     r_auc_intervals: tuple[str, ...] = ("cnll",),
     chunk_size: int = 2048,
     workers: int = 1,
+    f_auc_intervals: tuple[str, ...] = (),
+    ood_interval: bool = False,
 ) -> EvaluationResult:
     """Score a validated submission against ground truth.
 
@@ -292,6 +312,8 @@ def evaluate(
         r_auc_intervals: metrics whose R-AUC gets a bootstrap interval too.
         chunk_size: requests per chunk of the per-request metrics.
         workers: threads for the per-request metrics and the bootstrap (results do not depend on it).
+        f_auc_intervals: metrics of ``f_metrics`` whose F-beta AUC gets a bootstrap interval too.
+        ood_interval: whether the OOD ROC-AUC gets a bootstrap interval.
 
     Returns:
         An :class:`EvaluationResult`.
@@ -302,7 +324,7 @@ def evaluate(
     """
     config = EvaluationConfig(
         n_resamples, seed, confidence, f_threshold, f_beta, tuple(f_metrics), tuple(r_auc_intervals), chunk_size,
-        workers, submission.weight_normalization,
+        workers, submission.weight_normalization, tuple(f_auc_intervals), bool(ood_interval),
     )
     _check_config(config)
     sub_row = _rows_for_ground_truth(submission, ground_truth)
@@ -360,6 +382,11 @@ def _check_config(config: EvaluationConfig) -> None:
         if name not in metrics.LOWER_IS_BETTER or not metrics.LOWER_IS_BETTER[name]:
             choices = ", ".join(CORE_METRICS)
             problems.append(f"{name!r} is not a lower-is-better per-request metric; choose from {choices}")
+    for name in config.f_auc_intervals:
+        if name not in config.f_metrics:
+            problems.append(f"f_auc_intervals names {name!r}, which is not in f_metrics {list(config.f_metrics)}")
+    if config.f_auc_intervals and config.f_beta**2 != round(config.f_beta**2):
+        problems.append(f"f_auc_intervals need an f_beta whose square is an integer; got {config.f_beta}")
     if problems:
         raise BenchmarkError("; ".join(problems))
 
@@ -388,7 +415,9 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
     order = metrics.sort_uncertainty(u)
     errors = {m: v for m, v in sub_values.items() if metrics.LOWER_IS_BETTER[m]}
     r_aucs = metrics.r_auc_many(errors, order=order)
-    intervals = _bootstrap(sub_values, u, scene_index, config)
+    with_ood = name == "full" and 0 < is_ood.sum() < is_ood.size
+    boot = _bootstrap(sub_values, u, scene_index, is_ood[mask] if with_ood and config.ood_interval else None, config)
+    intervals = _intervals(boot)
     retention = metrics.official_retention_order(u) if config.f_metrics else None  # shared by every F-beta
     summaries = {}
     for m, v in sub_values.items():
@@ -412,29 +441,41 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
             r_auc_ci95=intervals.get((m, "r_auc")),
             f_auc=f_auc,
             f95=f95,
+            f_auc_ci95=intervals.get((m, "f_auc")),
         )
-    ood = None
-    if name == "full" and 0 < is_ood.sum() < is_ood.size:
-        ood = _num(metrics.ood_roc_auc(u, is_ood[mask], order=order))
-    return SubsetResult(name, n, int(scene_index.max()) + 1, summaries, ood)
+    ood = _num(metrics.ood_roc_auc(u, is_ood[mask], order=order)) if with_ood else None
+    return SubsetResult(name, n, int(scene_index.max()) + 1, summaries, ood, intervals.get(("", "ood_roc_auc")), boot)
 
 
-def _bootstrap(values, u, scene_index, config) -> dict[tuple[str, str], metrics.Interval]:
-    """Scene-bootstrap intervals of every mean and of the configured R-AUCs, keyed (metric, statistic)."""
+def _bootstrap(values, u, scene_index, is_ood, config) -> metrics.SceneBootstrapResult | None:
+    """The scene bootstrap of every mean and of the configured R-AUCs, F-beta AUCs and OOD ROC-AUC."""
     if config.n_resamples == 0:
-        return {}
-    result = metrics.scene_bootstrap(
+        return None
+    return metrics.scene_bootstrap(
         scene_index,
         means=values,
         r_auc_errors={m: values[m] for m in config.r_auc_intervals},
         uncertainty=u,
+        f_auc_errors={m: values[m] for m in config.f_auc_intervals},
+        f_threshold=config.f_threshold,
+        f_beta=config.f_beta,
+        is_ood=is_ood,
         n_resamples=config.n_resamples,
         confidence=config.confidence,
         seed=config.seed,
         workers=config.workers,
     )
+
+
+def _intervals(result: metrics.SceneBootstrapResult | None) -> dict[tuple[str, str], metrics.Interval]:
+    """The bootstrap's intervals keyed (metric, statistic); the OOD ROC-AUC's under ("", "ood_roc_auc")."""
+    if result is None:
+        return {}
     intervals = {(m, "mean"): e.interval for m, e in result.means.items()}
     intervals.update({(m, "r_auc"): e.interval for m, e in result.r_auc.items()})
+    intervals.update({(m, "f_auc"): e.interval for m, e in result.f_auc.items()})
+    if result.ood_roc_auc is not None:
+        intervals["", "ood_roc_auc"] = result.ood_roc_auc.interval
     return intervals
 
 

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from benchmark import metrics
-from benchmark.errors import InvalidInputError
+from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.evaluate import CORE_METRICS, SUBSETS, evaluate, evaluate_files
 from benchmark.formats import convert, ground_truth_from_arrays, save_ground_truth, save_submission, validate_submission
 from benchmark.formats.synthetic import synthetic_arrays
@@ -147,6 +147,28 @@ class TestIntervals:
         sub, gt = make()
         m = evaluate(sub, gt, n_resamples=0).subsets["full"].metrics["cnll"]
         assert m.ci95 is None and m.r_auc_ci95 is None and m.mean is not None
+
+
+def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
+    from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
+
+    sub, gt = make(n=400, seed=3)
+    plain = evaluate(sub, gt, **FAST).to_json_dict()
+    assert "f_auc_ci95" not in plain["subsets"]["full"]["metrics"]["min_ade"]
+    assert "ood_roc_auc_ci95" not in plain["subsets"]["full"]
+    result = evaluate(sub, gt, f_auc_intervals=("min_ade",), ood_interval=True, f_threshold=2.0, **FAST)
+    doc = result.to_json_dict()
+    table = result.per_request
+    scenes = pd.factorize(table.index.get_level_values("scene_id"))[0]  # the evaluation's scene coding
+    u = table["uncertainty"].to_numpy()
+    f1 = f_auc_interval(table["min_ade"].to_numpy(), u, scenes, threshold=2.0, n_resamples=50, seed=0)
+    ood = ood_roc_auc_interval(u, table["is_ood"].to_numpy(), scenes, n_resamples=50, seed=0)
+    assert doc["subsets"]["full"]["metrics"]["min_ade"]["f_auc_ci95"] == {"low": f1.low, "high": f1.high}
+    assert doc["subsets"]["full"]["ood_roc_auc_ci95"] == {"low": ood.low, "high": ood.high}
+    assert doc["subsets"]["shifted"]["ood_roc_auc_ci95"] is None
+    assert doc["subsets"]["full"]["metrics"]["cnll"]["mean"] == plain["subsets"]["full"]["metrics"]["cnll"]["mean"]
+    with pytest.raises(BenchmarkError, match="f_auc_intervals names 'cnll', which is not in f_metrics"):
+        evaluate(sub, gt, f_auc_intervals=("cnll",), **FAST)
 
 
 def test_tag_breakdown():
