@@ -42,7 +42,7 @@ from benchmark.report.columns import (
     paired_test,
     subset_cells,
 )
-from benchmark.report.parallel import parallel_map
+from benchmark.report.parallel import parallel_map, resolved_workers
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_RESULTS
 from benchmark.report.shift import ShiftAnalysis, shift_analysis
 
@@ -70,9 +70,11 @@ class LeaderboardConfig:
 
     def scoring_config(self) -> dict[str, Any]:
         """The ``evaluate`` options of a leaderboard entry (they are part of its cache key)."""
-        # R-AUC intervals for both ranked R-AUC columns; F-beta for the F1-AUC column only
+        # R-AUC intervals for both ranked R-AUC columns; F-beta for the F1-AUC column only. The F1-AUC and
+        # OOD ROC-AUC intervals are the columns' own when the evaluation's resamples are the leaderboard's
+        # (benchmark.report.columns.subset_cells); otherwise the columns compute them again.
         return {"n_resamples": self.n_resamples, "seed": self.seed, "r_auc_intervals": ["cnll", "weighted_ade"],
-                "f_metrics": ["weighted_ade"]}
+                "f_metrics": ["weighted_ade"], "f_auc_intervals": ["weighted_ade"], "ood_interval": True}
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,6 +91,8 @@ class ScoredEntry:
         result: the evaluation record (``EvaluationResult.to_json_dict()``).
         per_request: one row per request in ground-truth order, with ``scene_id``, ``track_id``,
             ``is_ood``, ``uncertainty``, every per-request metric and the tag columns.
+        replicates: subset -> (n_resamples,) R-AUC cNLL on each of the evaluation's scene resamples, or
+            None (not kept by the cache entry).
     """
 
     entry_id: str
@@ -98,6 +102,7 @@ class ScoredEntry:
     metadata: Mapping[str, Any]
     result: Mapping[str, Any]
     per_request: pd.DataFrame
+    replicates: Mapping[str, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -253,17 +258,28 @@ def score_submission(path: Path, submission_sha256: str, ground_truth: Any, grou
     submission = load_submission(path)
     options = config.scoring_config()
     result = evaluate(submission, ground_truth, n_resamples=options["n_resamples"], seed=options["seed"],
-                      r_auc_intervals=tuple(options["r_auc_intervals"]), f_metrics=tuple(options["f_metrics"]))
+                      r_auc_intervals=tuple(options["r_auc_intervals"]), f_metrics=tuple(options["f_metrics"]),
+                      f_auc_intervals=tuple(options["f_auc_intervals"]), ood_interval=options["ood_interval"])
+    replicates = {name: np.asarray(s.bootstrap.r_auc["cnll"].replicates) for name, s in result.subsets.items()
+                  if s.bootstrap is not None}
     score = CachedScore(result=result.to_json_dict(), metadata=json_safe(dict(submission.metadata)),
-                        per_request=_normalise_per_request(result.per_request))
+                        per_request=_normalise_per_request(result.per_request), replicates=replicates or None)
     if cache is not None:
         cache.put(key, score)
     return score
 
 
+def _score_submissions(paths: Sequence[Path], shas: Sequence[str], ground_truth: Any, ground_truth_sha256: str,
+                       config: LeaderboardConfig, cache: ScoreCache | None) -> list[CachedScore]:
+    return [score_submission(p, sha, ground_truth, ground_truth_sha256, config, cache)
+            for p, sha in zip(paths, shas, strict=True)]
+
+
 def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: LeaderboardConfig,
                   cache: ScoreCache | None, workers: int | None = None) -> tuple[list[ScoredEntry], GroundTruthInfo]:
     """Load the ground truth once and score every submission file (each once, cached), in ``workers`` processes.
+
+    Cached entries are read here; the others are split evenly over the processes, one job each.
 
     Returns:
         The entries, in the order of ``paths``, and the ground truth's identity.
@@ -277,13 +293,22 @@ def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: 
     ground_truth = load_ground_truth(gt_path)
     gt_keys = pd.DataFrame({"scene_id": ground_truth.scene_id.astype(str), "track_id": ground_truth.track_id})
     shas = [file_sha256(p) for p in paths]
-    jobs = [(path, sha, ground_truth, gt_sha, config, cache) for path, sha in zip(paths, shas, strict=True)]
-    scores = parallel_map(score_submission, jobs, workers)
+    scores: list[CachedScore | None] = [None] * len(paths)
+    if cache is not None:  # hits are read here: a job pickles the whole ground truth to its process
+        for i, sha in enumerate(shas):
+            scores[i] = cache.get(cache_key(sha, gt_sha, config.scoring_config()))
+    missing = [i for i, score in enumerate(scores) if score is None]
+    chunks = [missing[k::resolved_workers(workers)] for k in range(min(resolved_workers(workers), len(missing)))]
+    jobs = [([paths[i] for i in chunk], [shas[i] for i in chunk], ground_truth, gt_sha, config, cache)
+            for chunk in chunks]  # one job per process, so that the ground truth is sent once to each
+    for chunk, scored in zip(chunks, parallel_map(_score_submissions, jobs, workers), strict=True):
+        for i, score in zip(chunk, scored, strict=True):
+            scores[i] = score
     entries = []
     for entry_id, path, sha, score in zip(entry_ids(paths), paths, shas, scores, strict=True):
         per_request = gt_keys.merge(score.per_request, on=["scene_id", "track_id"], how="left", validate="1:1")
         entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
-                                   score.metadata, score.result, per_request))
+                                   score.metadata, score.result, per_request, score.replicates))
     info = GroundTruthInfo(str(gt_path), gt_sha, int(ground_truth.n), int(np.sum(ground_truth.is_ood)))
     return entries, info
 

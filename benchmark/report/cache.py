@@ -3,9 +3,10 @@
 A submission is scored once per (submission bytes, ground-truth bytes, scoring config, harness
 version): the cache key is the sha256 of those four, so editing either file, changing the seed or the
 number of resamples, or upgrading the harness gives a new key and the entry is scored again. An
-entry is a folder ``<cache>/<key>/`` with ``result.json`` (the evaluation record) and
-``per_request.parquet`` (the per-request table); the record also keeps the submission's
-metadata so that a cached entry is shown without reading the submission again. Both are written atomically and ``result.json``
+entry is a folder ``<cache>/<key>/`` with ``result.json`` (the evaluation record),
+``per_request.parquet`` (the per-request table) and, when the scoring kept them, ``replicates.npz``
+(bootstrap replicates by subset); the record also keeps the submission's metadata so that a cached
+entry is shown without reading the submission again. All are written atomically and ``result.json``
 last, so a folder without it is ignored and overwritten.
 """
 
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from benchmark.io import atomic_path, atomic_write_text
@@ -68,11 +70,14 @@ class CachedScore:
         result: the evaluation record as written by ``EvaluationResult.to_json_dict()``.
         metadata: the submission's own metadata (JSON-able, untrusted text).
         per_request: one row per request, keyed by ``(scene_id, track_id)`` columns.
+        replicates: name -> float64 array kept with the entry (the leaderboard's R-AUC cNLL replicates by
+            subset), or None.
     """
 
     result: dict[str, Any]
     metadata: dict[str, Any]
     per_request: pd.DataFrame
+    replicates: Mapping[str, np.ndarray] | None = None
 
 
 class ScoreCache:
@@ -97,15 +102,23 @@ class ScoreCache:
         try:
             record = json.loads(result_path.read_text(encoding="utf-8"))
             per_request = pd.read_parquet(table_path)
-            return CachedScore(result=record["result"], metadata=record["metadata"], per_request=per_request)
+            replicates = None
+            if (folder / "replicates.npz").is_file():
+                with np.load(folder / "replicates.npz", allow_pickle=False) as arrays:
+                    replicates = {name: arrays[name] for name in arrays.files}
+            return CachedScore(result=record["result"], metadata=record["metadata"], per_request=per_request,
+                               replicates=replicates)
         except (OSError, ValueError, KeyError, TypeError) as error:  # a damaged entry is a miss
             log.warning("ignoring unreadable cache entry %s: %s", folder, error)
             return None
 
     def put(self, key: str, score: CachedScore) -> None:
-        """Store ``score`` under ``key``, the table first and the record last."""
+        """Store ``score`` under ``key``, the table and replicates first and the record last."""
         folder = self._folder(key)
         with atomic_path(folder / "per_request.parquet") as tmp:
             score.per_request.to_parquet(tmp, index=False)
+        if score.replicates:
+            with atomic_path(folder / "replicates.npz") as tmp:
+                np.savez(tmp, **score.replicates)
         record = {"result": score.result, "metadata": score.metadata}
         atomic_write_text(folder / "result.json", json.dumps(record, indent=1, sort_keys=True, default=str))

@@ -16,9 +16,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pandas as pd
 
 from benchmark import metrics
-from benchmark.report.intervals import f_auc_interval, percentile_interval
+from benchmark.report.intervals import f_auc_interval
 
 if TYPE_CHECKING:
     from benchmark.leaderboard import LeaderboardConfig, ScoredEntry
@@ -149,8 +150,14 @@ def estimate_cells(entry: ScoredEntry, subset: str, mask: np.ndarray,
 
 def subset_cells(entries: Sequence[ScoredEntry], subset: str, masks: Sequence[np.ndarray],
                  config: LeaderboardConfig) -> list[tuple[dict[str, Estimate], RankReplicates | None]]:
-    """:func:`estimate_cells` of several entries on one subset; entries whose subset holds the same
-    scenes in the same order (entries of one leaderboard) share one drawing of the resamples."""
+    """:func:`estimate_cells` of several entries on one subset.
+
+    Entries whose subset holds the same scenes in the same order (entries of one leaderboard) share one
+    drawing of the resamples. When those scenes first appear in sorted order, the evaluation's scene
+    coding (order of first appearance) is :func:`benchmark.metrics.scene_codes`'s, so its resamples are
+    these: an entry whose record has the F1-AUC and OOD ROC-AUC intervals and whose cache entry kept its
+    R-AUC cNLL replicates is then read, not scored again (the same numbers).
+    """
     out: list[tuple[dict[str, Estimate], RankReplicates | None] | None] = [None] * len(entries)
     groups: list[tuple[np.ndarray, list[int]]] = []  # scenes of the subset, the entries that have them
     for k, (entry, mask) in enumerate(zip(entries, masks, strict=True)):
@@ -165,21 +172,40 @@ def subset_cells(entries: Sequence[ScoredEntry], subset: str, masks: Sequence[np
         else:
             groups.append((scenes, [k]))
     for scenes, members in groups:
-        plans = [_plan(entries[k], subset, masks[k]) for k in members]
+        ids = np.unique(scenes)
+        same_resamples = np.array_equal(pd.unique(scenes), ids)
+        todo = []
+        for k in members:
+            out[k] = _recorded_cells(entries[k], subset, len(ids), config) if same_resamples else None
+            if out[k] is None:
+                todo.append(k)
+        plans = [_plan(entries[k], subset, masks[k]) for k in todo]
         scores = metrics.scene_resampled_scores_of(scenes, [plan[1] for plan in plans], n_resamples=config.n_resamples,
-                                                   seed=config.seed)
-        for k, plan, score in zip(members, plans, scores, strict=True):
-            out[k] = _cells(entries[k], subset, masks[k], plan, score, config)
+                                                   seed=config.seed) if todo else []
+        for k, (f_columns, spec), score in zip(todo, plans, scores, strict=True):
+            intervals = {c.key: metrics.finite_percentile_interval(score.f_auc, 0.95) for c in f_columns[:1]}
+            for c in f_columns[1:]:  # one F-beta AUC is scored with the others; any further one on its own
+                errors, u, _ = _arrays(entries[k], masks[k], c.metric)
+                intervals[c.key] = f_auc_interval(errors, u, scenes, n_resamples=config.n_resamples, seed=config.seed)
+            ood = metrics.finite_percentile_interval(score.roc_auc, 0.95) if spec["is_ood"] is not None else None
+            out[k] = (_fill(entries[k], subset, intervals, ood),
+                      RankReplicates(metrics.r_auc(spec["errors"][0], spec["uncertainty"]), score.r_auc[0], len(ids)))
     return out
 
 
-def _plan(entry: ScoredEntry, subset: str, mask: np.ndarray) -> tuple[list[Column], dict[str, Any]]:
-    """The F-beta columns an entry has on the subset, and what to score on its resamples."""
+def _needs(entry: ScoredEntry, subset: str) -> tuple[list[Column], bool]:
+    """The F-beta columns an entry has values for on the subset, and whether it has an OOD ROC-AUC cell."""
     record = entry.result["subsets"][subset]
     ood = record.get("ood_roc_auc") is not None and any(
         c.statistic == "ood_roc_auc" and c.subset_only in (None, subset) for c in COLUMNS)
     f_columns = [c for c in COLUMNS if c.statistic == "f_auc" and (record["metrics"].get(c.metric) or {}).get("f_auc")
                  is not None]
+    return f_columns, ood
+
+
+def _plan(entry: ScoredEntry, subset: str, mask: np.ndarray) -> tuple[list[Column], dict[str, Any]]:
+    """The F-beta columns an entry has on the subset, and what to score on its resamples."""
+    f_columns, ood = _needs(entry, subset)
     cnll, u, _ = _arrays(entry, mask, "cnll")
     spec = {
         "uncertainty": u, "errors": [cnll],
@@ -189,17 +215,38 @@ def _plan(entry: ScoredEntry, subset: str, mask: np.ndarray) -> tuple[list[Colum
     return f_columns, spec
 
 
-def _cells(entry: ScoredEntry, subset: str, mask: np.ndarray, plan: tuple[list[Column], dict[str, Any]],
-           scores: metrics.CountScores, config: LeaderboardConfig) -> tuple[dict[str, Estimate], RankReplicates]:
+def _recorded_cells(entry: ScoredEntry, subset: str, n_scenes: int,
+                    config: LeaderboardConfig) -> tuple[dict[str, Estimate], RankReplicates] | None:
+    """The cells and replicates of an entry from its evaluation record and cached replicates, or None when
+    they are not there or were computed with other settings than the columns' own."""
+    replicates = (entry.replicates or {}).get(subset)
+    settings = entry.result.get("config", {})
+    wanted = {"n_resamples": config.n_resamples, "seed": config.seed, "confidence": 0.95, "f_threshold": 1.0,
+              "f_beta": 1.0}  # what f_auc_interval, ood_roc_auc_interval and paired_rank_test use
+    if replicates is None or replicates.shape != (config.n_resamples,) or any(
+            settings.get(key) != value for key, value in wanted.items()):
+        return None
     record = entry.result["subsets"][subset]
-    f_columns, spec = plan
+    f_columns, ood = _needs(entry, subset)
+    if any(record["metrics"][c.metric].get("f_auc_ci95") is None for c in f_columns) or (
+            ood and record.get("ood_roc_auc_ci95") is None):
+        return None
+    intervals = {c.key: record["metrics"][c.metric]["f_auc_ci95"] for c in f_columns}
+    cells = _fill(entry, subset, intervals, record.get("ood_roc_auc_ci95") if ood else None)
+    return cells, RankReplicates(float(record["metrics"]["cnll"]["r_auc"]), replicates, n_scenes)
+
+
+def _fill(entry: ScoredEntry, subset: str, f_intervals: Mapping[str, Any], ood_interval: Any) -> dict[str, Estimate]:
+    """Every column's cell: values and mean/R-AUC intervals from the record, the given F-beta intervals
+    (column key -> interval) and OOD ROC-AUC interval (None: no OOD cell)."""
+    record = entry.result["subsets"][subset]
     cells = {c.key: Estimate.undefined() for c in COLUMNS}
     for c in COLUMNS:
         if c.subset_only is not None and c.subset_only != subset:
             continue
         if c.statistic == "ood_roc_auc":
-            if spec["is_ood"] is not None:
-                cells[c.key] = _with_interval(record["ood_roc_auc"], percentile_interval(scores.roc_auc, 0.95))
+            if ood_interval is not None:
+                cells[c.key] = _with_interval(record["ood_roc_auc"], ood_interval)
             continue
         summary = record["metrics"].get(c.metric)
         if summary is None:
@@ -208,14 +255,9 @@ def _cells(entry: ScoredEntry, subset: str, mask: np.ndarray, plan: tuple[list[C
             cells[c.key] = _with_interval(summary["mean"], summary.get("ci95"))
         elif c.statistic == "r_auc":
             cells[c.key] = _with_interval(summary["r_auc"], summary.get("r_auc_ci95"))
-        elif c in f_columns[:1]:
-            cells[c.key] = _with_interval(summary["f_auc"], percentile_interval(scores.f_auc, 0.95))
-        elif c in f_columns:  # one F-beta AUC is scored with the others; any further one on its own
-            errors, u, scenes = _arrays(entry, mask, c.metric)
-            cells[c.key] = _with_interval(summary["f_auc"], f_auc_interval(
-                errors, u, scenes, n_resamples=config.n_resamples, seed=config.seed))
-    cnll, u, scenes = spec["errors"][0], spec["uncertainty"], entry.per_request["scene_id"].to_numpy()[mask]
-    return cells, RankReplicates(metrics.r_auc(cnll, u), scores.r_auc[0], int(len(np.unique(scenes))))
+        elif c.key in f_intervals:
+            cells[c.key] = _with_interval(summary["f_auc"], f_intervals[c.key])
+    return cells
 
 
 def paired_test(leader: RankReplicates, entry: RankReplicates, config: LeaderboardConfig) -> PairedTest:

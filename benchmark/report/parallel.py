@@ -18,8 +18,13 @@ def parallel_map(fn: Callable[..., R], jobs: Sequence[tuple[Any, ...]], workers:
         jobs: argument tuples; they and the results are pickled, so pass only what ``fn`` needs.
         workers: processes; None means one per CPU; 0 or 1 runs in this process.
     """
-    workers = (os.cpu_count() or 1) if workers is None else workers
+    workers = resolved_workers(workers)
     if workers <= 1 or len(jobs) <= 1:
         return [fn(*job) for job in jobs]
     with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
         return list(pool.map(fn, *zip(*jobs, strict=True)))
+
+
+def resolved_workers(workers: int | None) -> int:
+    """The number of processes ``workers`` means: one per CPU for None, at least 1."""
+    return max(1, (os.cpu_count() or 1) if workers is None else workers)

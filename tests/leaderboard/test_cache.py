@@ -67,3 +67,16 @@ def test_damaged_cache_entry_is_scored_again(benchmark_files, tmp_path, counted)
     result.write_text("{not json")
     leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     assert len(counted) == 2
+
+
+def test_cached_replicates_are_kept_and_an_entry_without_them_gives_the_same_board(benchmark_files, tmp_path,
+                                                                                    counted):
+    gt_path, folder = benchmark_files({"a.npz": (0.2, {}), "b.npz": (1.0, {})})
+    first = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
+    kept = sorted((tmp_path / "cache").glob("*/replicates.npz"))
+    assert len(kept) == 2
+    kept[0].unlink()  # as a cache entry written before replicates were kept
+    second = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
+    assert len(counted) == 2
+    assert sorted(e.replicates is None for e in second.entries) == [False, True]
+    assert second.to_json_dict()["tables"] == first.to_json_dict()["tables"]

@@ -105,3 +105,49 @@ def test_paired_tests_equal_the_direct_paired_bootstrap_of_each_pair(ranked):
             got = row.versus_leader
             assert (got.difference, got.low, got.high, got.p_value) == (
                 direct.difference, direct.low, direct.high, direct.p_value), (subset, row.entry_id)
+
+
+def test_cells_read_from_the_evaluation_equal_cells_scored_again(ranked):
+    from dataclasses import asdict, replace
+
+    from benchmark.leaderboard import rank_entries
+    from benchmark.report.columns import estimate_cells
+    from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
+
+    assert all(e.replicates is not None for e in ranked.entries)  # scenes in sorted order: read, not scored
+    scored = rank_entries([replace(e, replicates=None) for e in ranked.entries], CONFIG, workers=1)
+    np.testing.assert_equal({s: asdict(t) for s, t in scored.items()},  # NaN equals NaN here
+                            {s: asdict(t) for s, t in ranked.tables.items()})
+    entry = ranked.entries[1]
+    table = entry.per_request
+    cells, _ = estimate_cells(replace(entry, replicates=None), "full", np.ones(len(table), bool), CONFIG)
+    scenes, u = table["scene_id"].to_numpy(), table["uncertainty"].to_numpy(np.float64)
+    f1 = f_auc_interval(table["weighted_ade"].to_numpy(np.float64), u, scenes, n_resamples=200, seed=0)
+    ood = ood_roc_auc_interval(u, table["is_ood"].to_numpy(bool), scenes, n_resamples=200, seed=0)
+    assert (cells["f1_auc_weighted_ade"].low, cells["f1_auc_weighted_ade"].high) == (f1.low, f1.high)
+    assert (cells["ood_roc_auc"].low, cells["ood_roc_auc"].high) == (ood.low, ood.high)
+
+
+def test_scenes_out_of_sorted_order_are_scored_on_the_leaderboards_own_resamples(tmp_path):
+    from dataclasses import replace
+
+    from benchmark.formats import save_ground_truth
+    from benchmark.leaderboard import _subset_mask
+    from benchmark.report.columns import paired_rank_test
+
+    gt = make_ground_truth()
+    order = np.argsort(-np.arange(gt.n) // 4, kind="stable")  # scenes in reverse order
+    gt = replace(gt, scene_id=gt.scene_id[order], track_id=gt.track_id[order], trajectory=gt.trajectory[order],
+                 is_ood=gt.is_ood[order], tags={k: v[order] for k, v in gt.tags.items()})
+    save_ground_truth(gt, tmp_path / "gt.npz")
+    for i, noise in enumerate((0.2, 0.9)):
+        save_submission(noisy_submission(gt, noise, seed=30 + i), tmp_path / f"s{i}.npz")
+    board = leaderboard([tmp_path / "s0.npz", tmp_path / "s1.npz"], ground_truth=tmp_path / "gt.npz", config=CONFIG,
+                        cache_dir=None, workers=1)
+    for subset, table in board.tables.items():
+        leader, row = board.entry(table.rows[0].entry_id), table.rows[1]
+        entry = board.entry(row.entry_id)
+        direct = paired_rank_test(leader, entry, _subset_mask(entry.per_request, subset), CONFIG)
+        got = row.versus_leader
+        assert (got.difference, got.low, got.high, got.p_value) == (
+            direct.difference, direct.low, direct.high, direct.p_value), subset
