@@ -36,9 +36,9 @@ copies at position j, ``P_j = c_0 + ... + c_j`` (the copies at least as uncertai
   float64 parts (hi + lo), so differences of nearby entries keep full precision.
 
 Layout: positions are cut into blocks of ``span = rows * lanes`` consecutive positions, small enough for
-the cache; within a block, position j sits at row ``j % rows``, lane ``j // rows`` of a (rows, lanes)
-grid with the B count vectors innermost, so that a block's prefix sums are ``rows`` vectorised adds.
-A block is scored completely (counts gathered, prefix sums, R-AUC products, P read at the few
+the cache; within a block, position j (counted from the block's first) sits at row ``j % rows``, lane
+``j // rows`` of a (rows, lanes) grid with the B count vectors innermost, so that a block's prefix sums
+are ``rows`` vectorised adds. A block is scored completely (counts gathered, prefix sums, R-AUC products, P read at the few
 positions that the runs and tie groups need) before the next one.
 """
 
@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from benchmark.metrics._checks import MetricInputError, as_finite_vector
+from benchmark.metrics._ties import Ties, tie_positions, tie_r_auc, tie_sides, tie_wins
 from benchmark.metrics._workspace import Workspace
 from benchmark.metrics.harmonic import NTimesHarmonic, f_auc_of_runs
 
@@ -57,19 +58,6 @@ _BLOCK_CELLS = 1 << 16  # positions x count vectors of one block: 256 KiB per in
 _ROWS = 16  # rows of a block's grid: its prefix sums take this many vectorised adds
 _BATCH_CELLS = 1 << 22  # positions x count vectors that :func:`batch_size` aims at
 _MAX_BATCH = 16
-
-
-@dataclass(frozen=True, eq=False)
-class _Ties:
-    """Positions in groups of two or more equal U, in position order, with their groups."""
-
-    probe: np.ndarray  # (t,) probe of each tied position
-    entry: np.ndarray  # (t,) its count-table entry
-    group: np.ndarray  # (t,) its group, 0 .. g - 1
-    group_first: np.ndarray  # (g,) index into ``probe`` of each group's first position
-    end: np.ndarray  # (g,) probe of each group's last position
-    errors: np.ndarray  # (m, t) errors of the tied positions
-    shifted: np.ndarray  # (t,) int64, 1 for a shifted request
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,7 +77,6 @@ class CountsLayout:
         cell_weights: (m + s, blocks, rows * lanes) float64 per cell: the m error arrays, then (s = 1, with
             ROC-AUC) 1 for a shifted request; 0 in padding.
         entry_weights: (m + s, table_size) float64 the same summed per count-table entry.
-        largest_entry: most requests of one count-table entry.
         probe_cells: (p,) intp cell within its block of each position whose P is read (runs, ties).
         probe_bounds: (blocks + 1,) block k's probes are ``probe_cells[probe_bounds[k]:probe_bounds[k + 1]]``.
         accepted_runs: (2, r) probes of the position before each run of acceptable positions (p, standing
@@ -108,12 +95,11 @@ class CountsLayout:
     n_errors: int
     cell_weights: np.ndarray
     entry_weights: np.ndarray
-    largest_entry: int
     probe_cells: np.ndarray
     probe_bounds: np.ndarray
     accepted_runs: np.ndarray | None
     beta2: int
-    ties: _Ties | None
+    ties: Ties | None
     harmonic: NTimesHarmonic | None
 
     @property
@@ -204,22 +190,22 @@ def counts_layout(
         accepted = (as_finite_vector(f_errors, "f_errors", n) <= f_threshold)[order]
         edges = np.diff(np.concatenate([[0], accepted.astype(np.int8), [0]]))
         before_runs, last_runs = np.flatnonzero(edges == 1) - 1, np.flatnonzero(edges == -1) - 1
-    tie_positions, tie_group = _tie_positions(u[order])
-    positions = np.unique(np.concatenate([tie_positions, before_runs[before_runs >= 0], last_runs]))
+    tied, tie_group = tie_positions(u[order])
+    positions = np.unique(np.concatenate([tied, before_runs[before_runs >= 0], last_runs]))
     local = positions % span
 
     def probe(at: np.ndarray) -> np.ndarray:  # position -> probe; position -1 -> the extra probe P_{-1} = 0
         return np.where(at >= 0, np.searchsorted(positions, at), positions.shape[0])
 
     ties = None
-    if tie_positions.size:
+    if tied.size:
         first = np.flatnonzero(np.diff(np.concatenate([[-1], tie_group])) != 0)
-        last = np.append(first[1:], tie_positions.size) - 1
-        ties = _Ties(
-            probe=probe(tie_positions), entry=index[order][tie_positions], group=tie_group, group_first=first,
-            end=probe(tie_positions[last]),
-            errors=np.array([e[order][tie_positions] for e in weights[:n_errors]]).reshape(n_errors, tie_positions.size),
-            shifted=shifted[order][tie_positions].astype(np.int64),
+        last = np.append(first[1:], tied.size) - 1
+        tied_errors = np.array([e[order][tied] for e in weights[:n_errors]])
+        ties = Ties(
+            probe=probe(tied), entry=index[order][tied], group=tie_group, group_first=first,
+            end=probe(tied[last]), errors=tied_errors.reshape(n_errors, tied.size),
+            shifted=shifted[order][tied].astype(np.int64),
         )
     return CountsLayout(
         n=n,
@@ -229,10 +215,9 @@ def counts_layout(
         lanes=lanes,
         cell_entry=grid(index, int(table_size)),
         n_errors=n_errors,
-        cell_weights=np.array([grid(w, 0.0).reshape(blocks, span) for w in weights]).reshape(len(weights), blocks, span),
+        cell_weights=np.array([grid(w, 0.0) for w in weights]).reshape(len(weights), blocks, span),
         entry_weights=np.array([np.bincount(index, weights=w, minlength=table_size) for w in weights]).reshape(
             len(weights), int(table_size)),
-        largest_entry=int(np.bincount(index, minlength=1).max()) if n else 0,
         probe_cells=(local % rows) * lanes + local // rows,
         probe_bounds=np.searchsorted(positions, np.arange(blocks + 1) * span),
         accepted_runs=np.stack([probe(before_runs), probe(last_runs)]) if f_errors is not None else None,
@@ -240,20 +225,6 @@ def counts_layout(
         ties=ties,
         harmonic=NTimesHarmonic((1 + int(round(beta2))) * n + 2) if f_errors is not None else None,
     )
-
-
-def _tie_positions(u_sorted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions in runs of two or more equal U, and the run (0, 1, ...) of each."""
-    same = u_sorted[1:] == u_sorted[:-1]  # position j + 1 continues the run of equal U of position j
-    if not same.any():
-        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
-    tied = np.zeros(u_sorted.shape[0], dtype=bool)
-    tied[1:] |= same
-    tied[:-1] |= same
-    positions = np.flatnonzero(tied)
-    starts = np.ones(positions.shape[0], dtype=bool)
-    starts[1:] = ~same[positions[1:] - 1]  # a tied position not equal to its predecessor starts a run
-    return positions, np.cumsum(starts) - 1
 
 
 @dataclass(frozen=True, eq=False)
@@ -315,12 +286,12 @@ def _score(layout: CountsLayout, batch: _Batch, ws: Workspace) -> CountScores:
     probe_p, copies, dots = _walk(layout, batch.table, ws)
     m_f = copies.astype(np.float64)
     pair_sums = np.array([np.einsum("bg,g->b", batch.pairs, w) for w in layout.entry_weights]).reshape(-1, b)
-    tie_sides = _tie_sides(layout.ties, batch.table, probe_p) if layout.ties is not None else None
+    sides = tie_sides(layout.ties, batch.table, probe_p) if layout.ties is not None else None
     n_err = layout.n_errors
     with np.errstate(invalid="ignore", divide="ignore"):
         numerator = dots[:n_err] - 0.5 * pair_sums[:n_err]
-        if tie_sides is not None:
-            numerator += _tie_r_auc(layout.ties, *tie_sides)
+        if sides is not None:
+            numerator += tie_r_auc(layout.ties, *sides)
         r_auc = numerator / (m_f * (m_f + 1.0))
         r_auc[:, copies == 0] = np.nan
         roc = f_auc = None
@@ -328,8 +299,8 @@ def _score(layout: CountsLayout, batch: _Batch, ws: Workspace) -> CountScores:
             q = np.einsum("bg,g->b", batch.as_float, layout.entry_weights[n_err])
             d = m_f - q
             wins = d * q + 0.5 * (q * q + pair_sums[n_err] + q) - dots[n_err]
-            if tie_sides is not None:
-                wins += _tie_wins(layout.ties, *tie_sides)
+            if sides is not None:
+                wins += tie_wins(layout.ties, *sides)
             roc = np.where((q > 0) & (d > 0), wins / (q * d), np.nan)
         if layout.accepted_runs is not None:
             before, last = layout.accepted_runs
@@ -376,28 +347,3 @@ def _walk(layout: CountsLayout, table: np.ndarray, ws: Workspace) -> tuple[np.nd
         if hi > lo:
             np.take(p_flat, layout.probe_cells[lo:hi], axis=0, out=probe_p[lo:hi], mode="clip")
     return probe_p, before.astype(np.int64), dots
-
-
-def _tie_sides(ties: _Ties, table: np.ndarray, probe_p: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(t, B) int64 c and P of the tied positions; (g, B) P at each group's end and copies before it."""
-    c_t = np.take(table, ties.entry, axis=0).astype(np.int64)
-    p_t = np.take(probe_p, ties.probe, axis=0).astype(np.int64)
-    end = np.take(probe_p, ties.end, axis=0).astype(np.int64)
-    before = p_t[ties.group_first] - c_t[ties.group_first]
-    return c_t, p_t, end, before
-
-
-def _tie_r_auc(ties: _Ties, c_t: np.ndarray, p_t: np.ndarray, end: np.ndarray, before: np.ndarray) -> np.ndarray:
-    """(m, B) what the tie groups add to the R-AUC numerators."""
-    weight = (c_t * ((before + end)[ties.group] - 2 * p_t + c_t)).astype(np.float64)  # 2 (tied - untied) / e
-    return 0.5 * np.array([np.einsum("tb,t->b", weight, e) for e in ties.errors]).reshape(len(ties.errors), c_t.shape[1])
-
-
-def _tie_wins(ties: _Ties, c_t: np.ndarray, p_t: np.ndarray, end: np.ndarray, before: np.ndarray) -> np.ndarray:
-    """(B,) what the tie groups add to the Mann-Whitney count W: Q_g D_g / 2 - #{shifted copy first}."""
-    q_t = c_t * ties.shifted[:, None]  # shifted copies at each tied position
-    q_g = np.add.reduceat(q_t, ties.group_first, axis=0)
-    squares_g = np.add.reduceat(q_t * c_t, ties.group_first, axis=0)
-    others_g = (end - before) - q_g
-    twice = (q_g * others_g - 2 * end * q_g + q_g * q_g - squares_g).sum(axis=0) + 2 * (q_t * p_t).sum(axis=0)
-    return 0.5 * twice.astype(np.float64)
