@@ -38,8 +38,8 @@ copies at position j, ``P_j = c_0 + ... + c_j`` (the copies at least as uncertai
 Layout: positions are cut into blocks of ``span = rows * lanes`` consecutive positions, small enough for
 the cache; within a block, position j (counted from the block's first) sits at row ``j % rows``, lane
 ``j // rows`` of a (rows, lanes) grid with the B count vectors innermost, so that a block's prefix sums
-are ``rows`` vectorised adds. A block is scored completely (counts gathered, prefix sums, R-AUC products, P read at the few
-positions that the runs and tie groups need) before the next one.
+are ``rows`` vectorised adds. A block is scored completely (counts gathered, prefix sums, R-AUC
+products, P read at the few positions that the runs and tie groups need) before the next one.
 """
 
 from __future__ import annotations
