@@ -78,7 +78,7 @@ def per_request_metrics(
     ground_truth: np.ndarray,
     mode_mask: np.ndarray | None = None,
     *,
-    chunk_size: int = 1024,
+    chunk_size: int = 2048,
     workers: int = 1,
 ) -> dict[str, np.ndarray]:
     """Scores every request: one value per request for every official and extension metric.
@@ -95,8 +95,8 @@ def per_request_metrics(
         mode_mask: (N, K) bool, True for real modes; None means all K are real. A masked mode never
             counts: not in a min, an average, top1, weighted sums nor the likelihood.
         chunk_size: requests per chunk; the float64 working memory is about ``24 * K * T * chunk_size``
-            bytes per worker (3 MB for K = 5, T = 25 at the default, which keeps a chunk in cache and
-            measured fastest among 512 .. 4096 with benchmarks/bench_metrics.py).
+            bytes per worker (6 MB for K = 5, T = 25 at the default; 2048 and 4096 measured about 10%
+            faster per CPU-second than 512 and 1024 with benchmarks/bench_metrics.py).
         workers: threads scoring chunks in parallel (NumPy releases the GIL in its loops); the result does
             not depend on it.
 
