@@ -84,7 +84,8 @@ class EvaluationConfig:
             (``f_auc_ci95``, of the resamples where it is defined); ``f_beta ** 2`` must be an integer.
         ood_interval: whether the full set's OOD ROC-AUC gets a bootstrap interval (``ood_roc_auc_ci95``).
         chunk_size: requests per chunk of the per-request metrics; does not change any result.
-        workers: threads for the per-request metrics and the bootstrap R-AUCs; does not change any result.
+        workers: threads for the per-request metrics; does not change any result. (The bootstrap runs in one
+            thread: its many small NumPy calls contend for the GIL, and two threads measured no faster.)
         normalize_weights: the opt-in weight rule the submission was loaded with, or None.
     """
 
@@ -311,7 +312,7 @@ def evaluate(
         f_threshold, f_beta, f_metrics: F-beta retention settings (metres; F1 at 1 m by default).
         r_auc_intervals: metrics whose R-AUC gets a bootstrap interval too.
         chunk_size: requests per chunk of the per-request metrics.
-        workers: threads for the per-request metrics and the bootstrap (results do not depend on it).
+        workers: threads for the per-request metrics (results do not depend on it).
         f_auc_intervals: metrics of ``f_metrics`` whose F-beta AUC gets a bootstrap interval too.
         ood_interval: whether the OOD ROC-AUC gets a bootstrap interval.
 
@@ -463,7 +464,6 @@ def _bootstrap(values, u, scene_index, is_ood, config) -> metrics.SceneBootstrap
         n_resamples=config.n_resamples,
         confidence=config.confidence,
         seed=config.seed,
-        workers=config.workers,
     )
 
 

@@ -146,7 +146,8 @@ def scene_bootstrap(
         n_resamples: number of scene resamples.
         confidence: interval coverage in (0, 1).
         seed: an integer seed (recorded in the result) or a ``numpy.random.Generator`` (consumed).
-        workers: threads sharing the R-AUC resamples; the result does not depend on it.
+        workers: threads sharing the resamples of the R-AUCs, F-beta AUCs and ROC-AUC; the result does not
+            depend on it. Their scoring is many small NumPy calls, so a second thread gains little.
 
     Returns:
         A :class:`SceneBootstrapResult`; the same seed and inputs give the same result.
