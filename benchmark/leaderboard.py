@@ -326,7 +326,6 @@ def _subset_mask(per_request: pd.DataFrame, subset: str) -> np.ndarray:
 
 
 _CELL_COLUMNS = ("scene_id", "is_ood", "uncertainty", "cnll", "weighted_ade")  # what estimate_cells reads
-_PAIR_COLUMNS = ("scene_id", "is_ood", "uncertainty", "cnll")  # what paired_rank_test reads
 
 
 def _slim(entry: ScoredEntry, columns: Sequence[str]) -> ScoredEntry:

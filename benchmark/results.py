@@ -1,0 +1,232 @@
+"""The typed result of :func:`benchmark.evaluate.evaluate` and its JSON document.
+
+The settings (:class:`EvaluationConfig`), the aggregates of each metric on each subset
+(:class:`MetricSummary`, :class:`SubsetResult`) and the whole result (:class:`EvaluationResult`), whose
+``to_json_dict`` writes the document described in :mod:`benchmark.evaluate`. Undefined values are None,
+JSON null, never NaN.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from benchmark import metrics
+from benchmark.errors import BenchmarkError
+from benchmark.io import atomic_path, atomic_write_text
+
+# the official metrics every result shows, in the leaderboard's order
+CORE_METRICS = (
+    *("min_ade", "min_fde", "avg_ade", "avg_fde", "top1_ade", "top1_fde", "weighted_ade", "weighted_fde"),
+    "cnll",
+)
+SUBSETS = ("full", "in_distribution", "shifted")
+DISPLACEMENT_METRICS = CORE_METRICS[:-1]
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """Every setting that changes a number of the result.
+
+    Attributes:
+        n_resamples: scene-bootstrap resamples per interval; 0 gives no intervals.
+        seed: seed of the bootstrap generator.
+        confidence: coverage of every interval (the ``ci95`` keys hold it; 0.95 by default).
+        f_threshold: F-beta's acceptable error, in the metric's unit (metres); 1.0 as ``sdc/config.py``.
+        f_beta: F-beta's beta; 1.0 (F1) as ``sdc/config.py``.
+        f_metrics: the error metrics F-beta retention is computed for (the devkit does every
+            min/avg/top1/weighted ADE and FDE).
+        r_auc_intervals: metrics whose R-AUC also gets a bootstrap interval (each costs one weighted
+            R-AUC per resample and subset).
+        f_auc_intervals: metrics of ``f_metrics`` whose F-beta AUC also gets a bootstrap interval
+            (``f_auc_ci95``, of the resamples where it is defined); ``f_beta ** 2`` must be an integer.
+        ood_interval: whether the full set's OOD ROC-AUC gets a bootstrap interval (``ood_roc_auc_ci95``).
+        chunk_size: requests per chunk of the per-request metrics; does not change any result.
+        workers: threads for the per-request metrics; does not change any result. (The bootstrap runs in one
+            thread: its many small NumPy calls contend for the GIL, and two threads measured no faster.)
+        normalize_weights: the opt-in weight rule the submission was loaded with, or None.
+    """
+
+    n_resamples: int = 1000
+    seed: int = 0
+    confidence: float = 0.95
+    f_threshold: float = 1.0
+    f_beta: float = 1.0
+    f_metrics: tuple[str, ...] = DISPLACEMENT_METRICS
+    r_auc_intervals: tuple[str, ...] = ("cnll",)
+    chunk_size: int = 2048
+    workers: int = 1
+    normalize_weights: str | None = None
+    f_auc_intervals: tuple[str, ...] = ()
+    ood_interval: bool = False
+
+
+@dataclass(frozen=True)
+class MetricSummary:
+    """Aggregates of one per-request metric on one subset (None: undefined)."""
+
+    mean: float | None
+    r_auc: float | None
+    r_auc_random: float | None
+    r_auc_optimal: float | None
+    prr: float | None
+    ci95: metrics.Interval | None
+    lower_is_better: bool
+    r_auc_ci95: metrics.Interval | None = None
+    f_auc: float | None = None
+    f95: float | None = None
+    f_auc_ci95: metrics.Interval | None = None
+
+
+@dataclass(frozen=True)
+class SubsetResult:
+    """One subset: its size and the summary of every metric.
+
+    ``bootstrap`` holds the scene-bootstrap replicates behind its intervals (not written to JSON); its
+    resamples draw the subset's scenes coded in order of first appearance.
+    """
+
+    name: str
+    n: int
+    n_scenes: int
+    metrics: Mapping[str, MetricSummary]
+    ood_roc_auc: float | None = None
+    ood_roc_auc_ci95: metrics.Interval | None = None
+    bootstrap: metrics.SceneBootstrapResult | None = field(default=None, compare=False, repr=False)
+
+
+@dataclass(frozen=True, eq=False)
+class EvaluationResult:
+    """The typed result of :func:`evaluate`.
+
+    Attributes:
+        subsets: ``full``, ``in_distribution``, ``shifted`` -> :class:`SubsetResult`.
+        per_request: one row per ground-truth request, indexed by (scene_id, track_id), in ground-truth
+            order: is_ood, uncertainty, every per-request metric, and ``tag_<name>`` columns.
+        breakdown: rows (tag, value) with n and each core metric's mean and R-AUC; None without tags.
+        config: the settings used. provenance: schema/package version, git commit, Python.
+        submission_source, ground_truth_source: the files (or ``"<arrays>"``).
+        submission_metadata: the submission's metadata. num_modes: its padded K.
+        warnings: messages about the input that did not stop scoring (all-equal uncertainty).
+        metric_names: every per-request metric, in the order of :func:`benchmark.metrics.metric_names`.
+    """
+
+    subsets: Mapping[str, SubsetResult]
+    per_request: pd.DataFrame
+    breakdown: pd.DataFrame | None
+    config: EvaluationConfig
+    provenance: Mapping[str, Any]
+    submission_source: str
+    ground_truth_source: str
+    submission_metadata: Mapping[str, Any]
+    num_modes: int
+    warnings: tuple[str, ...] = ()
+    metric_names: tuple[str, ...] = ()
+
+    @property
+    def seed(self) -> int:
+        """Seed of the bootstrap resampling."""
+        return self.config.seed
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The JSON document described in the module docstring (NaN never appears: undefined is null)."""
+        doc: dict[str, Any] = dict(self.provenance)
+        doc["seed"] = self.config.seed
+        doc["config"] = asdict(self.config)
+        doc["submission"] = {
+            "source": self.submission_source,
+            "n": int(len(self.per_request)),
+            "num_modes": self.num_modes,
+            "metadata": dict(self.submission_metadata),
+            "weight_normalization": self.config.normalize_weights,
+        }
+        doc["ground_truth"] = {"source": self.ground_truth_source, "n": int(len(self.per_request))}
+        doc["warnings"] = list(self.warnings)
+        doc["subsets"] = {
+            name: {
+                "n": s.n,
+                "n_scenes": s.n_scenes,
+                "ood_roc_auc": s.ood_roc_auc,
+                **({"ood_roc_auc_ci95": _interval_json(s.ood_roc_auc_ci95)} if self.config.ood_interval else {}),
+                "metrics": {m: _summary_json(v, m, self.config) for m, v in s.metrics.items()},
+            }
+            for name, s in self.subsets.items()
+        }
+        if self.breakdown is not None:
+            doc["breakdown"] = _breakdown_json(self.breakdown)
+        return doc
+
+    def save_json(self, path: str | os.PathLike[str]) -> None:
+        """Write :meth:`to_json_dict` atomically (strict JSON: no NaN)."""
+        atomic_write_text(path, json.dumps(self.to_json_dict(), indent=2, allow_nan=False) + "\n")
+
+    def save_per_request(self, path: str | os.PathLike[str]) -> None:
+        """Write :attr:`per_request` atomically as ``.parquet`` or ``.csv`` (key columns first)."""
+        suffix = check_output_path(path, (".parquet", ".csv"))
+        table = self.per_request.reset_index()
+        with atomic_path(path) as tmp:
+            if suffix == ".csv":
+                table.to_csv(tmp, index=False)
+            else:
+                table.to_parquet(tmp, index=False)
+
+
+def _summary_json(m: MetricSummary, name: str, config: EvaluationConfig) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "mean": m.mean,
+        "r_auc": m.r_auc,
+        "r_auc_random": m.r_auc_random,
+        "r_auc_optimal": m.r_auc_optimal,
+        "prr": m.prr,
+        "ci95": _interval_json(m.ci95),
+        "lower_is_better": m.lower_is_better,
+    }
+    if name in config.r_auc_intervals:
+        out["r_auc_ci95"] = _interval_json(m.r_auc_ci95)
+    if name in config.f_metrics:
+        out["f_auc"], out["f95"] = m.f_auc, m.f95
+    if name in config.f_auc_intervals:
+        out["f_auc_ci95"] = _interval_json(m.f_auc_ci95)
+    return out
+
+
+def _interval_json(interval) -> dict[str, float | None] | None:
+    if interval is None:
+        return None
+    return {"low": json_number(interval.low), "high": json_number(interval.high)}
+
+
+def _breakdown_json(table: pd.DataFrame) -> dict[str, Any]:
+    doc: dict[str, Any] = {}
+    for (tag, value), row in table.iterrows():
+        metrics_doc = {m: {"mean": json_number(row[f"{m}_mean"]), "r_auc": json_number(row[f"{m}_r_auc"])}
+                       for m in CORE_METRICS}
+        doc.setdefault(tag, {})[str(value)] = {"n": int(row["n"]), "metrics": metrics_doc}
+    return doc
+
+
+def check_output_path(path: str | os.PathLike[str], suffixes: tuple[str, ...]) -> str:
+    """The suffix of an output path, or a one-line error when it is not one of ``suffixes``."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in suffixes:
+        wanted = " or ".join(suffixes)
+        raise BenchmarkError(f"output {os.fspath(path)} must end in {wanted}; got {suffix or 'no suffix'!r}")
+    if suffix == ".parquet" and importlib.util.find_spec("pyarrow") is None:
+        raise BenchmarkError(f"writing {os.fspath(path)} needs pyarrow (pip install 'shifts-bench[report]'); or use .csv")
+    return suffix
+
+
+def json_number(value: Any) -> float | None:
+    """A float, or None when undefined (NaN, inf, None)."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
