@@ -115,6 +115,8 @@ class PairedComparison:
         high: upper end of that interval.
         p_value: two-sided paired-bootstrap p-value of a zero difference.
         significant: ``p_value < alpha``.
+
+    On a subset without requests every figure is NaN and ``significant`` is False.
     """
 
     difference: float
@@ -342,8 +344,11 @@ def _versus(leader: ScoredEntry, entry: ScoredEntry, subset: str, config: Leader
             replicates: Mapping[str, RankReplicates | None]) -> PairedComparison:
     """The paired test of ``entry`` against ``leader`` on ``subset``, from both entries' R-AUC replicates."""
     lead, other = replicates[leader.entry_id], replicates[entry.entry_id]
-    if lead is None or other is None:  # an empty subset: the direct paired bootstrap says what is wrong
-        test = paired_rank_test(leader, entry, _subset_mask(entry.per_request, subset), config)
+    mask = _subset_mask(entry.per_request, subset)
+    if not mask.any():  # no requests in this subset (a ground truth without shifted scenes): nothing to test
+        return PairedComparison(math.nan, math.nan, math.nan, math.nan, False)
+    if lead is None or other is None:  # the direct paired bootstrap says what is wrong
+        test = paired_rank_test(leader, entry, mask, config)
     else:
         test = paired_test(lead, other, config)
     return PairedComparison(test.difference, test.low, test.high, test.p_value, bool(test.p_value < config.alpha))

@@ -151,3 +151,27 @@ def test_scenes_out_of_sorted_order_are_scored_on_the_leaderboards_own_resamples
         got = row.versus_leader
         assert (got.difference, got.low, got.high, got.p_value) == (
             direct.difference, direct.low, direct.high, direct.p_value), subset
+
+
+def test_ground_truth_without_shifted_requests_ranks_and_reports(tmp_path):
+    import dataclasses
+
+    from benchmark.formats import save_ground_truth
+    from benchmark.report.writers import write_report
+
+    gt = make_ground_truth()
+    gt = dataclasses.replace(gt, is_ood=np.zeros(gt.n, bool))
+    save_ground_truth(gt, tmp_path / "gt.npz")
+    paths = []
+    for i, noise in enumerate((0.2, 1.5)):
+        paths.append(tmp_path / f"s{i}.npz")
+        save_submission(noisy_submission(gt, noise, seed=i), paths[-1])
+    board = leaderboard(paths, ground_truth=tmp_path / "gt.npz", config=CONFIG, cache_dir=None)
+    assert [row.entry_id for row in board.tables["full"].rows] == ["s0.npz", "s1.npz"]
+    assert board.tables["full"].rows[1].versus_leader.significant
+    shifted = board.tables["shifted"]
+    assert shifted.n_requests == 0
+    versus = shifted.rows[1].versus_leader
+    assert np.isnan(versus.p_value) and not versus.significant
+    written = write_report(board, tmp_path / "report")
+    assert all(p.exists() for p in written.values())
