@@ -133,7 +133,7 @@ def per_request_metrics(
     workers = min(int(workers), max(1, len(starts)))
 
     def work(first: int) -> None:
-        bufs = _Buffers(min(chunk_size, n), k, t, len(steps), traj.dtype, gt.dtype)
+        bufs = _Buffers(min(chunk_size, n), k, t, len(steps))
         for s in starts[first::workers]:
             e = s + chunk_size
             chunk_mask = None if mask is None else mask[s:e]
@@ -149,33 +149,44 @@ def per_request_metrics(
     return out
 
 
-_CAST_BLOCK = 256  # requests per staged transposing copy: keeps its strided accesses inside L2
+_BLOCK = 256  # requests per staged block: its float64 working set stays inside L2
 
 
 class _Buffers:
     """Scratch space of one worker, reused for every chunk (flat, so any chunk length is contiguous)."""
 
-    def __init__(self, capacity: int, k: int, t: int, n_steps: int, p_dtype: np.dtype, g_dtype: np.dtype) -> None:
-        self.diff = np.empty(2 * k * t * capacity)
+    def __init__(self, capacity: int, k: int, t: int, n_steps: int) -> None:
         self.dist = np.empty(k * t * capacity)
-        self.truth = np.empty(2 * t * capacity)
         self.per_mode = np.empty((2 * n_steps + 1) * k * capacity)
-        block = min(capacity, _CAST_BLOCK)
-        self.stage_p = np.empty(block * k * t * 2, dtype=p_dtype)
-        self.stage_g = np.empty(block * t * 2, dtype=g_dtype)
+        block = min(capacity, _BLOCK)
+        self.stage = np.empty(block * k * t * 2)
+        self.stage_truth = np.empty(block * k * t * 2)
+        self.stage_d2 = np.empty(block * k * t)
 
 
-def _transposed_copy(dst: np.ndarray, src: np.ndarray, stage: np.ndarray) -> None:
-    """``dst[...] = src`` for a transposed view ``dst``, through a small contiguous staging copy.
+def _squared_distances(dist: np.ndarray, p: np.ndarray, g: np.ndarray, invalid: np.ndarray | None,
+                       bufs: _Buffers) -> None:
+    """``dist[k, t, i] = ||p[i, k, t] - g[i, t]||^2`` in float64, block by block.
 
-    Reading ``src`` in ``dst``'s order straight from main memory touches a new cache line per element;
-    copying a block contiguously first keeps those strided reads in cache.
+    Each block is cast, subtracted and squared in the input layout, on same-shape contiguous arrays
+    (NumPy's fastest loops), and only the squared distances are written transposed, requests
+    innermost; the block stays in cache throughout. Padded modes (``invalid``, (c, K)) get a
+    distance of 0, so nothing they hold raises a warning.
     """
-    for a in range(0, src.shape[0], _CAST_BLOCK):
-        block = src[a : a + _CAST_BLOCK]
-        staged = stage[: block.size].reshape(block.shape)
-        np.copyto(staged, block)
-        np.copyto(dst[a : a + _CAST_BLOCK], staged)
+    c, k, t, _ = p.shape
+    for a in range(0, c, _BLOCK):
+        b = min(c, a + _BLOCK) - a
+        diff = bufs.stage[: b * k * t * 2].reshape(b, k, t, 2)
+        truth = bufs.stage_truth[: b * k * t * 2].reshape(b, k, t, 2)
+        np.copyto(diff, p[a : a + b])  # float32 -> float64
+        np.copyto(truth, g[a : a + b, None])  # the truth once per mode
+        diff -= truth
+        if invalid is not None:
+            diff[invalid[a : a + b]] = 0.0
+        np.square(diff, out=diff)
+        d2 = bufs.stage_d2[: b * k * t].reshape(b, k, t)
+        np.add(diff[..., 0], diff[..., 1], out=d2)  # dx*dx + dy*dy
+        np.copyto(dist[:, :, a : a + b], d2.transpose(1, 2, 0))
 
 
 def _sum_rows(x: np.ndarray) -> np.ndarray:
@@ -188,6 +199,19 @@ def _sum_rows(x: np.ndarray) -> np.ndarray:
     for row in x[1:]:
         total += row
     return total
+
+
+def _first_extreme(x: np.ndarray, largest: bool) -> np.ndarray:
+    """Per column of (K, c) ``x``, the row of its largest (else smallest) value, the first on a tie:
+    ``argmax``/``argmin`` over axis 0, by elementwise comparisons (several times faster on this layout)."""
+    best = x[0].copy()
+    index = np.zeros(x.shape[1], dtype=np.intp)
+    better = np.greater if largest else np.less
+    for row in range(1, x.shape[0]):
+        update = better(x[row], best)
+        index[update] = row
+        np.copyto(best, x[row], where=update)
+    return index
 
 
 def _score_chunk(
@@ -206,18 +230,12 @@ def _score_chunk(
     """
     c, k, t, _ = p.shape
     n_steps = len(steps)
-    # Layout (xy, K, T, c): requests innermost, so every operation over steps or modes is vectorised
+    # Layout (K, T, c): requests innermost, so every operation over steps or modes is vectorised
     # across the chunk.
-    diff = bufs.diff[: 2 * k * t * c].reshape(2, k, t, c)
-    _transposed_copy(diff.transpose(3, 1, 2, 0), p, bufs.stage_p)  # also casts to float64
-    truth = bufs.truth[: 2 * t * c].reshape(2, t, c)
-    _transposed_copy(truth.transpose(2, 1, 0), g, bufs.stage_g)
-    np.subtract(diff, truth[:, None], out=diff)
-    invalid = None if mask is None else ~np.ascontiguousarray(mask.T)  # (K, c)
-    if invalid is not None:
-        diff.transpose(0, 1, 3, 2)[:, invalid] = 0.0  # padded modes: no warnings from what they hold
+    invalid_rows = None if mask is None else ~mask  # (c, K)
+    invalid = None if mask is None else np.ascontiguousarray(invalid_rows.T)  # (K, c)
     dist = bufs.dist[: k * t * c].reshape(k, t, c)
-    np.einsum("xktc,xktc->ktc", diff, diff, out=dist)  # d^2 = dx*dx + dy*dy, one pass
+    _squared_distances(dist, p, g, invalid_rows, bufs)
 
     pm = bufs.per_mode[: (2 * n_steps + 1) * k * c].reshape(2 * n_steps + 1, k, c)
     ade, fde, sq_sum = pm[:n_steps], pm[n_steps : 2 * n_steps], pm[2 * n_steps]
@@ -252,8 +270,8 @@ def _score_chunk(
         fde_for_min = fde[-1]
     ade_t, fde_t = ade[-1], fde[-1]  # whole horizon, (K, c)
     cols = np.arange(c)
-    top1 = weight_for_max.argmax(axis=0)  # argmax/argmin return the first index on a tie
-    best_fde = fde_for_min.argmin(axis=0)
+    top1 = _first_extreme(weight_for_max, largest=True)  # the first index on a tie
+    best_fde = _first_extreme(fde_for_min, largest=False)
     min_fde = min_fde_steps[-1]
 
     log_w = np.log(wt, out=np.full_like(wt, -np.inf), where=wt > 0)
