@@ -325,6 +325,13 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                                        dtype=torch.float64)
                 if bars:
                     bars.update(task, advance=1, loss=loss.total.item())
+                    done_steps = bars.tasks[-1].completed
+                    if not bars.console.is_terminal and done_steps % max(1, steps_per_epoch // 10) == 0:
+                        # no live bar in a log file: a line every tenth of an epoch instead
+                        rate = done_steps * config.global_batch_size / (time.perf_counter() - start)
+                        bars.console.print(f"epoch {epoch + 1}/{config.epochs}: {done_steps:.0f}/{steps_per_epoch} "
+                                           f"steps, loss {loss.total.item():.3f}, {rate:.0f} samples/s",
+                                           markup=False, highlight=False, soft_wrap=True)
             if ctx.world_size > 1:
                 dist.all_reduce(totals)
                 totals /= ctx.world_size
@@ -349,6 +356,12 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                 save_checkpoint(last_path, make_checkpoint(model, optimizer, kind, identity, done))
                 log.info("epoch %d/%d loss %.3f nll %.3f dev %s", epoch + 1, config.epochs, record.loss, record.nll,
                          {k: round(v, 3) for k, v in dev.items()})
+                if bars:
+                    shown = ("cnll_in", "min_ade_in", "cnll_shifted", "min_ade_shifted", "r_auc_cnll_all")
+                    figures = ", ".join(f"{k} {dev[k]:.3f}" for k in shown if k in dev)
+                    bars.console.print(f"epoch {epoch + 1}/{config.epochs}: loss {record.loss:.3f}, nll {record.nll:.3f}, "
+                                       f"{record.samples_per_s:.0f} samples/s" + (f"; dev {figures}" if figures else ""),
+                                       markup=False, highlight=False, soft_wrap=True)
             if ctx.world_size > 1:
                 dist.barrier()
             if on_epoch_end is not None:
