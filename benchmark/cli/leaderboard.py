@@ -15,9 +15,9 @@ challenge_app = typer.Typer(help="Run a challenge: publish scenes without future
 app.add_typer(challenge_app, name="challenge")
 
 
-
 def _console() -> Console:
     return Console(highlight=False)  # made per command: it reads the terminal width then
+
 
 Submissions = Annotated[list[Path] | None, typer.Argument(
     help="Submission files (.npz, .pb) or folders of them; default: submissions/.", show_default=False)]
