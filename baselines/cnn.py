@@ -155,11 +155,12 @@ SPEC = BaselineSpec(
                         warmup_epochs=1.0, grad_clip_norm=None),
             EnsembleConfig(size=3),
         ),
-        # trains in minutes on a laptop CPU; the kinematics input makes up for the short training
+        # trains in minutes on a laptop CPU; the kinematics input makes up for the short training. 4 epochs
+        # cost about the CPU time of vit_transformer cpu_small's 6 (a step of 64 takes ~1.6x as long)
         "cpu": CNNBaselineConfig(
             CNNConfig(width_mult=0.35, stages=MOBILENET_V2_STAGES[:5], head_channels=256, feature_dim=128,
                       use_kinematics=True),
-            TrainConfig(adamw_epochs=6, sgd_epochs=0, global_batch_size=64, adamw_lr=1e-3, weight_decay=0.0,
+            TrainConfig(adamw_epochs=4, sgd_epochs=0, global_batch_size=64, adamw_lr=1e-3, weight_decay=0.0,
                         warmup_epochs=0.5, dev_requests=1000),
         ),
         # seconds, for tests and smoke runs; two members so that RIP runs too
