@@ -4,6 +4,8 @@
     python benchmarks/bench_data.py DIR --split dev      # a dataset folder you have
     python benchmarks/bench_data.py --index-scenes 5000  # a smaller index-build test
 
+Run from the repository root with it on the path (``PYTHONPATH=.``) to measure this checkout.
+
 Prints figures only; nothing is asserted. Synthetic scenes have the sizes of real Shifts scenes
 (see ``benchmark.data.synthetic``).
 """
@@ -69,9 +71,12 @@ def bench_loading(index, batch_size: int, workers: int) -> None:
     for num_workers in (0, workers):
         loader = make_loader(ds, batch_size, num_workers=num_workers)
         (cpu0, sys0, faults0), t0 = _usage(), time.perf_counter()
-        count = 0
+        count, touched = 0, 0.0
         for batch in loader:
             count += len(batch["track_id"])
+            # read one value per 4 KiB page, as a consumer of the batch would read them all: counts the
+            # page faults of mapping the batch in this process without the cost of a full pass
+            touched += float(batch["raster"].reshape(-1)[::1024].sum())
         t1 = time.perf_counter()
         del loader, batch
         gc.collect()  # shuts the workers down, so that their CPU time is counted

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.data.arrays import FUTURE_STEPS, SceneArrays
+from benchmark.data.arrays import FUTURE_STEPS, PAST_STEPS, SceneArrays
 from benchmark.data.errors import SceneError
 from benchmark.data.render import RasterConfig, SceneRenderer
 from benchmark.data.requests import Request, extract_request
@@ -24,6 +24,16 @@ from benchmark.data.splits import RequestIndex
 
 ITEM_KEYS = ("raster", "ground_truth", "has_ground_truth", "history", "history_mask", "velocity",
              "acceleration", "scene_id", "track_id", "is_ood")
+
+
+def batch_specs(n: int, raster_config: RasterConfig | None) -> list[tuple[str, tuple[int, ...], np.dtype]]:
+    """(key, shape, dtype) of the batch arrays of ``n`` items (the list-valued keys excluded), in item order."""
+    specs = [("ground_truth", (n, FUTURE_STEPS, 2), np.float32), ("has_ground_truth", (n,), np.bool_),
+             ("history", (n, PAST_STEPS, 2), np.float32), ("history_mask", (n, PAST_STEPS), np.bool_),
+             ("velocity", (n, 2), np.float32), ("acceleration", (n, 2), np.float32), ("is_ood", (n,), np.bool_)]
+    if raster_config is not None:
+        specs.append(("raster", (n, *raster_config.shape), np.float32))
+    return [(key, shape, np.dtype(dtype)) for key, shape, dtype in specs]
 
 
 class SceneReader:
@@ -92,6 +102,38 @@ class SceneReader:
         elif renderer is not None:
             item["raster"] = renderer.render(request.state)
         return item
+
+    def fill(self, i: int, out: dict[str, np.ndarray], b: int, raster: np.ndarray | None = None) -> tuple[str, int]:
+        """Write request ``i`` into row ``b`` of batch arrays, the same values as :meth:`item`.
+
+        Args:
+            i: request row.
+            out: arrays (B, ...) under the item keys of :func:`batch_specs`; ``raster`` is filled
+                when present (from ``raster`` if given, else drawn).
+            b: the row to write.
+            raster: a raster already at hand (a cache).
+
+        Returns:
+            (scene_id, track_id) of the request.
+        """
+        request, renderer = self.request(i)
+        has_gt = request.ground_truth is not None
+        if has_gt:
+            out["ground_truth"][b] = request.ground_truth  # the same float64 -> float32 cast as astype
+        else:
+            out["ground_truth"][b] = 0.0
+        out["has_ground_truth"][b] = has_gt
+        out["history"][b] = request.history
+        out["history_mask"][b] = request.history_mask
+        out["velocity"][b] = request.velocity
+        out["acceleration"][b] = request.acceleration
+        out["is_ood"][b] = request.is_ood
+        if "raster" in out:
+            if raster is not None:
+                out["raster"][b] = raster
+            else:
+                renderer.render(request.state, out=out["raster"][b])
+        return request.scene_id, request.track_id
 
     def __getstate__(self) -> dict[str, Any]:
         # converted scenes are a per-process cache; a worker starts with none

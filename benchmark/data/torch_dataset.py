@@ -1,7 +1,9 @@
 """PyTorch access to an index: a map-style dataset of request items, a collate function, samplers.
 
 Import this module only where torch is wanted; ``benchmark.data`` itself never imports torch.
-Items are the dicts of :mod:`benchmark.data.items` with arrays as tensors.
+Items are the dicts of :mod:`benchmark.data.items` with arrays as tensors. A DataLoader fetches a
+batch through :meth:`RequestDataset.__getitems__`, which writes the items straight into the arrays of
+the batch; :func:`collate` then returns those arrays as they are.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler, default_collate, get_worker_info
 
-from benchmark.data.items import ITEM_KEYS, SceneReader
+from benchmark.data.batch_memory import BatchPool, PooledArrays
+from benchmark.data.items import ITEM_KEYS, SceneReader, batch_specs
 from benchmark.data.raster_cache import open_raster_cache
 from benchmark.data.render import RasterConfig
 from benchmark.data.splits import RequestIndex, open_split
@@ -72,29 +75,83 @@ class RequestDataset(Dataset):
         self._reader = SceneReader(index, None if self.raster_cache is not None else raster_config,
                                    capacity=scene_cache_size)
         self._rasters: np.memmap | None = None
+        self._pool: BatchPool | None = None
 
     def __len__(self) -> int:
         return self.index.n
 
-    def __getitem__(self, i: int) -> dict[str, Any]:
+    def _check(self, i: int) -> None:
         if not 0 <= i < len(self):
             raise IndexError(f"request {i} out of range for {len(self)} requests")
-        raster = None
-        if self.raster_cache is not None:
-            if self._rasters is None:  # checked against the index in __init__; a worker only maps it
-                self._rasters = np.load(self.raster_cache, mmap_mode="r")
-            raster = self._rasters[i]
-        item = self._reader.item(i, raster)
+
+    def _cached_raster(self, i: int) -> np.ndarray | None:
+        if self.raster_cache is None:
+            return None
+        if self._rasters is None:  # checked against the index in __init__; a worker only maps it
+            self._rasters = np.load(self.raster_cache, mmap_mode="r")
+        return self._rasters[i]
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        self._check(i)
+        item = self._reader.item(i, self._cached_raster(i))
         return {k: torch.from_numpy(np.ascontiguousarray(v)) if isinstance(v, np.ndarray) else v
                 for k, v in item.items()}
 
+    def __getitems__(self, indices: list[int]) -> list[dict[str, Any]]:
+        """The items of ``indices`` (what a DataLoader asks for one batch), written straight into the
+        arrays of the batch, which :func:`collate` then hands out without stacking them again. In a
+        loader worker the arrays live in memory that goes to the main process without a copy
+        (:mod:`benchmark.data.batch_memory`)."""
+        for i in indices:
+            self._check(i)
+        if self._pool is None or self._pool.pid != os.getpid():  # a worker starts its own
+            self._pool = BatchPool(shared=get_worker_info() is not None)
+        pooled = self._pool.take(batch_specs(len(indices), self.raster_config))
+        ids = [self._reader.fill(int(i), pooled.arrays, b, self._cached_raster(int(i))) for b, i in enumerate(indices)]
+        return RequestBatch(pooled, ids)
+
     def __getstate__(self) -> dict[str, Any]:
-        return {**self.__dict__, "_rasters": None}
+        return {**self.__dict__, "_rasters": None, "_pool": None}
+
+
+class RequestBatch(list):
+    """The items of one batch as :meth:`RequestDataset.__getitems__` returns them: a list of item
+    dicts (tensors viewing rows of the batch arrays), and the batch arrays for :func:`collate`."""
+
+    def __init__(self, pooled: PooledArrays, ids: list[tuple[str, int]]) -> None:
+        rows = {key: torch.from_numpy(a) for key, a in pooled.arrays.items()}
+        order = [k for k in ITEM_KEYS[1:] if k in _LIST_KEYS or k in rows] + (["raster"] if "raster" in rows else [])
+        items = []
+        for b, (scene_id, track_id) in enumerate(ids):
+            values = {"scene_id": scene_id, "track_id": track_id}
+            for key, t in rows.items():
+                values[key] = bool(t[b]) if t.dim() == 1 else t[b]
+            items.append({key: values[key] for key in order})
+        super().__init__(items)
+        self._pooled, self._order, self._originals = pooled, order, [dict(item) for item in items]
+
+    def _intact(self) -> bool:
+        """True when the list and its items are as made (then the batch arrays are their stack)."""
+        return len(self) == len(self._originals) and all(
+            item.keys() == orig.keys() and all(item[k] is v for k, v in orig.items())
+            for item, orig in zip(self, self._originals))
+
+    def collated(self) -> dict[str, Any] | None:
+        """The batch dict without stacking, or None when the items were changed."""
+        if not self._intact():
+            return None
+        return self._pooled.batch({key: [item[key] for item in self] for key in _LIST_KEYS}, self._order)
 
 
 def collate(items: list[dict[str, Any]]) -> dict[str, Any]:
     """Stack a list of items into a batch: tensors stacked along a new dim 0 (B, ...), bools into a
-    (B,) bool tensor, ``scene_id`` and ``track_id`` kept as lists of str and int."""
+    (B,) bool tensor, ``scene_id`` and ``track_id`` kept as lists of str and int. Items from
+    :meth:`RequestDataset.__getitems__`, unchanged, are already stacked: their batch arrays are
+    returned without a copy (the same values, dtypes and key order)."""
+    if isinstance(items, RequestBatch):
+        batch = items.collated()
+        if batch is not None:
+            return batch
     in_worker = get_worker_info() is not None
     batch: dict[str, Any] = {}
     for key in items[0]:

@@ -101,3 +101,60 @@ def test_raster_cache(root, tmp_path):
         assert cached[i]["raster"].dtype == torch.float32
     with pytest.raises(BenchmarkError, match=r"rasters\.npy is missing or was built for other data"):
         RequestDataset(index, raster_config=RasterConfig(height_px=16, width_px=16), raster_cache=path)
+
+
+def _per_item_batches(ds, order, batch_size):
+    return [collate([ds[i] for i in order[k : k + batch_size]]) for k in range(0, len(order), batch_size)]
+
+
+def _assert_same_batch(got, expected):
+    assert list(got) == list(expected)  # same keys in the same order
+    for key, value in expected.items():
+        if isinstance(value, torch.Tensor):
+            assert got[key].dtype == value.dtype and got[key].shape == value.shape, key
+            assert torch.equal(got[key], value), key
+        else:
+            assert got[key] == value, key
+
+
+@pytest.mark.parametrize("num_workers", [0, 2])
+@pytest.mark.parametrize("split,config", [("development", SMALL), ("evaluation", SMALL), ("development", None)])
+def test_batched_loading_gives_the_batches_of_the_per_item_path(root, num_workers, split, config):
+    ds = RequestDataset(root, split, config)
+    loader = make_loader(ds, 3, shuffle=True, seed=4, num_workers=num_workers)
+    expected = _per_item_batches(ds, list(loader.sampler), 3)
+    for _ in range(2):  # the second epoch reuses the batch memory
+        got = list(loader)  # all batches held at once: more than the reusable memory
+        assert len(got) == len(expected)
+        for a, b in zip(got, expected):
+            _assert_same_batch(a, b)
+    for a, b in zip(loader, expected):  # each batch dropped before the next
+        _assert_same_batch(a, b)
+
+
+@pytest.mark.parametrize("num_workers", [0, 2])
+def test_a_kept_view_of_a_batch_is_never_overwritten(root, num_workers):
+    ds = RequestDataset(root, "development", SMALL)
+    loader = make_loader(ds, 2, num_workers=num_workers)
+    batches = iter(loader)
+    first = next(batches)
+    raster, history = first["raster"][1], first["history"].numpy()[1:]
+    raster_then, history_then = raster.clone(), history.copy()
+    del first
+    for _ in range(3):
+        for _ in batches:
+            pass
+        batches = iter(loader)
+    assert torch.equal(raster, raster_then) and np.array_equal(history, history_then)
+
+
+def test_collate_of_changed_batched_items_stacks_what_it_is_given(root):
+    ds = RequestDataset(root, "development", SMALL)
+    items = ds.__getitems__([0, 1, 2])
+    assert [item["track_id"] for item in items] == [ds[i]["track_id"] for i in range(3)]
+    items[1]["raster"] = torch.zeros_like(items[1]["raster"])
+    batch = collate(items)
+    assert not batch["raster"][1].any() and torch.equal(batch["raster"][0], ds[0]["raster"])
+    assert torch.equal(collate(ds.__getitems__([2, 0]))["raster"], torch.stack([ds[2]["raster"], ds[0]["raster"]]))
+    with pytest.raises(IndexError, match="request 99 out of range"):
+        ds.__getitems__([0, 99])
