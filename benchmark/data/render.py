@@ -272,24 +272,33 @@ class SceneRenderer:
         if pixels.size == 0:
             return
         segment = near[pixels]  # drawing order = global segment order
-        a, b = px[self._segments[segment]], px[self._segments[segment] + 1]
         flat = y * self.config.width_px + x
-        lane = self._segment_lane[segment]
+        # OpenCV draws in order and later lines overwrite: per pixel, keep the entry drawn last. The
+        # entries of one pixel, in drawing order: a stable sort by pixel (a radix sort for 16-bit keys)
+        key = flat.astype(np.uint16) if self.config.width_px * self.config.height_px <= 1 << 16 else flat
+        by_pixel = np.argsort(key, kind="stable")
+        f = flat[by_pixel]
+        first_entry = np.empty(f.shape[0], dtype=bool)
+        first_entry[0], first_entry[1:] = True, f[1:] != f[:-1]
+        starts = np.flatnonzero(first_entry)
+        last_entry = np.append(starts[1:] - 1, f.shape[0] - 1)
+        pix = f[starts]
+        drawn = segment[by_pixel]  # non-decreasing within each pixel's run
         n_seg = self._segments.shape[0]
 
-        def last_wins(channel: np.ndarray, key: np.ndarray, values: np.ndarray) -> None:
-            # OpenCV draws in order and later lines overwrite: keep, per pixel, the entry drawn last
-            order = np.lexsort((key, flat))
-            f = flat[order]
-            last = np.append(f[1:] != f[:-1], True)
-            channel.reshape(-1)[f[last]] = values[order][last]
+        def grouped_last(rank: np.ndarray, values: np.ndarray) -> np.ndarray:
+            # lanes are drawn grouped by value (groups in first-seen order): the last entry of a pixel
+            # is its largest (group rank, segment)
+            best = np.maximum.reduceat(rank[self._segment_lane[drawn]] * n_seg + drawn, starts) % n_seg
+            return values[self._segment_lane[best]]
 
-        last_wins(m[0], self._lane_avail_rank[lane] * n_seg + segment, self._lane_avail[lane])
-        d = b - a
-        last_wins(m[1], segment, np.arctan2(d[:, 1], d[:, 0]))  # angle of the segment's pixel end points
-        m[2].reshape(-1)[flat] = 1.0
-        m[3].reshape(-1)[flat[self._lane_gives_way[lane]]] = 1.0
-        last_wins(m[4], self._lane_speed_rank[lane] * n_seg + segment, self._lane_speed[lane])
+        m[0].reshape(-1)[pix] = grouped_last(self._lane_avail_rank, self._lane_avail)
+        d = px[first + 1] - px[first]
+        angle = np.arctan2(d[:, 1], d[:, 0])  # (near,) angle of each segment's pixel end points
+        m[1].reshape(-1)[pix] = angle[pixels[by_pixel[last_entry]]]
+        m[2].reshape(-1)[pix] = 1.0
+        m[3].reshape(-1)[flat[self._lane_gives_way[self._segment_lane[segment]]]] = 1.0
+        m[4].reshape(-1)[pix] = grouped_last(self._lane_speed_rank, self._lane_speed)
 
     def agent_mask(self, state: AgentState) -> np.ndarray:
         """(H, W) bool footprint of the agent's own box (for pictures)."""
