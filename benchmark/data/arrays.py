@@ -266,14 +266,16 @@ def _offsets(lengths: list[int]) -> np.ndarray:
 def _tracks(
     entries: Iterable[tuple[int, int, object]], pedestrian: bool, sid: str, single: bool = False
 ) -> TrackArrays:
-    keys: list[tuple[int, int, int]] = []
-    values: list[tuple[float, ...]] = []
-    add_key, add_value, atan2 = keys.append, values.append, math.atan2  # the hot loop of scene conversion
+    keys: list[int] = []
+    values: list[float] = []
+    # the hot loop of scene conversion: flat lists (one extend per entry) build fastest
+    add_key, add_value, atan2 = keys.extend, values.extend, math.atan2
     if pedestrian:
         for s, k, t in entries:
             p, v, d = t.position, t.linear_velocity, t.dimensions
+            vx, vy = v.x, v.y
             add_key((s, k, t.track_id))
-            add_value((p.x, p.y, v.x, v.y, 0.0, 0.0, atan2(v.y, v.x), d.x, d.y))
+            add_value((p.x, p.y, vx, vy, 0.0, 0.0, atan2(vy, vx), d.x, d.y))
     else:
         for s, k, t in entries:
             p, v, a, d = t.position, t.linear_velocity, t.linear_acceleration, t.dimensions
