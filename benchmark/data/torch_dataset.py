@@ -121,12 +121,9 @@ class RequestBatch(list):
     def __init__(self, pooled: PooledArrays, ids: list[tuple[str, int]]) -> None:
         rows = {key: torch.from_numpy(a) for key, a in pooled.arrays.items()}
         order = [k for k in ITEM_KEYS[1:] if k in _LIST_KEYS or k in rows] + (["raster"] if "raster" in rows else [])
-        items = []
-        for b, (scene_id, track_id) in enumerate(ids):
-            values = {"scene_id": scene_id, "track_id": track_id}
-            for key, t in rows.items():
-                values[key] = bool(t[b]) if t.dim() == 1 else t[b]
-            items.append({key: values[key] for key in order})
+        columns = {key: pooled.arrays[key].tolist() if t.dim() == 1 else t.unbind(0) for key, t in rows.items()}
+        columns["scene_id"], columns["track_id"] = [s for s, _ in ids], [t for _, t in ids]
+        items = [{key: columns[key][b] for key in order} for b in range(len(ids))]
         super().__init__(items)
         self._pooled, self._order, self._originals = pooled, order, [dict(item) for item in items]
 
