@@ -53,25 +53,33 @@ def lane_availability(lane_sections: np.ndarray, lights: np.ndarray) -> np.ndarr
     main_state = section_states(main, lights)
     extra_state = section_states(np.where(left != 0, left, right), lights)
     has_extra = (left != 0) | (right != 0)
-
-    def isin(state, *values):
-        return np.isin(state, values)
-
-    main_only = np.select(
-        [isin(main_state, ABSENT, S.STATE_NOT_WORKING, S.STATE_DISABLED),
-         isin(main_state, S.STATE_RED, S.STATE_RED_YELLOW, S.STATE_YELLOW),
-         isin(main_state, S.STATE_GREEN, S.STATE_BLINKING_GREEN, S.STATE_BLINKING_RED),
-         isin(main_state, S.STATE_UNKNOWN, S.STATE_INVISIBLE)],
-        [2.0, -1.0, 1.0, -2.0], default=0.0,
-    )
-    with_extra = np.select(
-        [isin(main_state, S.STATE_NOT_WORKING, S.STATE_DISABLED),
-         isin(extra_state, S.STATE_UNKNOWN, S.STATE_INVISIBLE),
-         isin(extra_state, S.STATE_DISABLED),
-         isin(extra_state, S.STATE_ENABLED, S.STATE_BLINKING_ENABLED)],
-        [2.0, -2.0, -1.0, 1.0], default=0.0,
-    )
+    main_only = _lookup(_MAIN_ONLY, main_state)
+    with_extra = np.where(np.isin(main_state, (S.STATE_NOT_WORKING, S.STATE_DISABLED)), 2.0,
+                          _lookup(_EXTRA, extra_state))
     return np.where(has_extra, with_extra, np.where(main != 0, main_only, 2.0))
+
+
+def _table(rules: dict[float, tuple[int, ...]]) -> np.ndarray:
+    """Availability by ``state + 1`` (index 0 = ``ABSENT``); states no rule names draw 0."""
+    table = np.zeros(max(S.values()) + 2)
+    for value, states in rules.items():
+        table[np.asarray(states) + 1] = value
+    return table
+
+
+def _lookup(table: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """``table[state + 1]``, 0 for states beyond the enum (an open proto3 enum may hold any value)."""
+    at = state + 1
+    known = (at >= 0) & (at < table.shape[0])
+    return np.where(known, table[np.where(known, at, 0)], 0.0)
+
+
+_MAIN_ONLY = _table({2.0: (ABSENT, S.STATE_NOT_WORKING, S.STATE_DISABLED),
+                     -1.0: (S.STATE_RED, S.STATE_RED_YELLOW, S.STATE_YELLOW),
+                     1.0: (S.STATE_GREEN, S.STATE_BLINKING_GREEN, S.STATE_BLINKING_RED),
+                     -2.0: (S.STATE_UNKNOWN, S.STATE_INVISIBLE)})
+_EXTRA = _table({-2.0: (S.STATE_UNKNOWN, S.STATE_INVISIBLE), -1.0: (S.STATE_DISABLED,),
+                 1.0: (S.STATE_ENABLED, S.STATE_BLINKING_ENABLED)})
 
 
 def crosswalk_availability(arrays: SceneArrays, lights: np.ndarray) -> np.ndarray:

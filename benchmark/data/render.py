@@ -165,9 +165,11 @@ class SceneRenderer:
         self._lane_offsets = arrays.lanes.offsets + starts[n_dyn + 1]
         self._road_offsets = arrays.roads.offsets + starts[n_dyn + 2]
         # segments of drawable lanes, in lane order: index of their first point
-        seg = [np.arange(self._lane_offsets[i], self._lane_offsets[i + 1] - 1) for i in self._lanes]
-        self._segments = np.concatenate(seg) if seg else np.zeros(0, dtype=np.int64)
-        self._segment_lane = np.repeat(np.arange(self._lanes.shape[0]), lane_len[self._lanes] - 1)
+        counts = lane_len[self._lanes] - 1
+        first_segment = np.cumsum(counts) - counts
+        self._segments = (np.repeat(self._lane_offsets[self._lanes] - first_segment, counts)
+                          + np.arange(int(counts.sum()), dtype=np.int64))
+        self._segment_lane = np.repeat(np.arange(self._lanes.shape[0]), counts)
         # a circle around each segment, to skip far segments before rasterising (exact: the circle
         # test only drops segments that cannot reach the image)
         a, b = self._points[self._segments], self._points[self._segments + 1]
