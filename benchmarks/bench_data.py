@@ -63,29 +63,48 @@ def _cpu_s() -> float:
     return _usage()[0]
 
 
-def bench_loading(index, batch_size: int, workers: int) -> None:
-    from benchmark.data.torch_dataset import RequestDataset, make_loader
+def _load(ds, batch_size: int, num_workers: int, epochs: int) -> tuple[int, float, float, float, int]:
+    """(requests, wall s, CPU s, kernel s, page faults) of ``epochs`` passes of one loader, its start and
+    shutdown included."""
+    from benchmark.data.torch_dataset import make_loader
 
-    ds = RequestDataset(index, raster_config=RasterConfig())
-    rates = {}
-    for num_workers in (0, workers):
-        loader = make_loader(ds, batch_size, num_workers=num_workers)
-        (cpu0, sys0, faults0), t0 = _usage(), time.perf_counter()
-        count, touched = 0, 0.0
+    (cpu0, sys0, faults0), t0 = _usage(), time.perf_counter()
+    loader = make_loader(ds, batch_size, num_workers=num_workers)
+    count, touched = 0, 0.0
+    for _ in range(epochs):
         for batch in loader:
             count += len(batch["track_id"])
             # read one value per 4 KiB page, as a consumer of the batch would read them all: counts the
             # page faults of mapping the batch in this process without the cost of a full pass
             touched += float(batch["raster"].reshape(-1)[::1024].sum())
-        t1 = time.perf_counter()
-        del loader, batch
-        gc.collect()  # shuts the workers down, so that their CPU time is counted
-        cpu, sys_s, faults = (b - a for a, b in zip((cpu0, sys0, faults0), _usage()))
-        rates[num_workers] = count / (t1 - t0)
-        print(f"render + extraction (17x128x128), {num_workers} loader workers, batch {batch_size}: {count} requests "
-              f"in {t1 - t0:.2f} s = {rates[num_workers]:.0f} requests/s wall; {count / cpu:.0f} requests per "
-              f"CPU-second ({100 * sys_s / cpu:.0f}% in the kernel, {faults / count:.0f} page faults per request)")
-    print(f"  {workers} workers vs single process: x{rates[workers] / rates[0]:.2f} (wall)")
+        del batch
+    del loader
+    gc.collect()  # shuts the workers down, so that their CPU time is counted
+    t1 = time.perf_counter()
+    cpu, sys_s, faults = (b - a for a, b in zip((cpu0, sys0, faults0), _usage()))
+    return count, t1 - t0, cpu, sys_s, faults
+
+
+def bench_loading(index, batch_size: int, workers: int) -> None:
+    from benchmark.data.torch_dataset import RequestDataset
+
+    ds = RequestDataset(index, raster_config=RasterConfig())
+    rates, per_cpu = {}, {}
+    for num_workers in (0, workers):
+        one = _load(ds, batch_size, num_workers, 1)
+        three = _load(ds, batch_size, num_workers, 3)
+        # epochs 2 and 3 alone (workers running, memory in place): the difference of the two runs
+        later = [b - a for a, b in zip(one, three)]
+        for name, (count, wall, cpu, sys_s, faults) in (("first epoch", one), ("later epochs", later)):
+            print(f"render + extraction (17x128x128), {num_workers} loader workers, batch {batch_size}, {name}: "
+                  f"{count} requests in {wall:.2f} s = {count / wall:.0f} requests/s wall; {count / cpu:.0f} requests "
+                  f"per CPU-second ({100 * sys_s / cpu:.0f}% in the kernel, {faults / count:.0f} page faults per "
+                  "request)")
+        rates[num_workers], per_cpu[num_workers] = later[0] / later[1], later[0] / later[2]
+    print(f"  {workers} workers vs single process, later epochs: x{rates[workers] / rates[0]:.2f} (wall)")
+    cores = min(workers, os.cpu_count() or 1)
+    print(f"  at the CPU cost of the {workers}-worker later epochs, {cores} cores free of other work would give about "
+          f"{cores * per_cpu[workers]:.0f} requests/s (target >= 1000)")
 
 
 def bench_index(root: Path, n: int, workers: int | None) -> None:
