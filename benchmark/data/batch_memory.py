@@ -17,7 +17,13 @@ can still see its previous batch:
   batch it rebuilt is garbage collected (pinned copies, views, ``.numpy()`` results all count).
 
 When every slot is busy (a user keeping many batches) the pool hands out fresh memory instead, so
-correctness never depends on how the batches are used; only the speed does.
+correctness never depends on how the batches are used; only the speed does. A batch that is sent
+but never received (a loader dropped mid-epoch) leaves its slot busy for good; the pool then works
+with fewer slots.
+
+The main process keeps its mappings of worker slots in a module-level table, a cache only: a
+mapping is found again by the memory file's identity and a random token in its header, and the
+mappings of workers that have exited are dropped when a new slot is first seen.
 """
 
 from __future__ import annotations
