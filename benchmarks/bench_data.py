@@ -95,7 +95,7 @@ def bench_loading(index, batch_size: int, workers: int) -> None:
         three = _load(ds, batch_size, num_workers, 3)
         # epochs 2 and 3 alone (workers running, memory in place): the difference of the two runs
         later = [b - a for a, b in zip(one, three)]
-        for name, (count, wall, cpu, sys_s, faults) in (("first epoch", one), ("later epochs", later)):
+        for name, (count, wall, cpu, sys_s, faults) in (("first epoch", one), ("later epochs (3-epoch run less 1-epoch run; noise can read below 0)", later)):
             print(f"render + extraction (17x128x128), {num_workers} loader workers, batch {batch_size}, {name}: "
                   f"{count} requests in {wall:.2f} s = {count / wall:.0f} requests/s wall; {count / cpu:.0f} requests "
                   f"per CPU-second ({100 * sys_s / cpu:.0f}% in the kernel, {faults / count:.0f} page faults per "
