@@ -110,7 +110,7 @@ def evaluate(
     f_beta: float = 1.0,
     f_metrics: tuple[str, ...] = DISPLACEMENT_METRICS,
     r_auc_intervals: tuple[str, ...] = ("cnll",),
-    chunk_size: int = 2048,
+    chunk_size: int = 8192,
     workers: int = 1,
     f_auc_intervals: tuple[str, ...] = (),
     ood_interval: bool = False,

@@ -62,7 +62,7 @@ class EvaluationConfig:
     f_beta: float = 1.0
     f_metrics: tuple[str, ...] = DISPLACEMENT_METRICS
     r_auc_intervals: tuple[str, ...] = ("cnll",)
-    chunk_size: int = 2048
+    chunk_size: int = 8192
     workers: int = 1
     normalize_weights: str | None = None
     f_auc_intervals: tuple[str, ...] = ()

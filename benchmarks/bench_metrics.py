@@ -62,7 +62,7 @@ def main() -> None:
     parser.add_argument("--k", type=int, default=5, help="modes per request")
     parser.add_argument("--t", type=int, default=25, help="future steps")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts to time")
-    parser.add_argument("--chunk-sizes", type=int, nargs="*", default=[512, 1024, 2048, 4096],
+    parser.add_argument("--chunk-sizes", type=int, nargs="*", default=[2048, 4096, 8192, 16384],
                         help="chunk sizes to compare (one worker, on at most 200,000 requests)")
     parser.add_argument("--loop-n", type=int, default=2000, help="requests for the devkit-style loop")
     parser.add_argument("--boot-n", type=int, default=500_000, help="requests in the bootstrap timing")

@@ -78,7 +78,7 @@ def per_request_metrics(
     ground_truth: np.ndarray,
     mode_mask: np.ndarray | None = None,
     *,
-    chunk_size: int = 2048,
+    chunk_size: int = 8192,
     workers: int = 1,
 ) -> dict[str, np.ndarray]:
     """Scores every request: one value per request for every official and extension metric.
@@ -94,9 +94,11 @@ def per_request_metrics(
         ground_truth: (N, T, 2) observed positions, metres.
         mode_mask: (N, K) bool, True for real modes; None means all K are real. A masked mode never
             counts: not in a min, an average, top1, weighted sums nor the likelihood.
-        chunk_size: requests per chunk; the float64 working memory is about ``24 * K * T * chunk_size``
-            bytes per worker (6 MB for K = 5, T = 25 at the default; 2048 and 4096 measured about 10%
-            faster per CPU-second than 512 and 1024 with benchmarks/bench_metrics.py).
+        chunk_size: requests per chunk; the float64 working memory is about ``12 * K * T * chunk_size``
+            bytes per worker (12 MB for K = 5, T = 25 at the default). Each chunk costs a fixed number
+            of NumPy calls, which hold the GIL, so larger chunks let threads overlap better: with
+            benchmarks/bench_metrics.py on 2 cores, 8192 gave 1.26 M requests/s with 2 workers against
+            0.92 M at 2048 (and 0.89 M / 0.74 M with one worker); 16384 and up were slower again.
         workers: threads scoring chunks in parallel (NumPy releases the GIL in its loops); the result does
             not depend on it.
 
