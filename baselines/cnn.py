@@ -97,7 +97,10 @@ class MobileNetV2Encoder(nn.Module):
         self.fc = nn.Linear(head, cfg.feature_dim)
 
     def forward(self, raster: torch.Tensor) -> torch.Tensor:
-        return self.fc(self.features(raster).mean(dim=(-2, -1)))
+        # channels-last (NHWC): the CPU and GPU depthwise convolutions are faster in that layout
+        # (a training step of the cpu preset took 0.45 s instead of 0.65 s on 2 CPU cores)
+        x = raster.contiguous(memory_format=torch.channels_last)
+        return self.fc(self.features(x).mean(dim=(-2, -1)))
 
 
 class CNNModel(nn.Module):
@@ -139,7 +142,7 @@ def build(config: CNNBaselineConfig, seed: int) -> CNNModel:
     """A freshly initialised member; the same seed always gives the same weights."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return CNNModel(config.model)
+        return CNNModel(config.model).to(memory_format=torch.channels_last)  # the encoder's layout
 
 
 SPEC = BaselineSpec(
