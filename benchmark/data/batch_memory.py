@@ -140,12 +140,17 @@ class PooledArrays:
     def __init__(self, arrays: dict[str, np.ndarray], slot: _Slot | None, specs, offsets) -> None:
         self.arrays, self._slot, self._specs, self._offsets = arrays, slot, specs, offsets
 
-    def batch(self, extra: dict[str, Any], order: Sequence[str]) -> dict[str, Any]:
-        """A batch dict with keys in ``order``: the arrays as tensors sharing the slot, plus ``extra``
-        (lists, ...). From a worker's shared slot it is a :class:`SlotBatch`, which pickles as a
-        reference to the slot."""
-        tensors = {key: torch.from_numpy(a) for key, a in self.arrays.items()}
-        values = {**tensors, **extra}
+    def batch(self, extra: dict[str, Any], order: Sequence[str], in_slot: Sequence[str]) -> dict[str, Any]:
+        """A batch dict with keys in ``order``: the arrays named in ``in_slot`` as tensors sharing the
+        slot, the other arrays as tensors of their own (copies), plus ``extra`` (lists, ...). From a
+        worker's shared slot it is a :class:`SlotBatch`, which pickles as a reference to the slot.
+
+        Only the large arrays should stay in the slot: any tensor sharing it keeps the whole slot
+        busy, so a caller that keeps a small array of every batch (the futures, say) would otherwise
+        keep every batch's rasters alive."""
+        tensors = {key: torch.from_numpy(a) for key, a in self.arrays.items() if key in in_slot}
+        copies = {key: torch.from_numpy(a.copy()) for key, a in self.arrays.items() if key not in in_slot}
+        values = {**tensors, **copies, **extra}
         values = {key: values[key] for key in order}
         return values if self._slot is None else SlotBatch(values, tensors, self)
 
@@ -161,7 +166,8 @@ class SlotBatch(dict):
 
     def __reduce_ex__(self, protocol):
         pooled, slot = self._pooled, self._pooled._slot
-        kept = [k for k, spec in enumerate(pooled._specs) if self.get(spec[0]) is self._tensors[spec[0]]]
+        kept = [k for k, spec in enumerate(pooled._specs)
+                if spec[0] in self._tensors and self.get(spec[0]) is self._tensors[spec[0]]]
         specs = [pooled._specs[k] for k in kept]
         offsets = [pooled._offsets[k] for k in kept]
         rest = {key: value for key, value in self.items() if key not in {s[0] for s in specs}}

@@ -137,7 +137,10 @@ class RequestBatch(list):
         """The batch dict without stacking, or None when the items were changed."""
         if not self._intact():
             return None
-        return self._pooled.batch({key: [item[key] for item in self] for key in _LIST_KEYS}, self._order)
+        # only the rasters stay in batch memory: a small array kept by the caller (the futures of every
+        # batch, say) must not keep the rasters of its batch alive
+        return self._pooled.batch({key: [item[key] for item in self] for key in _LIST_KEYS}, self._order,
+                                  in_slot=("raster",))
 
 
 def collate(items: list[dict[str, Any]]) -> dict[str, Any]:

@@ -158,3 +158,14 @@ def test_collate_of_changed_batched_items_stacks_what_it_is_given(root):
     assert torch.equal(collate(ds.__getitems__([2, 0]))["raster"], torch.stack([ds[2]["raster"], ds[0]["raster"]]))
     with pytest.raises(IndexError, match="request 99 out of range"):
         ds.__getitems__([0, 99])
+
+
+@pytest.mark.parametrize("num_workers", [0, 2])
+def test_small_arrays_kept_from_every_batch_do_not_hold_the_rasters(root, num_workers):
+    # a prediction loop keeps the futures of every batch; they must not keep each batch's rasters alive
+    ds = RequestDataset(root, "development", SMALL)
+    kept = [(batch["ground_truth"], batch["history"]) for batch in make_loader(ds, 2, num_workers=num_workers)]
+    assert len(kept) > 1
+    for tensors in kept:
+        for t in tensors:
+            assert t.untyped_storage().nbytes() == t.numel() * t.element_size()
