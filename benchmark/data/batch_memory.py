@@ -89,6 +89,8 @@ class _Slot:
         else:
             self.memory = np.empty(nbytes, dtype=np.uint8)
         self.header = np.frombuffer(self.memory, dtype=np.uint8, count=_HEADER)
+        if not shared:
+            self.header[0] = 0  # not busy (np.empty leaves the byte undefined)
         self.address = _address(self.memory)
         self.region: weakref.ref | None = None
 
