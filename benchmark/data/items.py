@@ -84,23 +84,17 @@ class SceneReader:
             i: request row.
             raster: a raster already at hand (a cache); drawn when None and a config is set.
         """
-        request, renderer = self.request(i)
-        has_gt = request.ground_truth is not None
-        item: dict[str, Any] = {
-            "ground_truth": (request.ground_truth if has_gt else np.zeros((FUTURE_STEPS, 2))).astype(np.float32),
-            "has_ground_truth": has_gt,
-            "history": request.history.astype(np.float32),
-            "history_mask": request.history_mask,
-            "velocity": request.velocity.astype(np.float32),
-            "acceleration": request.acceleration.astype(np.float32),
-            "scene_id": request.scene_id,
-            "track_id": request.track_id,
-            "is_ood": request.is_ood,
-        }
-        if raster is not None:
-            item["raster"] = np.asarray(raster, dtype=np.float32)
-        elif renderer is not None:
-            item["raster"] = renderer.render(request.state)
+        specs = batch_specs(1, self.raster_config)
+        if raster is not None and self.raster_config is None:
+            specs.append(("raster", (1, *np.shape(raster)), np.dtype(np.float32)))
+        out = {key: np.empty(shape, dtype) for key, shape, dtype in specs}
+        scene_id, track_id = self.fill(i, out, 0, raster)
+        item: dict[str, Any] = {key: out[key][0] for key in ("ground_truth", "has_ground_truth", "history",
+                                                             "history_mask", "velocity", "acceleration")}
+        item["has_ground_truth"] = bool(item["has_ground_truth"])
+        item.update(scene_id=scene_id, track_id=track_id, is_ood=bool(out["is_ood"][0]))
+        if "raster" in out:
+            item["raster"] = out["raster"][0]
         return item
 
     def fill(self, i: int, out: dict[str, np.ndarray], b: int, raster: np.ndarray | None = None) -> tuple[str, int]:
