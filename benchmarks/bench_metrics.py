@@ -97,16 +97,17 @@ def main() -> None:
         )
     sweep_n = min(n, 200_000)
     for chunk_size in args.chunk_sizes:
-        chunk_s, chunk_cpu, _ = best_of(
-            args.repeats,
-            lambda c=chunk_size: per_request_metrics(
-                trajectories[:sweep_n], weights[:sweep_n], truth[:sweep_n], chunk_size=c
-            ),
-        )
-        print(
-            f"  chunk_size={chunk_size}: {sweep_n / chunk_s:,.0f} requests/s "
-            f"({sweep_n / chunk_cpu:,.0f} per CPU-second), per-request metrics, one worker"
-        )
+        for workers in sorted({1, args.workers[-1]}):
+            chunk_s, chunk_cpu, _ = best_of(
+                args.repeats,
+                lambda c=chunk_size, w=workers: per_request_metrics(
+                    trajectories[:sweep_n], weights[:sweep_n], truth[:sweep_n], chunk_size=c, workers=w
+                ),
+            )
+            print(
+                f"  chunk_size={chunk_size}: {sweep_n / chunk_s:,.0f} requests/s "
+                f"({sweep_n / chunk_cpu:,.0f} per CPU-second), per-request metrics, workers={workers}"
+            )
     m = min(args.loop_n, n)
     loop_s, loop_cpu, loop = best_of(1, lambda: devkit_style_loop(trajectories[:m], weights[:m], truth[:m]))
     _, _, fast = best_of(1, lambda: per_request_metrics(trajectories[:m], weights[:m], truth[:m]))
