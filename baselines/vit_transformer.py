@@ -218,7 +218,7 @@ SPEC = BaselineSpec(
         "cpu_small": ViTBaselineConfig(
             ViTConfig(n_layer=4, n_head=4, n_embd=128, latent_dim=128, dec_layer=2, dec_head=4, dec_ff=256,
                       use_kinematics=True),
-            TrainConfig(adamw_epochs=10, sgd_epochs=1, global_batch_size=64, adamw_lr=5e-4, weight_decay=1e-2,
+            TrainConfig(adamw_epochs=4, sgd_epochs=2, global_batch_size=64, adamw_lr=5e-4, weight_decay=1e-2,
                         warmup_epochs=0.5, sgd_lr=1e-3, restart_epochs=1, dev_requests=1000),
         ),
         # seconds, for tests and smoke runs
