@@ -158,8 +158,8 @@ SPEC = BaselineSpec(
                         warmup_epochs=1.0, grad_clip_norm=None),
             EnsembleConfig(size=3),
         ),
-        # trains in minutes on a laptop CPU; the kinematics input makes up for the short training. 4 epochs
-        # cost about the CPU time of vit_transformer cpu_small's 6 (a step of 64 takes ~1.6x as long)
+        # trains in minutes on a laptop CPU; the kinematics input makes up for the short training. An epoch
+        # costs about 1.2x one of vit_transformer cpu_small (a step of 64 takes ~1.3x as long, data aside)
         "cpu": CNNBaselineConfig(
             CNNConfig(width_mult=0.35, stages=MOBILENET_V2_STAGES[:5], head_channels=256, feature_dim=128,
                       use_kinematics=True),
