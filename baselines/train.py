@@ -303,7 +303,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                 if bars else None
             totals = torch.zeros(3, dtype=torch.float64)
             start = time.perf_counter()
-            for batch in loader:
+            for done_steps, batch in enumerate(loader, start=1):
                 kind_now, lr = config.learning_rate(step, steps_per_epoch)
                 if kind_now != kind or optimizer is None:
                     kind, optimizer = kind_now, _optimizer(kind_now, net, config)
@@ -321,16 +321,17 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                     nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip_norm)
                 optimizer.step()
                 step += 1
-                totals += torch.tensor([loss.total.item(), loss.nll.item(), loss.uncertainty_rmse.item()],
-                                       dtype=torch.float64)
+                values = torch.tensor([loss.total.item(), loss.nll.item(), loss.uncertainty_rmse.item()],
+                                      dtype=torch.float64)
+                totals += values
                 if bars:
-                    bars.update(task, advance=1, loss=loss.total.item())
-                    done_steps = bars.tasks[-1].completed
+                    total = values[0].item()
+                    bars.update(task, advance=1, loss=total)
                     if not bars.console.is_terminal and done_steps % max(1, steps_per_epoch // 10) == 0:
                         # no live bar in a log file: a line every tenth of an epoch instead
                         rate = done_steps * config.global_batch_size / (time.perf_counter() - start)
-                        bars.console.print(f"epoch {epoch + 1}/{config.epochs}: {done_steps:.0f}/{steps_per_epoch} "
-                                           f"steps, loss {loss.total.item():.3f}, {rate:.0f} samples/s",
+                        bars.console.print(f"epoch {epoch + 1}/{config.epochs}: {done_steps}/{steps_per_epoch} "
+                                           f"steps, loss {total:.3f}, {rate:.0f} samples/s",
                                            markup=False, highlight=False, soft_wrap=True)
             if ctx.world_size > 1:
                 dist.all_reduce(totals)
