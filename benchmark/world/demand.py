@@ -13,6 +13,7 @@ from pathlib import Path
 
 from benchmark.io import atomic_write_text
 from benchmark.world.cities import VEHICLE_CLASSES, CityStyle
+from benchmark.world.districts import District
 from benchmark.world.sumo_tools import run_checked, tool
 from benchmark.world.weather import Weather
 
@@ -60,11 +61,13 @@ def vtypes_xml(style: CityStyle, w: Weather) -> str:
     return "\n".join(lines)
 
 
-def write_demand(style: CityStyle, w: Weather, net: Path, seed: int, end_s: float, work: Path) -> tuple[Path, Path]:
+def write_demand(style: CityStyle, district: District, w: Weather, net: Path, seed: int, end_s: float,
+                 work: Path) -> tuple[Path, Path]:
     """Write vehicle and pedestrian route files for one simulation run into ``work``.
 
     Args:
-        style: the city.
+        style: the city (fleet, drivers, pedestrians).
+        district: the district (traffic density).
         w: the weather of the run.
         net: the city's network file.
         seed: seeds both trip generators.
@@ -86,7 +89,7 @@ def write_demand(style: CityStyle, w: Weather, net: Path, seed: int, end_s: floa
     run_checked(
         [
             tool("randomTrips.py"), *common, "-a", VTYPES_FILE, "-o", "veh.trips.xml", "-r", VEHICLE_ROUTES,
-            "--prefix", "veh", "--insertion-density", f"{style.vehicles_per_km_h:g}", "--fringe-factor", "max",
+            "--prefix", "veh", "--insertion-density", f"{district.vehicles_per_km_h:g}", "--fringe-factor", "max",
             "--min-distance", "250", "--random-routing-factor", "2.0", "--validate", "--remove-loops",
             "--vclass", "passenger",
             "--trip-attributes", f'type="{DISTRIBUTION_ID}" departLane="best" departSpeed="max"',

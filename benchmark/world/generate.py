@@ -6,7 +6,7 @@ Layout written under the root (the Shifts layout, readable by the official tools
     <root>/<split>_tags.txt                     scene tags, one JSON line per scene in sorted file order
     <root>/manifest.json                        preset, seed, versions, counts, rejections, timings
 
-Generation is resumable: cities and runs are committed one by one into ``<root>/.staging`` by atomic
+Generation is resumable: districts and runs are committed one by one into ``<root>/.staging`` by atomic
 renames; a rerun skips what is committed and redoes what was partial. The split folders are assembled
 from the committed runs in sorted scene-id order, so an interrupted and resumed generation gives the
 same bytes as an uninterrupted one (the manifest's timings aside). Each run is one SUMO process;
@@ -32,7 +32,7 @@ from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_write_text
 from benchmark.provenance import provenance
 from benchmark.world.presets import DATA_VERSION, SPLITS, Preset, preset as get_preset
-from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_city, read_index
+from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_district, read_index
 from benchmark.world.sumo_tools import sumo_version
 
 log = logging.getLogger(__name__)
@@ -50,7 +50,8 @@ class GenerationInterrupted(BenchmarkError):
 
 def plan_runs(p: Preset, seed: int) -> list[RunSpec]:
     """Every run of preset ``p`` with its seed derived from ``seed`` and the run's name."""
-    return [RunSpec(split, track, w, i, derive_seed(seed, "run", split, track, w, i)) for split, track, w, i in p.plan()]
+    return [RunSpec(split, track, w, d, i, derive_seed(seed, "run", split, track, d, w, i), record_s)
+            for split, track, w, d, i, record_s in p.plan()]
 
 
 def _check_plan(staging: Path, p: Preset, seed: int) -> None:
@@ -149,7 +150,7 @@ def generate(
         root: output folder; default :func:`default_root` of the preset.
         seed: global seed; the same seed gives byte-identical scene and tags files.
         workers: processes running simulations; default the number of CPU cores.
-        progress: called as ``progress(stage, done, total)`` for stages ``cities``, ``runs``, ``assemble``.
+        progress: called as ``progress(stage, done, total)`` for stages ``districts``, ``runs``, ``assemble``.
         stop_after_runs: stop after committing this many new runs, raising
             :class:`GenerationInterrupted` (to test resumption); ``None`` runs to the end.
 
@@ -178,15 +179,15 @@ def generate(
     report = progress or (lambda stage, done, total: None)
     started = time.perf_counter()
 
-    tracks = sorted({s.track for s in specs})
-    done_cities = [0]
-    report("cities", 0, len(tracks))
+    districts = sorted({(s.track, s.district) for s in specs})
+    done_districts = [0]
+    report("districts", 0, len(districts))
 
-    def city_done(_: object) -> None:
-        done_cities[0] += 1
-        report("cities", done_cities[0], len(tracks))
+    def district_done(_: object) -> None:
+        done_districts[0] += 1
+        report("districts", done_districts[0], len(districts))
 
-    _run_all([(prepare_city, (t, derive_seed(seed, "net", t), staging)) for t in tracks], workers, city_done)
+    _run_all([(prepare_district, (t, d, seed, staging)) for t, d in districts], workers, district_done)
 
     todo = [s for s in specs if not (staging / "runs" / s.key / "run.json").exists()]
     if stop_after_runs is not None:
@@ -232,7 +233,8 @@ def _write_manifest(out: Path, p: Preset, seed: int, workers: int, counts: dict[
                      "python": platform.python_version()},
         "splits": counts,
         "rejections": {s: dict(sorted(c.items())) for s, c in rejected.items()},
-        "runs": [{k: r[k] for k in ("key", "seed", "scenes", "requests", "rejected", "timings")} for r in summaries],
+        "runs": [{k: r[k] for k in ("key", "district", "family", "seed", "scenes", "requests", "rejected", "timings")}
+                 for r in summaries],
         # timings differ between machines and runs; nothing else in the folder does
         "timings": {
             "wall_s": round(wall_s, 1), "workers": workers, "simulate_s": round(sim_s, 1), "cut_s": round(cut_s, 1),

@@ -1,85 +1,196 @@
-"""Road networks: a city style becomes a SUMO ``.net.xml``.
+"""Road networks: a district becomes a SUMO ``.net.xml``.
 
-Grid, radial and irregular layouts come from ``netgenerate``; roundabout cities are written as plain
-node/edge XML and built by ``netconvert --roundabouts.guess`` (netgenerate cannot make them). All
-junction shapes use fine internal-lane detail so that turning paths are smooth curves. Traffic lights
-get seeded random offsets: netgenerate starts every light at offset 0, which would switch a whole
-city in lock-step.
+Grid, arterial, radial, organic and sparse layouts come from ``netgenerate``, which also writes the
+network as plain node/edge/connection XML; roundabout districts are written as plain XML directly
+(netgenerate cannot make them). The plain network is then transformed and rebuilt by ``netconvert``:
+
+- rotated as a whole by the district's angle (netgenerate only makes axis-aligned grids);
+- organic streets bent sideways by a seeded bulge (curved roads, junction angles off the chords);
+- each junction of three or more streets keeps the district's dominant control with probability
+  ``control_purity`` and otherwise draws its control from the city's mix (signals, priority, all-way
+  stops and right-before-left side by side).
+
+All junction shapes use fine internal-lane detail so that turning paths are smooth curves. Traffic
+lights get seeded random offsets: SUMO starts every light at offset 0, which would switch a whole
+district in lock-step.
 """
 
 from __future__ import annotations
 
 import math
 import re
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 
 from benchmark.io import atomic_write_text
-from benchmark.world.cities import CityStyle, RoundaboutGrid
+from benchmark.world.cities import CityStyle
+from benchmark.world.districts import District, RoundaboutGrid, _pick
 from benchmark.world.sumo_tools import binary, run_checked
 
 NET_FILE = "city.net.xml"
+PLAIN = "plain"  # prefix of the plain XML files
 
-# smooth curved junction lanes, no U-turns (real requests rarely turn around), pedestrians guessed
-_COMMON = (
+_DETAIL = (
     "--junctions.internal-link-detail", "8",
     "--junctions.corner-detail", "5",
     "--no-turnarounds",
-    "--sidewalks.guess",
-    "--sidewalks.guess.max-speed", "20",  # fast suburban roads get sidewalks too
-    "--crossings.guess",
-    "--crossings.guess.speed-threshold", "20",
     "--no-warnings",
+)
+# pedestrians guessed; fast suburban roads get sidewalks too
+_PEDESTRIANS = (
+    "--sidewalks.guess", "--sidewalks.guess.max-speed", "25",
+    "--crossings.guess", "--crossings.guess.speed-threshold", "25",
 )
 
 
-def _style_options(style: CityStyle) -> list[str]:
+def _street_options(d: District) -> list[str]:
     opts = [
-        "--default.lanenumber", str(style.lanes),
-        "--default.speed", f"{style.speed_limit_ms}",
-        "--default.lanewidth", f"{style.lane_width_m}",
-        "--default.junctions.type", style.junction_type,
+        "--default.lanenumber", str(d.lanes),
+        "--default.speed", f"{d.speed_limit_ms}",
+        "--default.lanewidth", f"{d.lane_width_m}",
+        "--default.junctions.type", d.control,
     ]
-    if style.random_lanes:
+    if d.random_lanes:
         opts.append("--random-lanenumber")
-    if style.tls_cycle_s is not None:
-        opts += ["--tls.cycle.time", str(style.tls_cycle_s)]
-    if style.turn_pockets > 0:
-        opts += ["--turn-lanes", "1", "--turn-lanes.length", f"{style.turn_pockets}"]
-    if style.junction_type == "traffic_light":
-        opts += ["--tls.layout", "opposites"]
+    if d.turn_pocket_m > 0:
+        opts += ["--turn-lanes", "1", "--turn-lanes.length", f"{d.turn_pocket_m}"]
     return opts
 
 
-def build_network(style: CityStyle, seed: int, out_dir: Path) -> Path:
-    """Build the road network of ``style`` into ``out_dir``.
+def _tls_options(d: District) -> list[str]:
+    return ["--tls.layout", "opposites", "--tls.cycle.time", str(d.tls_cycle_s)]
+
+
+def build_network(district: District, style: CityStyle, seed: int, out_dir: Path) -> Path:
+    """Build the road network of ``district`` into ``out_dir``.
 
     Args:
-        style: the city.
-        seed: seeds netgenerate's random layouts and the traffic-light offsets.
+        district: the district.
+        style: its city (the junction control mix).
+        seed: seeds netgenerate's random layouts, the bends, the controls and the light offsets.
         out_dir: an existing, empty working folder.
 
     Returns:
         Path of the ``.net.xml`` file.
     """
-    net = out_dir / NET_FILE
-    if style.layout == "roundabouts":
-        assert style.roundabouts is not None  # checked by CityStyle
-        _write_roundabout_plain(style, style.roundabouts, out_dir)
-        args = [
-            binary("netconvert"), "-n", "nodes.nod.xml", "-e", "edges.edg.xml", "--roundabouts.guess",
-            *_COMMON, *_style_options(style), "--seed", str(seed), "-o", NET_FILE,
-        ]
-        run_checked(args, out_dir, f"netconvert for {style.track}")
+    rng = np.random.default_rng(seed)
+    if district.roundabouts is not None:
+        _write_roundabout_plain(district, district.roundabouts, out_dir)
+        extra = ["--roundabouts.guess", *_PEDESTRIANS, *_street_options(district)]
+        has_connections = False
     else:
-        args = [
-            binary("netgenerate"), f"--{style.layout}", *style.layout_args, *_COMMON, *_style_options(style),
-            "--seed", str(seed), "-o", NET_FILE,
-        ]
-        run_checked(args, out_dir, f"netgenerate for {style.track}")
-    randomise_tls_offsets(net, np.random.default_rng(seed))
+        run_checked(
+            [binary("netgenerate"), *district.layout_args, *_DETAIL, *_PEDESTRIANS, *_street_options(district),
+             *_tls_options(district), "--seed", str(seed), "-o", "generated.net.xml", "--plain-output-prefix", PLAIN],
+            out_dir, f"netgenerate for district {district.name}",
+        )
+        extra = []
+        has_connections = True
+    transform_plain(out_dir, district, style, rng, keep_shapes=not has_connections)
+    args = [binary("netconvert"), "-n", f"{PLAIN}.nod.xml", "-e", f"{PLAIN}.edg.xml"]
+    if has_connections:
+        args += ["-x", f"{PLAIN}.con.xml"]
+    args += [*_DETAIL, *_tls_options(district), *extra, "--seed", str(seed), "-o", NET_FILE]
+    if district.lefthand:
+        args.append("--lefthand")
+    run_checked(args, out_dir, f"netconvert for district {district.name}")
+    net = out_dir / NET_FILE
+    randomise_tls_offsets(net, rng)
     return net
+
+
+def _xy(text: str) -> np.ndarray:
+    return np.array([[float(v) for v in p.split(",")[:2]] for p in text.split()], dtype=np.float64).reshape(-1, 2)
+
+
+def _fmt(points: np.ndarray) -> str:
+    return " ".join(f"{x:.2f},{y:.2f}" for x, y in points)
+
+
+def _bend(points: np.ndarray, a: np.ndarray, b: np.ndarray, bulge: float) -> np.ndarray:
+    """``points`` of a street from ``a`` to ``b`` displaced sideways by ``bulge * |ab| * sin(pi u)``."""
+    chord = b - a
+    length = float(np.hypot(*chord))
+    if length < 1.0:
+        return points
+    if len(points) < 9:  # resample so that the bend is a smooth arc
+        t = np.linspace(0.0, 1.0, 9)[:, None]
+        points = points[0] + t * (points[-1] - points[0]) if len(points) == 2 else points
+    u = np.clip(((points - a) @ chord) / length**2, 0.0, 1.0)
+    normal = np.array([-chord[1], chord[0]]) / length
+    return points + (bulge * length * np.sin(np.pi * u))[:, None] * normal
+
+
+def transform_plain(folder: Path, district: District, style: CityStyle, rng: np.random.Generator,
+                    keep_shapes: bool) -> None:
+    """Rotate, bend and re-control the plain network ``folder/plain.*.xml`` in place.
+
+    Nodes and edge shapes are rotated by ``district.rotation_deg`` about the nodes' centroid. Shapes
+    that netgenerate wrote are dropped: they are its lane-offset geometry, which netconvert would
+    offset a second time (its streets are straight from node to node).
+    Streets longer than 40 m of an organic district bend by a bulge drawn uniformly in
+    [-curve, curve] per street (both directions alike). Crossing outlines are dropped so that
+    netconvert recomputes them on the new geometry; traffic-light programs are recomputed too.
+    """
+    nod_file, edg_file, con_file = (folder / f"{PLAIN}.{k}.xml" for k in ("nod", "edg", "con"))
+    nodes = ET.parse(nod_file)
+    edges = ET.parse(edg_file)
+    node_els = [n for n in nodes.getroot().iter("node")]
+    xy = {n.get("id", ""): np.array([float(n.get("x", "0")), float(n.get("y", "0"))]) for n in node_els}
+    centre = np.mean(list(xy.values()), axis=0) if xy else np.zeros(2)
+    a = math.radians(district.rotation_deg)
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+    def turn(p: np.ndarray) -> np.ndarray:
+        return (p - centre) @ rot.T + centre
+
+    neighbours: dict[str, set[str]] = {k: set() for k in xy}
+    edge_els = list(edges.getroot().iter("edge"))
+    for e in edge_els:
+        f, t = e.get("from", ""), e.get("to", "")
+        if f in neighbours and t in neighbours:
+            neighbours[f].add(t)
+            neighbours[t].add(f)
+    new_xy = {k: turn(p) for k, p in xy.items()}
+    for n in node_els:
+        p = new_xy[n.get("id", "")]
+        n.set("x", f"{p[0]:.2f}")
+        n.set("y", f"{p[1]:.2f}")
+        if "shape" in n.attrib:
+            n.set("shape", _fmt(turn(_xy(n.get("shape", "")))))
+        # a roundabout's ring keeps its right of way: only netgenerate's junctions are re-controlled
+        if not keep_shapes and len(neighbours[n.get("id", "")]) >= 3 and n.get("type") != "dead_end":
+            control = district.control if rng.random() < district.control_purity else _pick(rng, style.controls)
+            n.set("type", control)
+            n.attrib.pop("tl", None)
+            n.attrib.pop("tlType", None)
+    bulges: dict[tuple[str, str], float] = {}
+    if district.curve > 0:
+        for key in sorted({tuple(sorted((e.get("from", ""), e.get("to", "")))) for e in edge_els}):
+            bulges[key] = float(rng.uniform(-district.curve, district.curve))  # type: ignore[index]
+    for e in edge_els:
+        f, t = e.get("from", ""), e.get("to", "")
+        if not keep_shapes:
+            e.attrib.pop("shape", None)
+        shape = _xy(e.get("shape", "")) if e.get("shape") else np.stack([xy[f], xy[t]])
+        shape = turn(shape)
+        key = (min(f, t), max(f, t))
+        if key in bulges and float(np.hypot(*(new_xy[t] - new_xy[f]))) > 40.0:
+            # one displacement field per street, oriented by its sorted ends, so both directions bend alike
+            lo, hi = new_xy[key[0]], new_xy[key[1]]
+            shape = _bend(shape, lo, hi, bulges[key])
+        if e.get("shape") or key in bulges:
+            e.set("shape", _fmt(shape))
+    nodes.write(nod_file, encoding="UTF-8", xml_declaration=True)
+    edges.write(edg_file, encoding="UTF-8", xml_declaration=True)
+    if con_file.exists():
+        cons = ET.parse(con_file)
+        for c in cons.getroot().iter("crossing"):
+            c.attrib.pop("outlineShape", None)
+            c.attrib.pop("shape", None)
+        cons.write(con_file, encoding="UTF-8", xml_declaration=True)
 
 
 def _ring_points(cx: float, cy: float, r: float, a0: float, a1: float, n: int = 8) -> str:
@@ -87,13 +198,13 @@ def _ring_points(cx: float, cy: float, r: float, a0: float, a1: float, n: int = 
     return " ".join(f"{cx + r * math.cos(a):.2f},{cy + r * math.sin(a):.2f}" for a in angles)
 
 
-def _write_roundabout_plain(style: CityStyle, g: RoundaboutGrid, out_dir: Path) -> None:
+def _write_roundabout_plain(d: District, g: RoundaboutGrid, out_dir: Path) -> None:
     """Write nodes/edges: a one-way counter-clockwise ring per grid point, two-way arms between."""
     nodes: list[str] = []
     edges: list[str] = []
     quarter = math.pi / 2
     sides = ("E", "N", "W", "S")  # ring nodes at angles 0, 90, 180, 270 degrees
-    ring_speed = min(style.speed_limit_ms, 8.33)
+    ring_speed = min(d.speed_limit_ms, 8.33)
     for i in range(g.nodes_x):
         for j in range(g.nodes_y):
             cx, cy = i * g.spacing_m, j * g.spacing_m
@@ -111,8 +222,8 @@ def _write_roundabout_plain(style: CityStyle, g: RoundaboutGrid, out_dir: Path) 
     def arm(a: str, b: str, name: str) -> None:
         for src, dst, suffix in ((a, b, "f"), (b, a, "b")):
             edges.append(
-                f'<edge id="{name}{suffix}" from="{src}" to="{dst}" numLanes="{style.lanes}" '
-                f'speed="{style.speed_limit_ms}" priority="5"/>'
+                f'<edge id="{name}{suffix}" from="{src}" to="{dst}" numLanes="{d.lanes}" '
+                f'speed="{d.speed_limit_ms}" priority="5"/>'
             )
 
     for i in range(g.nodes_x):
@@ -136,8 +247,8 @@ def _write_roundabout_plain(style: CityStyle, g: RoundaboutGrid, out_dir: Path) 
                   f'<node id="fn{i}" x="{x:.2f}" y="{far_y:.2f}" type="priority"/>']
         arm(f"fs{i}", f"r{i}_0S", f"bs{i}")
         arm(f"r{i}_{g.nodes_y - 1}N", f"fn{i}", f"bn{i}")
-    atomic_write_text(out_dir / "nodes.nod.xml", "<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
-    atomic_write_text(out_dir / "edges.edg.xml", "<edges>\n" + "\n".join(edges) + "\n</edges>\n")
+    atomic_write_text(out_dir / f"{PLAIN}.nod.xml", "<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
+    atomic_write_text(out_dir / f"{PLAIN}.edg.xml", "<edges>\n" + "\n".join(edges) + "\n</edges>\n")
 
 
 _TL_BLOCK = re.compile(r"(<tlLogic [^>]*?offset=\")([^\"]*)(\"[^>]*>)(.*?)</tlLogic>", re.S)

@@ -10,7 +10,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from benchmark.world.generate import ProgressFn
 
-_LABELS = {"cities": "building cities", "runs": "simulating runs", "assemble": "assembling splits"}
+_LABELS = {"districts": "building districts", "runs": "simulating runs", "assemble": "assembling splits"}
 
 
 @contextlib.contextmanager

@@ -1,4 +1,4 @@
-"""One unit of generation work each: preparing a city, and simulating one (city, weather, seed) run.
+"""One unit of generation work each: preparing a district, and simulating one (district, weather, seed) run.
 
 Both are plain functions of picklable arguments so that worker processes can run them. Each writes its
 result into ``<name>.partial`` under the staging folder and commits it with one atomic rename, so a
@@ -12,7 +12,7 @@ import json
 import pickle
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ import numpy as np
 from benchmark.io import atomic_write_bytes, atomic_write_text
 from benchmark.world.cities import city
 from benchmark.world.citymap import CityMap, read_city_map
+from benchmark.world.districts import District, RoundaboutGrid, draw_district
 from benchmark.world.demand import write_demand
 from benchmark.world.network import build_network
 from benchmark.world.presets import Preset
@@ -30,6 +31,7 @@ from benchmark.world.weather import weather
 CITY_MAP_FILE = "city_map.pkl"
 RUN_FILE = "run.json"
 INDEX_FILE = "scenes.jsonl"
+DISTRICT_FILE = "district.json"
 
 
 def derive_seed(*parts: object) -> int:
@@ -46,20 +48,29 @@ class RunSpec:
         split: ``train``, ``development`` or ``evaluation``.
         track: city (Shifts track name).
         precipitation: weather (Shifts precipitation name).
-        index: run number within its (split, track, precipitation).
+        district: the district of the city the run simulates.
+        index: run number within its (split, track, precipitation, district).
         seed: seed of the demand, the simulation and the cutting.
+        record_s: recorded time, cut into windows.
     """
 
     split: str
     track: str
     precipitation: str
+    district: int
     index: int
     seed: int
+    record_s: float
 
     @property
     def key(self) -> str:
         """Unique, file-name-safe name of the run."""
-        return f"{self.split}-{self.track}-{self.precipitation}-{self.index:02d}"
+        return f"{self.split}-{self.track}-d{self.district:02d}-{self.precipitation}-{self.index:02d}"
+
+    @property
+    def district_name(self) -> str:
+        """Name of the run's district folder, ``<track>-<district>``."""
+        return f"{self.track}-{self.district:02d}"
 
 
 def _commit(partial: Path, final: Path) -> None:
@@ -68,24 +79,43 @@ def _commit(partial: Path, final: Path) -> None:
     partial.rename(final)
 
 
-def prepare_city(track: str, seed: int, staging: Path) -> str:
-    """Build the network and map of ``track`` into ``staging/cities/<track>``; returns the track."""
-    final = staging / "cities" / track
+def district_of(track: str, index: int, seed: int) -> District:
+    """District ``index`` of city ``track`` under the global ``seed``."""
+    return draw_district(city(track), index, np.random.default_rng(derive_seed(seed, "district", track, index)))
+
+
+def prepare_district(track: str, index: int, seed: int, staging: Path) -> str:
+    """Build the network and map of a district into ``staging/cities/<track>-<index>``; returns its name.
+
+    ``district.json`` beside the network records every drawn parameter.
+    """
+    d = district_of(track, index, seed)
+    final = staging / "cities" / d.name
     if (final / CITY_MAP_FILE).exists():
-        return track
-    partial = final.with_name(track + ".partial")
+        return d.name
+    partial = final.with_name(d.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
-    style = city(track)
-    net = build_network(style, seed, partial)
-    city_map = read_city_map(net, style.origin_m)
+    net = build_network(d, city(track), derive_seed(seed, "net", d.name), partial)
+    city_map = read_city_map(net, d.origin_m)
     atomic_write_bytes(partial / CITY_MAP_FILE, pickle.dumps(city_map, protocol=pickle.HIGHEST_PROTOCOL))
+    atomic_write_text(partial / DISTRICT_FILE, json.dumps(asdict(d), indent=1) + "\n")
     _commit(partial, final)
-    return track
+    return d.name
+
+
+def read_district(staging: Path, name: str) -> District:
+    """The district committed under ``staging/cities/<name>``."""
+    raw = json.loads((staging / "cities" / name / DISTRICT_FILE).read_text(encoding="utf-8"))
+    ra = raw.pop("roundabouts")
+    return District(**{**raw, "layout_args": tuple(raw["layout_args"]), "origin_m": tuple(raw["origin_m"]),
+                       "roundabouts": RoundaboutGrid(**ra) if ra else None})
 
 
 def execute_run(spec: RunSpec, preset: Preset, staging: Path) -> dict[str, object]:
     """Simulate one run and write its scenes into ``staging/runs/<key>``.
+
+    The run's district must have been prepared (:func:`prepare_district`).
 
     Returns:
         The run summary also written to ``run.json``: counts, rejections per reason and timings.
@@ -99,13 +129,14 @@ def execute_run(spec: RunSpec, preset: Preset, staging: Path) -> dict[str, objec
     work = partial / "sumo"
     work.mkdir()
     style, w = city(spec.track), weather(spec.precipitation)
-    city_dir = staging / "cities" / spec.track
+    district = read_district(staging, spec.district_name)
+    city_dir = staging / "cities" / spec.district_name
     city_map: CityMap = pickle.loads((city_dir / CITY_MAP_FILE).read_bytes())
     net = next(city_dir.glob("*.net.xml"))
-    end_s = preset.warmup_s + preset.record_s + 10.0  # the last window needs its full 10 s
+    end_s = preset.warmup_s + spec.record_s + 10.0  # the last window needs its full 10 s
     timings: dict[str, float] = {}
     t = time.perf_counter()
-    write_demand(style, w, net, spec.seed, end_s, work)
+    write_demand(style, district, w, net, spec.seed, end_s, work)
     timings["demand_s"] = time.perf_counter() - t
     t = time.perf_counter()
     run_sumo(net, work, spec.seed, end_s, preset.warmup_s)
@@ -113,7 +144,8 @@ def execute_run(spec: RunSpec, preset: Preset, staging: Path) -> dict[str, objec
     timings["simulate_s"] = time.perf_counter() - t
     t = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
-    scenes, rejected = cut_run(rec, city_map, style, w, preset.cut, rng, f"{spec.key}/{spec.seed}")
+    scenes, rejected = cut_run(rec, city_map, district.origin_m, style.track, w, preset.cut, rng,
+                               f"{spec.key}/{spec.seed}")
     lines = []
     for s in scenes:
         atomic_write_bytes(partial / "scenes" / f"{s.scene_id}.pb", s.data)
@@ -124,8 +156,9 @@ def execute_run(spec: RunSpec, preset: Preset, staging: Path) -> dict[str, objec
     shutil.rmtree(work)
     summary: dict[str, object] = {
         "key": spec.key, "split": spec.split, "track": spec.track, "precipitation": spec.precipitation,
-        "seed": spec.seed, "scenes": len(scenes), "requests": int(sum(s.n_requests for s in scenes)),
-        "rejected": dict(sorted(rejected.items())), "timings": {k: round(v, 3) for k, v in timings.items()},
+        "district": spec.district_name, "family": district.family, "seed": spec.seed, "scenes": len(scenes),
+        "requests": int(sum(s.n_requests for s in scenes)), "rejected": dict(sorted(rejected.items())),
+        "timings": {k: round(v, 3) for k, v in timings.items()},
     }
     atomic_write_text(partial / RUN_FILE, json.dumps(summary, indent=1) + "\n")
     _commit(partial, final)

@@ -24,7 +24,7 @@ import numpy as np
 
 from benchmark.data.trajectory_tags import tag_lists, trajectory_tags
 from benchmark.formats import shifts_pb2 as pb
-from benchmark.world.cities import VEHICLE_CLASSES, CityStyle
+from benchmark.world.cities import VEHICLE_CLASSES
 from benchmark.world.citymap import CityMap, light_state, path_graph
 from benchmark.world.convert import front_to_centre, heading_vectors, sumo_angle_to_yaw, to_agent_frame
 from benchmark.world.demand import PEDESTRIAN_DIMS_M
@@ -129,7 +129,8 @@ def _noisy(s: dict[str, np.ndarray], rows: np.ndarray, cond: Conditions, rng: np
 def cut_run(
     rec: Recording,
     city_map: CityMap,
-    style: CityStyle,
+    origin_m: tuple[float, float],
+    track: str,
     w: Weather,
     cfg: CutConfig,
     rng: np.random.Generator,
@@ -139,8 +140,9 @@ def cut_run(
 
     Args:
         rec: the run's recording (SUMO coordinates).
-        city_map: the city's map (world coordinates = SUMO + ``style.origin_m``).
-        style: the city.
+        city_map: the district's map (world coordinates = SUMO + ``origin_m``).
+        origin_m: the district's map offset.
+        track: the city (Shifts track name) written into the scene tags.
         w: the run's weather.
         cfg: cutting parameters.
         rng: the run's generator; the same generator state gives the same scenes.
@@ -152,7 +154,7 @@ def cut_run(
     rejected: Counter[str] = Counter()
     scenes: list[CutScene] = []
     stride = max(1, int(round(cfg.stride_s / 0.2)))
-    origin = np.asarray(style.origin_m)
+    origin = np.asarray(origin_m, dtype=np.float64)
     bad_step = rec.bad_events[:, 1] if len(rec.bad_events) else np.zeros(0, dtype=np.int64)
     for s0 in range(int(rng.integers(0, stride)), rec.n_steps - WINDOW + 1, stride):
         win = _window(rec.vehicles, s0)
@@ -185,7 +187,7 @@ def cut_run(
         for e in egos:
             if peds is None:
                 peds = _window(rec.pedestrians, s0)
-            result = _scene(win, states, peds, e, is_bad, bad, rec, city_map, style, w, cfg, rng, run_key, s0)
+            result = _scene(win, states, peds, e, is_bad, bad, rec, city_map, origin, track, w, cfg, rng, run_key, s0)
             if isinstance(result, str):
                 rejected[result] += 1
             else:
@@ -202,7 +204,8 @@ def _scene(
     bad: dict[int, str],
     rec: Recording,
     city_map: CityMap,
-    style: CityStyle,
+    origin: np.ndarray,
+    track: str,
     w: Weather,
     cfg: CutConfig,
     rng: np.random.Generator,
@@ -251,7 +254,7 @@ def _scene(
         for i in np.nonzero(seen[:, j])[0]:
             _fill_vehicle(frame_tracks.tracks.add(), int(track_ids[i]), obs, int(i), j)
         _fill_vehicle((scene.past_ego_track if j < PAST else scene.future_ego_track).add(), 0, states, e, j)
-    _add_pedestrians(scene, peds, (x[e], y[e]), style, cond, cfg, rng)
+    _add_pedestrians(scene, peds, (x[e], y[e]), origin, cond, cfg, rng)
     for i, row in zip(req, tag_lists(tags)):
         r = scene.prediction_requests.add()
         r.track_id = int(track_ids[i])
@@ -268,10 +271,10 @@ def _scene(
             sec = lights.sections.add()
             sec.id = sid
             sec.state = light_state(state[link]) if state is not None and link < len(state) else pb.STATE_UNKNOWN
-    tags_dict = {"day_time": cond.day_time, "season": cond.season, "track": style.track,
+    tags_dict = {"day_time": cond.day_time, "season": cond.season, "track": track,
                  "sun_phase": cond.sun_phase, "precipitation": cond.precipitation}
     st = scene.scene_tags
-    st.day_time, st.season, st.track = pb.DayTimeTag.Value(cond.day_time), pb.SeasonTag.Value(cond.season), pb.Track.Value(style.track)
+    st.day_time, st.season, st.track = pb.DayTimeTag.Value(cond.day_time), pb.SeasonTag.Value(cond.season), pb.Track.Value(track)
     st.sun_phase, st.precipitation = pb.SunPhaseTag.Value(cond.sun_phase), pb.Precipitation.Value(cond.precipitation)
     return CutScene(scene.id, scene.SerializeToString(), tags_dict, len(req), tuple(int(c) for c in tags.sum(axis=0)))
 
@@ -280,7 +283,7 @@ def _add_pedestrians(
     scene: pb.Scene,
     peds: dict[str, np.ndarray],
     ego_xy: tuple[np.ndarray, np.ndarray],
-    style: CityStyle,
+    origin: np.ndarray,
     cond: Conditions,
     cfg: CutConfig,
     rng: np.random.Generator,
@@ -290,8 +293,8 @@ def _add_pedestrians(
         for j in range(WINDOW):
             (scene.past_pedestrian_tracks if j < PAST else scene.future_pedestrian_tracks).add()
         return
-    x = peds["x"] + style.origin_m[0]
-    y = peds["y"] + style.origin_m[1]
+    x = peds["x"] + origin[0]
+    y = peds["y"] + origin[1]
     d = np.hypot(x - ego_xy[0][None, :], y - ego_xy[1][None, :])
     near = np.nonzero(np.nanmin(np.where(np.isnan(d), np.inf, d), axis=1) <= cfg.agent_radius_m)[0]
     yaw = sumo_angle_to_yaw(peds["angle"][near])
