@@ -160,7 +160,8 @@ def draw_district(style: CityStyle, index: int, rng: np.random.Generator) -> Dis
         control="priority" if family == "roundabouts" else _pick(rng, style.controls),
         control_purity=style.control_purity,
         lanes=lanes,
-        random_lanes=bool(rng.random() < style.random_lanes_share) and lanes > 1,
+        # netgenerate draws random lane counts; the roundabout builder keeps them fixed
+        random_lanes=bool(rng.random() < style.random_lanes_share) and lanes > 1 and family != "roundabouts",
         lane_width_m=round(_u(rng, style.lane_width_m), 2),
         speed_limit_ms=round(speed_kmh / 3.6, 2),
         turn_pocket_m=round(pocket, 1) if pocket >= 15.0 else 0.0,

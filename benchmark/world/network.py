@@ -52,8 +52,6 @@ def _street_options(d: District) -> list[str]:
         "--default.lanewidth", f"{d.lane_width_m}",
         "--default.junctions.type", d.control,
     ]
-    if d.random_lanes:
-        opts.append("--random-lanenumber")
     if d.turn_pocket_m > 0:
         opts += ["--turn-lanes", "1", "--turn-lanes.length", f"{d.turn_pocket_m}"]
     return opts
@@ -83,6 +81,7 @@ def build_network(district: District, style: CityStyle, seed: int, out_dir: Path
     else:
         run_checked(
             [binary("netgenerate"), *district.layout_args, *_DETAIL, *_PEDESTRIANS, *_street_options(district),
+             *(["--random-lanenumber"] if district.random_lanes else []),
              *_tls_options(district), "--seed", str(seed), "-o", "generated.net.xml", "--plain-output-prefix", PLAIN],
             out_dir, f"netgenerate for district {district.name}",
         )
@@ -97,6 +96,7 @@ def build_network(district: District, style: CityStyle, seed: int, out_dir: Path
         args.append("--lefthand")
     run_checked(args, out_dir, f"netconvert for district {district.name}")
     net = out_dir / NET_FILE
+    (out_dir / "generated.net.xml").unlink(missing_ok=True)  # netgenerate's own build, superseded
     randomise_tls_offsets(net, rng)
     return net
 

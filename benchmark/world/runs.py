@@ -22,7 +22,7 @@ from benchmark.world.cities import city
 from benchmark.world.citymap import CityMap, read_city_map
 from benchmark.world.districts import District, RoundaboutGrid, draw_district
 from benchmark.world.demand import write_demand
-from benchmark.world.network import build_network
+from benchmark.world.network import NET_FILE, build_network
 from benchmark.world.presets import Preset
 from benchmark.world.scenes import cut_run
 from benchmark.world.simulate import load_recording, run_sumo
@@ -132,7 +132,7 @@ def execute_run(spec: RunSpec, preset: Preset, staging: Path) -> dict[str, objec
     district = read_district(staging, spec.district_name)
     city_dir = staging / "cities" / spec.district_name
     city_map: CityMap = pickle.loads((city_dir / CITY_MAP_FILE).read_bytes())
-    net = next(city_dir.glob("*.net.xml"))
+    net = city_dir / NET_FILE
     end_s = preset.warmup_s + spec.record_s + 10.0  # the last window needs its full 10 s
     timings: dict[str, float] = {}
     t = time.perf_counter()

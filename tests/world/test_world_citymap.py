@@ -10,6 +10,7 @@ import pytest
 from benchmark.formats import shifts_pb2 as pb
 from benchmark.world.cities import city
 from benchmark.world.citymap import CityMap, buffer_polyline, light_state, path_graph, read_city_map, road_polygons
+from benchmark.world.districts import District
 from benchmark.world.network import build_network
 
 
@@ -48,12 +49,40 @@ def test_road_polygons_are_clipped_to_the_crop():
     assert ring[:, 0].min() >= 79.0 and ring[:, 0].max() <= 121.0
 
 
+ORIGIN = (12000.0, 8000.0)
+
+
+def signalised_grid(rotation_deg: float = 0.0) -> District:
+    """A 6 x 6 grid of 150 m blocks, every junction signalised, two lanes and left-turn pockets."""
+    return District(
+        track="Moscow", index=0, family="grid",
+        layout_args=("--grid", "--grid.number", "6", "--grid.length", "150", "--grid.attach-length", "80"),
+        roundabouts=None, control="traffic_light", control_purity=1.0, lanes=2, random_lanes=False,
+        lane_width_m=3.5, speed_limit_ms=13.89, turn_pocket_m=30.0, tls_cycle_s=80, rotation_deg=rotation_deg,
+        curve=0.0, vehicles_per_km_h=150.0, origin_m=ORIGIN,
+    )
+
+
 @pytest.fixture(scope="module")
 def moscow(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, CityMap]:
     pytest.importorskip("sumo")
     folder = tmp_path_factory.mktemp("moscow")
-    net = build_network(city("Moscow"), 3, folder)
-    return net, read_city_map(net, city("Moscow").origin_m)
+    net = build_network(signalised_grid(), city("Moscow"), 3, folder)
+    return net, read_city_map(net, ORIGIN)
+
+
+def _lane_directions_deg(m: CityMap) -> np.ndarray:
+    """Direction of every normal lane's first segment, degrees in [0, 90) (a grid's axes fold onto one value)."""
+    d = np.array([c[-1] - c[0] for c in m.lane_centers if len(c) == 2])
+    return np.degrees(np.arctan2(d[:, 1], d[:, 0])) % 90.0
+
+
+def test_a_rotated_district_is_rotated(tmp_path: Path):
+    pytest.importorskip("sumo")
+    net = build_network(signalised_grid(rotation_deg=30.0), city("Moscow"), 3, tmp_path)
+    folded = _lane_directions_deg(read_city_map(net, ORIGIN))
+    # straight lanes of an axis-aligned grid fold onto 0 deg; rotated by 30 deg they fold onto 30
+    assert np.median(np.abs(folded - 30.0)) < 1.0
 
 
 def test_traffic_light_offsets_are_randomised(moscow):
@@ -73,7 +102,7 @@ def test_signalised_city_map(moscow):
     assert 0.05 < m.lane_gives_way.mean() < 0.6
     assert (m.crosswalk_section > 0).all()
     # coordinates carry the city's origin
-    assert m.lane_box[:, 0].min() > city("Moscow").origin_m[0] - 50
+    assert m.lane_box[:, 0].min() > ORIGIN[0] - 50
 
 
 def test_path_graph_of_a_crop(moscow):

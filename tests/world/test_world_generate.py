@@ -12,7 +12,7 @@ from benchmark.errors import BenchmarkError
 from benchmark.formats import shifts_pb2 as pb
 from benchmark.world.generate import GenerationInterrupted, generate, plan_runs
 from benchmark.world.presets import preset
-from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_city
+from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_district
 
 SPLITS = ("train", "development", "evaluation")
 
@@ -86,7 +86,7 @@ def test_other_seed_other_scenes_and_same_seed_same_bytes(tiny_root: Path, tmp_p
     p = preset("tiny")
     spec0 = plan_runs(p, 0)[0]
     staging = tmp_path / "staging"
-    prepare_city(spec0.track, derive_seed(0, "net", spec0.track), staging)
+    prepare_district(spec0.track, spec0.district, 0, staging)
     again = execute_run(spec0, p, staging)
     run_dir = staging / "runs" / spec0.key
     ids = sorted(f.stem for f in (run_dir / "scenes").glob("*.pb"))
@@ -94,7 +94,8 @@ def test_other_seed_other_scenes_and_same_seed_same_bytes(tiny_root: Path, tmp_p
     for sid in ids:  # the same run again reproduces the published scene bytes
         published = next(tiny_root.glob(f"train_pb/*/{sid}.pb"))
         assert (run_dir / "scenes" / f"{sid}.pb").read_bytes() == published.read_bytes()
-    other = RunSpec(spec0.split, spec0.track, spec0.precipitation, spec0.index, derive_seed(1, "run", spec0.key))
+    other = RunSpec(spec0.split, spec0.track, spec0.precipitation, spec0.district, spec0.index,
+                    derive_seed(1, "run", spec0.key), spec0.record_s)
     staging_other = tmp_path / "other"
     shutil.copytree(staging / "cities", staging_other / "cities")
     execute_run(other, p, staging_other)

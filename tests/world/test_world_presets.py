@@ -31,7 +31,7 @@ def test_bad_fleet_is_rejected():
 
 def test_default_root_honours_xdg(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    assert default_root("small") == tmp_path / "shifts-bench" / "small-v1"
+    assert default_root("small") == tmp_path / "shifts-bench" / "small-v2"
 
 
 def test_unknown_preset_name():
