@@ -22,6 +22,7 @@ def generate_command(
     seed: int = typer.Option(0, help="Global seed; the same seed gives byte-identical scenes."),
     workers: Optional[int] = typer.Option(None, help="Simulation processes; default the number of cores."),
     progress: bool = typer.Option(True, help="Show progress bars."),
+    ladder: bool = typer.Option(False, help="Also write the shift-severity ladder under OUT/ladder (docs/world.md)."),
 ) -> None:
     """Simulate the benchmark with SUMO (resumable: rerun after an interruption to continue)."""
     from benchmark.world.generate import generate
@@ -29,9 +30,9 @@ def generate_command(
 
     if progress:
         with rich_progress() as report:
-            root = generate(preset, out, seed=seed, workers=workers, progress=report)
+            root = generate(preset, out, seed=seed, workers=workers, progress=report, ladder=ladder)
     else:
-        root = generate(preset, out, seed=seed, workers=workers)
+        root = generate(preset, out, seed=seed, workers=workers, ladder=ladder)
     manifest = json.loads((root / "manifest.json").read_text(encoding="utf-8"))
     table = Table(title=f"{root} (preset {preset}, seed {seed})")
     for col in ("split", "scenes", "requests", "rejected windows"):
@@ -39,6 +40,9 @@ def generate_command(
     for split, c in manifest["splits"].items():
         rej = ", ".join(f"{k} {v}" for k, v in manifest["rejections"][split].items()) or "-"
         table.add_row(split, str(c["scenes"]), str(c["requests"]), rej)
+    for folder, c in manifest.get("ladder", {}).get("levels", {}).items():
+        rej = ", ".join(f"{k} {v}" for k, v in manifest["ladder"]["rejections"][folder].items()) or "-"
+        table.add_row(f"ladder {folder}", str(c["scenes"]), str(c["requests"]), rej)
     _console.print(table)
     t = manifest["timings"]
     _console.print(
@@ -51,10 +55,15 @@ def stats_command(
     root: Path = typer.Argument(..., help="A dataset folder (generated or a Shifts download)."),
     csv: Optional[Path] = typer.Option(None, help="Also write the table as CSV here."),
 ) -> None:
-    """Per split and track: requests, speeds, accelerations, tag shares, agents, constant-velocity ADE."""
-    from benchmark.world.stats import dataset_stats
+    """Per split and track: requests, speeds, accelerations, tag shares, agents, constant-velocity ADE.
+
+    For a generated folder also what each city is made of: layout families, junction controls, lanes,
+    widths and speed limits of its districts, weighted by requests.
+    """
+    from benchmark.world.stats import dataset_stats, district_stats
 
     frame = dataset_stats(root)
+    made_of = district_stats(root) if (root / "manifest.json").exists() else None
     if csv is not None:
         from benchmark.io import atomic_path
 
@@ -62,3 +71,7 @@ def stats_command(
             frame.to_csv(tmp, index=False)
     # a plain fixed-width table: 18 columns do not fit a rich table in a terminal
     _console.print(frame.to_string(index=False, float_format=lambda v: f"{v:.3g}"), markup=False, soft_wrap=True)
+    if made_of is not None:
+        shares = made_of.drop(columns=[c for c in made_of.columns if c.endswith(("_min", "_max"))])
+        _console.print("\nwhat each city is made of (shares of requests; means weighted by requests):", markup=False)
+        _console.print(shares.to_string(index=False, float_format=lambda v: f"{v:.2f}"), markup=False, soft_wrap=True)

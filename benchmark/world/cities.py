@@ -106,6 +106,8 @@ class CityStyle:
     Attributes:
         track: the Shifts ``Track`` enum name written into every scene's tags.
         summary: one line for the documentation table.
+        name: the style's key in :data:`CITIES` or :data:`LADDER_CITIES`; the track unless it is a
+            variant of a city (the severe level of the shift ladder).
         families: probability of each layout family in :data:`FAMILIES`; sums to 1.
         controls: junction control mix (:data:`CONTROLS` with probabilities); a district draws its
             dominant control from it, and each of its junctions keeps that control with probability
@@ -156,8 +158,11 @@ class CityStyle:
     tls_cycle_s: tuple[int, int] = (60, 100)
     geometry: Geometry = field(default_factory=Geometry)
     lefthand: bool = False
+    name: str = ""
 
     def __post_init__(self) -> None:
+        if not self.name:
+            object.__setattr__(self, "name", self.track)
         for what, table, known in (("fleet", self.fleet, VEHICLE_CLASSES), ("families", self.families, FAMILIES),
                                    ("controls", self.controls, CONTROLS)):
             total = sum(p for _, p in table)
@@ -306,9 +311,42 @@ CITIES: dict[str, CityStyle] = {
 }
 
 
-def city(track: str) -> CityStyle:
-    """The style of ``track``, raising with the list of known tracks when it is unknown."""
-    try:
-        return CITIES[track]
-    except KeyError:
-        raise BenchmarkError(f"unknown city {track!r}; known: {', '.join(CITIES)}") from None
+# Cities only the shift-severity ladder visits: families, rules and drivers never seen in training.
+LADDER_CITIES: dict[str, CityStyle] = {
+    c.name: c
+    for c in (
+        CityStyle(
+            track="TelAviv",
+            name="TelAviv-severe",
+            summary="left-hand traffic, very narrow lanes, tangled sharp-angled streets, right before left, "
+                    "aggressive drivers",
+            families=(("grid", 0.0), ("arterial", 0.0), ("radial", 0.0), ("organic", 0.7),
+                      ("roundabouts", 0.3), ("sparse", 0.0)),
+            controls=(("traffic_light", 0.0), ("priority", 0.2), ("allway_stop", 0.2), ("right_before_left", 0.6)),
+            lanes=(1, 1),
+            arterial_lanes=(2, 2),
+            lane_width_m=(2.6, 2.9),
+            speed_kmh=(30.0, 50.0),
+            arterial_speed_kmh=(50.0, 50.0),
+            vehicles_per_km_h=(60.0, 100.0),
+            pedestrians_per_km_h=100.0,
+            fleet=(("car", 0.70), ("suv", 0.05), ("van", 0.15), ("truck", 0.05), ("bus", 0.05)),
+            speed_factor=1.25,
+            speed_dev=0.2,
+            accel_scale=1.5,
+            tau_s=0.7,
+            sigma=0.6,
+            lefthand=True,
+            geometry=Geometry(organic_distance_m=(40.0, 110.0), organic_min_angle_deg=(15.0, 30.0),
+                              curve=(0.1, 0.25), roundabout_radius_m=(8.0, 12.0)),
+        ),
+    )
+}
+
+
+def city(name: str) -> CityStyle:
+    """The style called ``name`` (a track, or a ladder variant), raising with the known names otherwise."""
+    found = CITIES.get(name) or LADDER_CITIES.get(name)
+    if found is None:
+        raise BenchmarkError(f"unknown city {name!r}; known: {', '.join([*CITIES, *LADDER_CITIES])}")
+    return found

@@ -42,7 +42,7 @@ class District:
     """One road network of a city.
 
     Attributes:
-        track: the city (Shifts track name).
+        track: the city style's name (a Shifts track name, or a ladder variant such as ``TelAviv-severe``).
         index: the district's number within its city.
         family: layout family (:data:`benchmark.world.cities.FAMILIES`).
         layout_args: netgenerate options of the layout (empty for roundabouts).
@@ -151,7 +151,7 @@ def draw_district(style: CityStyle, index: int, rng: np.random.Generator) -> Dis
     pocket = _u(rng, style.turn_pocket_m) if family in ("grid", "arterial") else 0.0
     cycle = style.tls_cycle_s
     return District(
-        track=style.track,
+        track=style.name,
         index=index,
         family=family,
         layout_args=layout_args,

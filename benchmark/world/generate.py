@@ -31,8 +31,9 @@ from pathlib import Path
 from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_write_text
 from benchmark.provenance import provenance
+from benchmark.world.ladder import LADDER_DIR, LADDER_FILE, LADDER_SCHEMA_VERSION, LEVELS, ladder_plan
 from benchmark.world.presets import DATA_VERSION, SPLITS, Preset, preset as get_preset
-from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_district, read_index
+from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_district, read_district, read_index
 from benchmark.world.sumo_tools import sumo_version
 
 log = logging.getLogger(__name__)
@@ -48,10 +49,11 @@ class GenerationInterrupted(BenchmarkError):
     """Raised when generation stops early on request (``stop_after_runs``); rerun to resume."""
 
 
-def plan_runs(p: Preset, seed: int) -> list[RunSpec]:
-    """Every run of preset ``p`` with its seed derived from ``seed`` and the run's name."""
+def plan_runs(p: Preset, seed: int, ladder: bool = False) -> list[RunSpec]:
+    """Every run of preset ``p`` (and of its shift ladder) with its seed derived from ``seed`` and the run's name."""
+    plan = p.plan() + (ladder_plan(p) if ladder else [])
     return [RunSpec(split, track, w, d, i, derive_seed(seed, "run", split, track, d, w, i), record_s)
-            for split, track, w, d, i, record_s in p.plan()]
+            for split, track, w, d, i, record_s in plan]
 
 
 def _check_plan(staging: Path, p: Preset, seed: int) -> None:
@@ -75,43 +77,60 @@ def _link_or_copy(src: Path, dst: Path) -> None:
         shutil.copyfile(src, dst)
 
 
+def _assemble_folder(staging: Path, specs: list[RunSpec], pb_dir: Path, tags_file: Path,
+                     shard_size: int) -> dict[str, object]:
+    """Write one scene folder and its tags file from the committed runs ``specs``; returns its counts."""
+    entries = []
+    for spec in specs:
+        run_dir = staging / "runs" / spec.key
+        entries += [(e, run_dir) for e in read_index(run_dir)]
+    entries.sort(key=lambda er: str(er[0]["id"]))
+    partial = pb_dir.with_name(pb_dir.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    lines = []
+    per_track: Counter[str] = Counter()
+    per_track_requests: Counter[str] = Counter()
+    for i, (e, run_dir) in enumerate(entries):
+        shard = partial / f"{i // shard_size:03d}"
+        if i % shard_size == 0:
+            shard.mkdir()
+        _link_or_copy(run_dir / "scenes" / f"{e['id']}.pb", shard / f"{e['id']}.pb")
+        lines.append(json.dumps(e["tags"]))
+        name = f"{e['tags']['track']}/{e['tags']['precipitation']}"
+        per_track[name] += 1
+        per_track_requests[name] += int(e["requests"])  # type: ignore[arg-type]
+    if pb_dir.exists():
+        shutil.rmtree(pb_dir)
+    partial.rename(pb_dir)
+    atomic_write_text(tags_file, "".join(line + "\n" for line in lines))
+    return {
+        "scenes": len(entries),
+        "requests": sum(per_track_requests.values()),
+        "by_track_precipitation": {k: {"scenes": per_track[k], "requests": per_track_requests[k]}
+                                   for k in sorted(per_track)},
+    }
+
+
 def _assemble(root: Path, p: Preset, specs: list[RunSpec]) -> dict[str, dict[str, object]]:
     """Write the split folders and tags files from the committed runs; returns per-split counts."""
-    staging = root / STAGING
+    return {split: _assemble_folder(root / STAGING, [s for s in specs if s.split == split], root / f"{split}_pb",
+                                    root / f"{split}_tags.txt", p.shard_size)
+            for split in SPLITS}
+
+
+def _assemble_ladder(root: Path, p: Preset, specs: list[RunSpec]) -> dict[str, dict[str, object]]:
+    """Write every ladder level's folder and ``ladder.json``; returns per-level counts."""
     counts: dict[str, dict[str, object]] = {}
-    for split in SPLITS:
-        entries = []
-        for spec in specs:
-            if spec.split == split:
-                run_dir = staging / "runs" / spec.key
-                entries += [(e, run_dir) for e in read_index(run_dir)]
-        entries.sort(key=lambda er: str(er[0]["id"]))
-        final = root / f"{split}_pb"
-        partial = root / f"{split}_pb.partial"
-        shutil.rmtree(partial, ignore_errors=True)
-        partial.mkdir()
-        lines = []
-        per_track: Counter[str] = Counter()
-        per_track_requests: Counter[str] = Counter()
-        for i, (e, run_dir) in enumerate(entries):
-            shard = partial / f"{i // p.shard_size:03d}"
-            if i % p.shard_size == 0:
-                shard.mkdir()
-            _link_or_copy(run_dir / "scenes" / f"{e['id']}.pb", shard / f"{e['id']}.pb")
-            lines.append(json.dumps(e["tags"]))
-            name = f"{e['tags']['track']}/{e['tags']['precipitation']}"
-            per_track[name] += 1
-            per_track_requests[name] += int(e["requests"])  # type: ignore[arg-type]
-        if final.exists():
-            shutil.rmtree(final)
-        partial.rename(final)
-        atomic_write_text(root / f"{split}_tags.txt", "".join(line + "\n" for line in lines))
-        counts[split] = {
-            "scenes": len(entries),
-            "requests": sum(per_track_requests.values()),
-            "by_track_precipitation": {k: {"scenes": per_track[k], "requests": per_track_requests[k]}
-                                       for k in sorted(per_track)},
-        }
+    for lv in LEVELS:
+        level_root = root / LADDER_DIR / lv.folder
+        counts[lv.folder] = _assemble_folder(root / STAGING, [s for s in specs if s.split == lv.split],
+                                             level_root / "evaluation_pb", level_root / "evaluation_tags.txt",
+                                             p.shard_size)
+    levels = [{"level": lv.level, "name": lv.name, "folder": lv.folder, "description": lv.description}
+              for lv in LEVELS]
+    atomic_write_text(root / LADDER_DIR / LADDER_FILE,
+                      json.dumps({"schema_version": LADDER_SCHEMA_VERSION, "levels": levels}, indent=1) + "\n")
     return counts
 
 
@@ -142,6 +161,7 @@ def generate(
     workers: int | None = None,
     progress: ProgressFn | None = None,
     stop_after_runs: int | None = None,
+    ladder: bool = False,
 ) -> Path:
     """Generate (or finish generating) the simulated benchmark.
 
@@ -153,6 +173,8 @@ def generate(
         progress: called as ``progress(stage, done, total)`` for stages ``districts``, ``runs``, ``assemble``.
         stop_after_runs: stop after committing this many new runs, raising
             :class:`GenerationInterrupted` (to test resumption); ``None`` runs to the end.
+        ladder: also write the shift-severity ladder (:mod:`benchmark.world.ladder`) under
+            ``<root>/ladder``; a finished folder without one gets it added, its splits untouched.
 
     Returns:
         The root folder.
@@ -170,12 +192,16 @@ def generate(
                 f"{out} already holds preset {found.get('preset', {}).get('name')!r} seed {found.get('seed')}; "
                 f"asked for preset {p.name!r} seed {seed}"
             )
-        return out
+        if not ladder or (out / LADDER_DIR / LADDER_FILE).exists():
+            return out
+    splits_done = manifest.exists()
     workers = workers or os.cpu_count() or 1
     staging = out / STAGING
     staging.mkdir(parents=True, exist_ok=True)
     _check_plan(staging, p, seed)
-    specs = plan_runs(p, seed)
+    specs = plan_runs(p, seed, ladder)
+    if splits_done:  # only the ladder is missing
+        specs = [s for s in specs if s.split not in SPLITS]
     report = progress or (lambda stage, done, total: None)
     started = time.perf_counter()
 
@@ -204,16 +230,40 @@ def generate(
         raise GenerationInterrupted(f"stopped after {done_runs[0]} of {len(specs)} runs; run again to resume")
 
     report("assemble", 0, 1)
-    counts = _assemble(out, p, specs)
-    report("assemble", 1, 1)
     summaries = [json.loads((staging / "runs" / s.key / "run.json").read_text(encoding="utf-8")) for s in specs]
-    _write_manifest(out, p, seed, workers, counts, summaries, time.perf_counter() - started)
+    drawn = {name: asdict(read_district(staging, name)) for name in sorted({s.district_name for s in specs})}
+    if splits_done:
+        found = json.loads(manifest.read_text(encoding="utf-8"))
+    else:
+        canonical = [s for s in specs if s.split in SPLITS]
+        found = _manifest(p, seed, workers, _assemble(out, p, canonical),
+                          [r for r in summaries if r["split"] in SPLITS], drawn, time.perf_counter() - started)
+    if ladder:
+        found["ladder"] = _ladder_manifest(_assemble_ladder(out, p, specs),
+                                           [r for r in summaries if r["split"] not in SPLITS], drawn)
+    atomic_write_text(manifest, json.dumps(found, indent=1) + "\n")
+    report("assemble", 1, 1)
     shutil.rmtree(staging)
     return out
 
 
-def _write_manifest(out: Path, p: Preset, seed: int, workers: int, counts: dict[str, dict[str, object]],
-                    summaries: list[dict], wall_s: float) -> None:
+def _ladder_manifest(counts: dict[str, dict[str, object]], summaries: list[dict],
+                     districts: dict[str, dict]) -> dict[str, object]:
+    rejected: dict[str, Counter[str]] = {f: Counter() for f in counts}
+    for r in summaries:
+        rejected[r["split"].removeprefix("ladder-")].update(r["rejected"])
+    used = sorted({r["district"] for r in summaries})
+    return {
+        "levels": counts,
+        "rejections": {k: dict(sorted(c.items())) for k, c in rejected.items()},
+        "districts": {name: districts[name] for name in used},
+        "runs": [{k: r[k] for k in ("key", "district", "family", "seed", "scenes", "requests", "rejected")}
+                 for r in summaries],
+    }
+
+
+def _manifest(p: Preset, seed: int, workers: int, counts: dict[str, dict[str, object]],
+              summaries: list[dict], districts: dict[str, dict], wall_s: float) -> dict[str, object]:
     import numpy
     import google.protobuf
 
@@ -233,6 +283,7 @@ def _write_manifest(out: Path, p: Preset, seed: int, workers: int, counts: dict[
                      "python": platform.python_version()},
         "splits": counts,
         "rejections": {s: dict(sorted(c.items())) for s, c in rejected.items()},
+        "districts": {name: districts[name] for name in sorted({r["district"] for r in summaries})},
         "runs": [{k: r[k] for k in ("key", "district", "family", "seed", "scenes", "requests", "rejected", "timings")}
                  for r in summaries],
         # timings differ between machines and runs; nothing else in the folder does
@@ -242,7 +293,7 @@ def _write_manifest(out: Path, p: Preset, seed: int, workers: int, counts: dict[
             "scenes_per_wall_s": round(scenes / max(wall_s, 1e-9), 2),
         },
     }
-    atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=1) + "\n")
+    return manifest
 
 
 def default_root(preset: str) -> Path:

@@ -46,7 +46,7 @@ class RunSpec:
 
     Attributes:
         split: ``train``, ``development`` or ``evaluation``.
-        track: city (Shifts track name).
+        track: the city style (a Shifts track name, or a ladder variant).
         precipitation: weather (Shifts precipitation name).
         district: the district of the city the run simulates.
         index: run number within its (split, track, precipitation, district).
