@@ -9,6 +9,7 @@ import typer
 from rich.console import Console
 
 from benchmark.cli import app, resolve_ground_truth
+from benchmark.errors import BenchmarkError
 
 challenge_app = typer.Typer(help="Run a challenge: publish scenes without futures, keep the ground truth.",
                             no_args_is_help=True)
@@ -30,6 +31,12 @@ Seed = Annotated[int, typer.Option(help="Seed of all resampling.")]
 MinTagCount = Annotated[int, typer.Option(help="Hide per-tag cells with fewer requests than this.")]
 CacheDir = Annotated[Path, typer.Option(help="Where scored submissions are cached.")]
 NoCache = Annotated[bool, typer.Option("--no-cache", help="Score every submission again; write no cache.")]
+LadderRoot = Annotated[Path | None, typer.Option(
+    "--ladder", help="A dataset root with a shift-severity ladder (<root>/ladder/ladder.json): adds its section "
+    "to the page and writes ladder.json and ladder.csv; needs --ladder-submissions.", show_default=False)]
+LadderSubmissions = Annotated[Path | None, typer.Option(
+    "--ladder-submissions", help="Folder of the ladder submissions: <DIR>/<level folder>/<entry>.npz, one file per "
+    "level for every entry.", show_default=False)]
 
 
 def _board(submissions: list[Path] | None, ground_truth: Path | None, n_resamples: int, seed: int, min_tag_count: int,
@@ -63,6 +70,20 @@ def leaderboard_command(
     console.print(f"wrote {', '.join(str(p) for p in paths.values())}", markup=False)
 
 
+def _ladder(root: Path | None, submissions: Path | None, n_resamples: int, seed: int):  # noqa: ANN202
+    """The scored shift-severity ladder, or None without ``--ladder``."""
+    if root is None and submissions is None:
+        return None
+    if root is None or submissions is None:
+        given = "--ladder" if submissions is None else "--ladder-submissions"
+        missing = "--ladder-submissions" if submissions is None else "--ladder"
+        raise BenchmarkError(f"{given} needs {missing} too: the ladder's dataset root and its submissions folder")
+    from benchmark.cli import DEFAULT_WORKERS
+    from benchmark.ladder import read_ladder, score_ladder
+
+    return score_ladder(read_ladder(root), submissions, n_resamples=n_resamples, seed=seed, workers=DEFAULT_WORKERS)
+
+
 @app.command("report")
 def report_command(
     submissions: Submissions = None,
@@ -74,13 +95,21 @@ def report_command(
     min_tag_count: MinTagCount = 30,
     cache_dir: CacheDir = Path(".bench-cache"),
     no_cache: NoCache = False,
+    ladder: LadderRoot = None,
+    ladder_submissions: LadderSubmissions = None,
 ) -> None:
-    """Write the self-contained HTML report (and the tables) for the ranked submissions."""
+    """Write the self-contained HTML report (and the tables) for the ranked submissions.
+
+    With --ladder, every entry of --ladder-submissions is also scored on each shift-severity level, first:
+    a bad ladder stops the command before the leaderboard is scored and before any file is written.
+    """
     from benchmark.report.writers import write_report
 
+    scored_ladder = _ladder(ladder, ladder_submissions, n_resamples, seed)
     board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache)
-    paths = write_report(board, out, title=title)
-    _console().print(f"wrote {paths['html']} ({len(board.entries)} entries)", markup=False)
+    paths = write_report(board, out, title=title, ladder=scored_ladder)
+    extra = "" if scored_ladder is None else f"; ladder {paths['ladder_json']}"
+    _console().print(f"wrote {paths['html']} ({len(board.entries)} entries){extra}", markup=False)
 
 
 @challenge_app.command("prepare")

@@ -24,6 +24,7 @@ from benchmark.report.text import clean_text, esc
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
 
 if TYPE_CHECKING:
+    from benchmark.ladder import LadderResult
     from benchmark.leaderboard import Leaderboard, SubsetTable
 
 
@@ -185,8 +186,15 @@ def _footer(board: Leaderboard) -> str:
             f'({gt.n_shifted} shifted).</p><p>Configuration:</p><pre>{esc(config)}</pre></footer>')
 
 
-def render_html(board: Leaderboard, title: str = "Shifts motion prediction leaderboard") -> str:
-    """The whole report page for ``board`` as one string."""
+def _ladder_section(ladder: LadderResult) -> str:
+    from benchmark.report.ladder import ladder_section  # imported here: that module imports this one
+
+    return ladder_section(ladder)
+
+
+def render_html(board: Leaderboard, title: str = "Shifts motion prediction leaderboard",
+                ladder: LadderResult | None = None) -> str:
+    """The whole report page for ``board`` as one string, with the shift-severity ``ladder`` section when given."""
     labels = {e.entry_id: f"#{i} {e.name}" for i, e in enumerate(board.entries, start=1)}
     curves, horizons = _figures(board, labels)
     cfg = board.config
@@ -208,6 +216,7 @@ def render_html(board: Leaderboard, title: str = "Shifts motion prediction leade
         "retained: a useful uncertainty rejects shifted requests first.</p>",
         curves,
         '<h2 id="horizons">Error by horizon</h2>', horizons,
+        *([] if ladder is None else [_ladder_section(ladder)]),
         '<h2 id="tags">By tag</h2>', _tag_tables(board),
         '<h2 id="entries">Entries</h2>', _entries(board),
         _footer(board),

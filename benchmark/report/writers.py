@@ -24,6 +24,7 @@ from benchmark.report.text import csv_text, markdown_text
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
 
 if TYPE_CHECKING:
+    from benchmark.ladder import LadderResult
     from benchmark.leaderboard import Leaderboard
 
 _ARROW = {"lower": "\u2193", "higher": "\u2191"}
@@ -130,10 +131,10 @@ def rich_tables(board: Leaderboard) -> list[Table]:
     return tables
 
 
-def _write_all(texts: dict[Path, str]) -> dict[str, Path]:
-    for path, text in texts.items():
+def _write_all(texts: dict[str, tuple[Path, str]]) -> dict[str, Path]:
+    for path, text in texts.values():
         atomic_write_text(path, text)
-    return {path.suffix.lstrip("."): path for path in texts}
+    return {key: path for key, (path, _) in texts.items()}
 
 
 def write_tables(board: Leaderboard, out_dir: str | Path) -> dict[str, Path]:
@@ -145,22 +146,32 @@ def write_tables(board: Leaderboard, out_dir: str | Path) -> dict[str, Path]:
         ``{"csv": path, "json": path, "md": path}``.
     """
     out = Path(out_dir)
-    return _write_all({out / "leaderboard.csv": render_csv(board), out / "leaderboard.json": render_json(board),
-                       out / "leaderboard.md": render_markdown(board)})
+    return _write_all({"csv": (out / "leaderboard.csv", render_csv(board)),
+                       "json": (out / "leaderboard.json", render_json(board)),
+                       "md": (out / "leaderboard.md", render_markdown(board))})
 
 
-def write_report(board: Leaderboard, out_dir: str | Path, title: str = "Shifts motion prediction leaderboard"
-                 ) -> dict[str, Path]:
+def write_report(board: Leaderboard, out_dir: str | Path, title: str = "Shifts motion prediction leaderboard",
+                 ladder: LadderResult | None = None) -> dict[str, Path]:
     """The HTML page ``index.html`` and the tables of :func:`write_tables` in ``out_dir``.
 
-    Every output (page, figures, tables) is rendered in memory before the first file is touched, and
-    every file is replaced atomically, so a failure or interruption while rendering leaves the previous
-    report as it was.
+    With a scored shift-severity ``ladder``, the page gets its section and ``ladder.json`` and
+    ``ladder.csv`` are written beside it (see :mod:`benchmark.report.ladder`). Every output (page,
+    figures, tables) is rendered in memory before the first file is touched, and every file is replaced
+    atomically, so a failure or interruption while rendering leaves the previous report as it was.
 
     Returns:
-        ``{"html": path, "csv": path, "json": path, "md": path}``.
+        ``{"html": path, "csv": path, "json": path, "md": path}``, and ``"ladder_json"`` and
+        ``"ladder_csv"`` with a ladder.
     """
     out = Path(out_dir)
-    texts = {out / "index.html": render_html(board, title), out / "leaderboard.csv": render_csv(board),
-             out / "leaderboard.json": render_json(board), out / "leaderboard.md": render_markdown(board)}
+    texts = {"html": (out / "index.html", render_html(board, title, ladder)),
+             "csv": (out / "leaderboard.csv", render_csv(board)),
+             "json": (out / "leaderboard.json", render_json(board)),
+             "md": (out / "leaderboard.md", render_markdown(board))}
+    if ladder is not None:
+        from benchmark.report.ladder import render_ladder_csv, render_ladder_json
+
+        texts |= {"ladder_json": (out / "ladder.json", render_ladder_json(ladder)),
+                  "ladder_csv": (out / "ladder.csv", render_ladder_csv(ladder))}
     return _write_all(texts)
