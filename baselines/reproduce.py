@@ -42,13 +42,15 @@ REFERENCE_ENTRIES = (
 @dataclass(frozen=True)
 class ReproduceResult:
     """What :func:`reproduce` made: the benchmark folder, ground truth, submissions, the ranked
-    leaderboard (:class:`benchmark.leaderboard.Leaderboard`) and the report files."""
+    leaderboard (:class:`benchmark.leaderboard.Leaderboard`), the report files and, with a ladder,
+    its scores (:class:`benchmark.ladder.LadderResult`)."""
 
     data_dir: Path
     ground_truth: Path
     submissions: tuple[Path, ...]
     board: object
     report: dict[str, Path]
+    ladder: object = None
 
 
 def reproduce(
@@ -63,6 +65,7 @@ def reproduce(
     seed: int = 0,
     progress: bool = True,
     on_entry: Callable[[ReferenceEntry, object], None] | None = None,
+    ladder: bool = False,
 ) -> ReproduceResult:
     """Simulate the benchmark, run every reference baseline on it, rank them and write the report.
 
@@ -78,6 +81,9 @@ def reproduce(
         seed: run seed of every baseline and of the leaderboard's resampling.
         progress: progress bars for generation and training.
         on_entry: called with each entry and its :class:`baselines.run.RunResult` as it finishes.
+        ladder: also simulate the shift-severity ladder (first use), predict every entry on each of
+            its levels (``<submissions_dir>/ladder/<level>/<file_stem>.npz``) and add the ladder to
+            the report.
     """
     from baselines.registry import get_baseline
     from baselines.run import run_baseline
@@ -86,7 +92,7 @@ def reproduce(
     from benchmark.world.default import default_ground_truth
     from benchmark.world.generate import ensure_benchmark
 
-    data_dir = Path(ensure_benchmark(preset, root=root, progress=progress))
+    data_dir = Path(ensure_benchmark(preset, root=root, progress=progress, ladder=ladder))
     ground_truth = default_ground_truth(preset, "eval", root=data_dir, progress=progress)
     paths = []
     for entry in REFERENCE_ENTRIES:
@@ -101,6 +107,28 @@ def reproduce(
         if on_entry is not None:
             on_entry(entry, result)
         paths.append(out)
+        if ladder:
+            _predict_ladder(result.trained, data_dir, Path(submissions_dir) / "ladder", entry, device)
+    ladder_result = None
+    if ladder:
+        from benchmark.ladder import read_ladder, score_ladder
+
+        ladder_result = score_ladder(read_ladder(data_dir), Path(submissions_dir) / "ladder", seed=seed)
     board = leaderboard(paths, ground_truth=ground_truth, config=LeaderboardConfig(seed=seed))
-    report = write_report(board, report_dir, title=f"Shifts motion prediction: simulated {preset} benchmark")
-    return ReproduceResult(data_dir, ground_truth, tuple(paths), board, report)
+    report = write_report(board, report_dir, title=f"Shifts motion prediction: simulated {preset} benchmark",
+                          ladder=ladder_result)
+    return ReproduceResult(data_dir, ground_truth, tuple(paths), board, report, ladder_result)
+
+
+def _predict_ladder(trained, data_dir: Path, out_dir: Path, entry: ReferenceEntry, device: str) -> None:  # noqa: ANN001
+    """Write ``entry``'s submission of every ladder level of ``data_dir`` under ``out_dir/<level folder>``."""
+    from baselines.predict import predict_dataset
+    from baselines.run import open_split, write_submission
+    from benchmark.ladder import read_ladder
+
+    predictor = trained.predictor(device)
+    metadata = {"team": entry.team, "method": entry.baseline, "preset": trained.preset}
+    for level in read_ladder(data_dir).levels:
+        data = open_split(level.path, "evaluation", raster=trained.spec.needs_raster)
+        prediction = predict_dataset(predictor, data, metadata=metadata)
+        write_submission(prediction, out_dir / level.folder / f"{entry.file_stem}.npz")

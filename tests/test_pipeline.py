@@ -47,9 +47,15 @@ def test_scoring_commands_without_ground_truth_use_the_default_benchmark(monkeyp
 def test_reproduce_on_the_tiny_benchmark_writes_three_ranked_entries_and_a_report(tiny_copy, tmp_path):
     pytest.importorskip("torch")
     from baselines.reproduce import REFERENCE_ENTRIES, reproduce
+    from benchmark.world.ladder import LEVELS
 
     result = reproduce(preset="tiny", root=tiny_copy, submissions_dir=tmp_path / "subs", report_dir=tmp_path / "report",
-                       runs_dir=tmp_path / "runs", progress=False)
+                       runs_dir=tmp_path / "runs", progress=False, ladder=True)
+    # every entry on every level of the shift ladder, and the ladder in the report
+    for lv in LEVELS:
+        assert sorted(p.name for p in (tmp_path / "subs" / "ladder" / lv.folder).glob("*.npz")) == sorted(
+            f"{e.file_stem}.npz" for e in REFERENCE_ENTRIES)
+    assert {s.entry_id for s in result.ladder.scores} == {e.file_stem for e in REFERENCE_ENTRIES}
     assert [p.name for p in result.submissions] == [f"{e.file_stem}.npz" for e in REFERENCE_ENTRIES]
     gt = load_ground_truth(result.ground_truth)
     for path, entry in zip(result.submissions, REFERENCE_ENTRIES):
@@ -59,3 +65,4 @@ def test_reproduce_on_the_tiny_benchmark_writes_three_ranked_entries_and_a_repor
     html = result.report["html"].read_text(encoding="utf-8")
     for entry in REFERENCE_ENTRIES:
         assert entry.file_stem in html
+    assert "Shift-severity ladder" in html

@@ -24,6 +24,7 @@ def reproduce_command(
         int | None, typer.Option("--epochs", help="Training epochs of the learned baselines (default: their presets').")
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every baseline run and of the resampling.")] = 0,
+    ladder: Annotated[bool, typer.Option("--ladder", help="Also score every baseline on the shift-severity ladder.")] = False,
 ) -> None:
     """Simulate the benchmark (first use), run every baseline on it, rank them and write the HTML report."""
     if device not in ("cpu", "cuda"):
@@ -38,7 +39,7 @@ def reproduce_command(
         console.print(f"{entry.baseline}: wrote {result.submission_path} {shown}", markup=False)
 
     result = reproduce(preset=preset, submissions_dir=submissions_dir, report_dir=out, runs_dir=runs_dir,
-                       device=device, epochs=epochs, seed=seed, on_entry=announce)
+                       device=device, epochs=epochs, seed=seed, on_entry=announce, ladder=ladder)
     from benchmark.report.writers import rich_tables
 
     for table in rich_tables(result.board):

@@ -63,7 +63,9 @@ def stats_command(
     from benchmark.world.stats import dataset_stats, district_stats
 
     frame = dataset_stats(root)
-    made_of = district_stats(root) if (root / "manifest.json").exists() else None
+    manifest_file = root / "manifest.json"
+    listed = manifest_file.exists() and "districts" in json.loads(manifest_file.read_text(encoding="utf-8"))
+    made_of = district_stats(root) if listed else None
     if csv is not None:
         from benchmark.io import atomic_path
 

@@ -303,7 +303,8 @@ def default_root(preset: str) -> Path:
 
 
 def ensure_benchmark(
-    preset: str = "default", root: str | os.PathLike[str] | None = None, workers: int | None = None, progress: bool = True
+    preset: str = "default", root: str | os.PathLike[str] | None = None, workers: int | None = None,
+    progress: bool = True, ladder: bool = False,
 ) -> Path:
     """The folder of the simulated benchmark ``preset``, generating it on first use.
 
@@ -312,17 +313,19 @@ def ensure_benchmark(
         root: folder to use; default :func:`default_root`.
         workers: processes for a generation; default the number of cores.
         progress: show rich progress bars on stderr while generating.
+        ladder: also make sure the shift-severity ladder is there (added to a finished folder).
 
     Returns:
-        The folder, holding ``manifest.json`` and the three splits.
+        The folder, holding ``manifest.json`` and the three splits (and ``ladder/``).
     """
     out = Path(root) if root is not None else default_root(preset)
-    if (out / MANIFEST).exists():
+    if (out / MANIFEST).exists() and (not ladder or (out / LADDER_DIR / LADDER_FILE).exists()):
         return out
-    log.warning("generating the simulated benchmark %r into %s (first use)", preset, out)
+    log.warning("generating the simulated benchmark %r%s into %s (first use)", preset,
+                " with its shift ladder" if ladder else "", out)
     if not progress:
-        return generate(preset, out, workers=workers)
+        return generate(preset, out, workers=workers, ladder=ladder)
     from benchmark.world.progress import rich_progress
 
     with rich_progress() as report:
-        return generate(preset, out, workers=workers, progress=report)
+        return generate(preset, out, workers=workers, progress=report, ladder=ladder)

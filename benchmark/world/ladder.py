@@ -35,6 +35,7 @@ class Level:
         cities: city styles simulated (keys of ``CITIES`` or ``LADDER_CITIES``).
         weathers: precipitations simulated.
         moscow_districts: whether runs use the training districts (else fresh districts of each city).
+        runs_factor: multiplies the level's runs per (city, weather) (sparse levels record more).
     """
 
     level: int
@@ -43,6 +44,7 @@ class Level:
     cities: tuple[str, ...]
     weathers: tuple[str, ...]
     moscow_districts: bool = False
+    runs_factor: int = 1
 
     @property
     def folder(self) -> str:
@@ -65,7 +67,7 @@ LEVELS: tuple[Level, ...] = (
           EVAL_SHIFTED_TRACKS, ("kNoPrecipitation", "kRain", "kSnow")),
     Level(3, "severe", "left-hand traffic on tangled sharp-angled streets with very narrow lanes, right "
           "before left and aggressive drivers, under rain and snow (families and rules never seen in training)",
-          ("TelAviv-severe",), ("kRain", "kSnow")),
+          ("TelAviv-severe",), ("kRain", "kSnow"), runs_factor=3),
 )
 
 
@@ -74,7 +76,7 @@ def ladder_plan(p: Preset) -> list[tuple[str, str, str, int, int, float]]:
 
     Levels on Moscow make ``in_distribution_runs`` runs per weather on the training districts
     (starting past those of development and evaluation); the other levels make ``shifted_runs``
-    runs per (city, weather), each on a fresh district.
+    runs (times the level's ``runs_factor``) per (city, weather), each on a fresh district.
     """
     runs: list[tuple[str, str, str, int, int, float]] = []
     n = p.moscow_districts
@@ -86,6 +88,7 @@ def ladder_plan(p: Preset) -> list[tuple[str, str, str, int, int, float]]:
                     districts = [(3 * (k + j * count) + 2) % n for k in range(count)]
                     runs += [(lv.split, c, w, d, districts[:k].count(d), p.in_record_s) for k, d in enumerate(districts)]
                 else:
-                    runs += [(lv.split, c, w, FRESH_DISTRICTS + j * p.shifted_runs + i, 0, p.shifted_record_s)
-                             for i in range(p.shifted_runs)]
+                    count = p.shifted_runs * lv.runs_factor
+                    runs += [(lv.split, c, w, FRESH_DISTRICTS + j * count + i, 0, p.shifted_record_s)
+                             for i in range(count)]
     return runs

@@ -92,8 +92,8 @@ PRESETS: dict[str, Preset] = {
             train_record_s=20.0, in_record_s=30.0, shifted_record_s=30.0,
         ),
         Preset(
-            name="default", moscow_districts=40, train_runs=40, in_distribution_runs=10, shifted_runs=2,
-            warmup_s=150.0, train_record_s=110.0, in_record_s=60.0, shifted_record_s=100.0,
+            name="default", moscow_districts=40, train_runs=40, in_distribution_runs=10, shifted_runs=3,
+            warmup_s=150.0, train_record_s=170.0, in_record_s=60.0, shifted_record_s=100.0,
         ),
     )
 }
