@@ -22,7 +22,7 @@ from pathlib import Path
 # (low, high) ranges of shifted / in-distribution ratios on real Shifts, RIP baselines (paper Tables 6, 7)
 SHIFTS_EVAL = {"min_ade": (1.24, 1.31), "cnll": (1.50, 1.65), "ood_roc_auc": (0.49, 0.54)}
 SHIFTS_DEV = {"min_ade": (1.09, 1.17), "cnll": (1.42, 1.65), "ood_roc_auc": (None, None)}
-# calibration targets of the learned cnn entry and of the dataset
+# calibration targets of the learned cnn entry (`cpu` preset) and of the dataset
 TARGETS = {"min_ade": (1.1, 1.6), "cnll": (1.3, 2.5), "ood_roc_auc": (None, 0.65), "cv_ade": (1.15, None),
            "turn_or_stop": (0.15, None), "district_share": (None, 0.10)}
 
@@ -66,17 +66,22 @@ def main() -> None:
     if args.submissions:
         gt = ground_truth_for(data, args.split)
         for path in args.submissions:
-            result = evaluate(load_submission(path, ground_truth=gt), gt, n_resamples=0)
+            sub = load_submission(path, ground_truth=gt)
+            result = evaluate(sub, gt, n_resamples=0)
             ins, shifted = result.subsets["in_distribution"], result.subsets["shifted"]
-            print(f"{path.name} (n = {ins.n} in, {shifted.n} shifted)")
+            method = sub.metadata.get("method", "?") if isinstance(sub.metadata, dict) else "?"
+            # the targets are set for the cnn entry; other entries are shown for comparison
+            calibrated = method == "cnn"
+            print(f"{path.name} ({method}; n = {ins.n} in, {shifted.n} shifted)")
+
+            def row(label: str, a: str, b: str, value: float, key: str, digits: int = 2) -> None:
+                target = f"{_fmt_range(TARGETS[key]):>10s} {_ok(value, TARGETS[key])}" if calibrated else f"{'':>10s}"
+                print(f"  {label:26s} {a:>9s} {b:>9s} {value:7.{digits}f} {_fmt_range(real[key]):>12s} {target}")
+
             for name in ("min_ade", "cnll"):
                 a, b = ins.metrics[name].mean, shifted.metrics[name].mean
-                ratio = b / a
-                print(f"  {name:26s} {a:9.3f} {b:9.3f} {ratio:7.2f} {_fmt_range(real[name]):>12s} "
-                      f"{_fmt_range(TARGETS[name]):>10s} {_ok(ratio, TARGETS[name])}")
-            auc = result.subsets["full"].ood_roc_auc
-            print(f"  {'OOD ROC-AUC of U':26s} {'':9s} {'':9s} {auc:7.3f} {_fmt_range(real['ood_roc_auc']):>12s} "
-                  f"{_fmt_range(TARGETS['ood_roc_auc']):>10s} {_ok(auc, TARGETS['ood_roc_auc'])}")
+                row(name, f"{a:.3f}", f"{b:.3f}", b / a, name)
+            row("OOD ROC-AUC of U", "", "", result.subsets["full"].ood_roc_auc, "ood_roc_auc", digits=3)
 
     stats = dataset_stats(data)
     rows = stats[stats.track == "*"].set_index(["split", "subset"])
@@ -104,4 +109,9 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from benchmark.errors import BenchmarkError
+
+    try:
+        main()
+    except BenchmarkError as e:  # a bad file or folder: one line, no traceback
+        raise SystemExit(f"error: {e}") from None
