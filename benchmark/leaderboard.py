@@ -9,6 +9,10 @@ The in-distribution and shifted tables are ranked the same way on their own subs
 For every entry but the leader of a table, a paired scene bootstrap on the same requests (the same
 resampled scenes for both entries) gives the difference in R-AUC cNLL to the leader, its 95% interval
 and a two-sided p-value; the gap is called significant when ``p < alpha``.
+
+A submission that cannot be scored (unreadable, truncated, empty, or failing the checker) does not stop
+the others: it is kept as a :class:`RejectedEntry` with every reason, the valid entries are ranked
+without it, and every output lists it. ``strict=True`` raises :class:`RejectedSubmissionsError` instead.
 """
 
 from __future__ import annotations
@@ -24,15 +28,8 @@ import pandas as pd
 
 from benchmark.errors import BenchmarkError
 from benchmark.provenance import provenance
-from benchmark.report.cache import DEFAULT_CACHE_DIR, CachedScore, ScoreCache, cache_key, file_sha256
-from benchmark.report.collect import (
-    DEFAULT_SUBMISSIONS_DIR,
-    SUBMISSION_SUFFIXES,
-    collect_submissions,
-    display_name,
-    entry_ids,
-    json_safe,
-)
+from benchmark.report.cache import DEFAULT_CACHE_DIR, ScoreCache
+from benchmark.report.collect import DEFAULT_SUBMISSIONS_DIR, SUBMISSION_SUFFIXES, collect_submissions, json_safe
 from benchmark.report.columns import (
     COLUMNS,
     RANK_COLUMN,
@@ -42,12 +39,27 @@ from benchmark.report.columns import (
     paired_test,
     subset_cells,
 )
-from benchmark.report.parallel import parallel_map, resolved_workers
+from benchmark.report.entries import (
+    MAX_REASONS,
+    GroundTruthInfo,
+    RejectedEntry,
+    RejectedSubmissionsError,
+    ScoredEntry,
+    score_entries,
+    score_submission,
+)
+from benchmark.report.parallel import parallel_map
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_RESULTS
 from benchmark.report.shift import ShiftAnalysis, shift_analysis
 
 LEADERBOARD_SCHEMA_VERSION = 1
 SUBSETS = ("full", "in_distribution", "shifted")
+__all__ = [  # with the entry types and scoring of benchmark.report.entries, re-exported
+    "DEFAULT_SUBMISSIONS_DIR", "LEADERBOARD_SCHEMA_VERSION", "MAX_REASONS", "SUBMISSION_SUFFIXES", "SUBSETS",
+    "GroundTruthInfo", "Leaderboard", "LeaderboardConfig", "PairedComparison", "RejectedEntry",
+    "RejectedSubmissionsError", "Row", "ScoredEntry", "SubsetTable", "build_leaderboard", "leaderboard",
+    "rank_entries", "score_entries", "score_submission",
+]
 
 
 @dataclass(frozen=True)
@@ -75,34 +87,6 @@ class LeaderboardConfig:
         # (benchmark.report.columns.subset_cells); otherwise the columns compute them again.
         return {"n_resamples": self.n_resamples, "seed": self.seed, "r_auc_intervals": ["cnll", "weighted_ade"],
                 "f_metrics": ["weighted_ade"], "f_auc_intervals": ["weighted_ade"], "ood_interval": True}
-
-
-@dataclass(frozen=True, eq=False)
-class ScoredEntry:
-    """One scored submission.
-
-    Attributes:
-        entry_id: unique id within the leaderboard (the file name, or the path when names clash).
-        name: display name (team and method from the metadata, else the file stem), control
-            characters replaced; still untrusted text that every writer escapes.
-        path: the submission file.
-        sha256: hex sha256 of the submission file.
-        metadata: the submission's own metadata, untrusted.
-        result: the evaluation record (``EvaluationResult.to_json_dict()``).
-        per_request: one row per request in ground-truth order, with ``scene_id``, ``track_id``,
-            ``is_ood``, ``uncertainty``, every per-request metric and the tag columns.
-        replicates: subset -> (n_resamples,) R-AUC cNLL on each of the evaluation's scene resamples, or
-            None (not kept by the cache entry).
-    """
-
-    entry_id: str
-    name: str
-    path: Path
-    sha256: str
-    metadata: Mapping[str, Any]
-    result: Mapping[str, Any]
-    per_request: pd.DataFrame
-    replicates: Mapping[str, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -160,16 +144,6 @@ class SubsetTable:
     rows: tuple[Row, ...]
 
 
-@dataclass(frozen=True)
-class GroundTruthInfo:
-    """What identifies the ground truth every entry was scored against."""
-
-    path: str
-    sha256: str
-    n_requests: int
-    n_shifted: int
-
-
 @dataclass(frozen=True, eq=False)
 class Leaderboard:
     """Everything the tables and the report show, as one typed record.
@@ -180,6 +154,7 @@ class Leaderboard:
         shift: the in-distribution vs shifted analysis, curves and per-tag tables.
         ground_truth: the ground truth's identity.
         config: the leaderboard configuration.
+        rejected: the submissions that could not be scored, in the order given; not ranked.
         provenance: schema/package version and git commit of the code that built it.
         schema_version: of this record's JSON form.
     """
@@ -189,6 +164,7 @@ class Leaderboard:
     shift: ShiftAnalysis
     ground_truth: GroundTruthInfo
     config: LeaderboardConfig
+    rejected: tuple[RejectedEntry, ...] = ()
     provenance: Mapping[str, Any] = field(default_factory=provenance)
     schema_version: int = LEADERBOARD_SCHEMA_VERSION
 
@@ -220,6 +196,10 @@ class Leaderboard:
                     }
                     for e in self.entries
                 ],
+                "rejected": [
+                    {"entry_id": r.entry_id, "file": r.path.name, "sha256": r.sha256, "reasons": list(r.reasons)}
+                    for r in self.rejected
+                ],
                 "tables": {s: asdict(t) for s, t in self.tables.items()},
                 "shift": self.shift.to_json_dict(),
                 "published": {
@@ -228,91 +208,6 @@ class Leaderboard:
                 },
             }
         )
-
-
-def _normalise_per_request(table: pd.DataFrame) -> pd.DataFrame:
-    if not {"scene_id", "track_id"} <= set(table.columns):
-        table = table.reset_index()
-    missing = {"scene_id", "track_id", "is_ood", "uncertainty", "cnll"} - set(table.columns)
-    if missing:
-        raise BenchmarkError(f"per-request table lacks columns {sorted(missing)}; has {list(table.columns)}")
-    return table.reset_index(drop=True)
-
-
-def score_submission(path: Path, submission_sha256: str, ground_truth: Any, ground_truth_sha256: str,
-                     config: LeaderboardConfig, cache: ScoreCache | None) -> CachedScore:
-    """Evaluate one submission file, through the cache when one is given.
-
-    Args:
-        path: the submission file (``.npz`` or ``.pb``).
-        submission_sha256: hex sha256 of that file (part of the cache key).
-        ground_truth: a loaded ``GroundTruth``.
-        ground_truth_sha256: hex sha256 of the ground-truth file (part of the cache key).
-        config: its ``scoring_config()`` is passed to ``evaluate`` and is part of the key.
-        cache: where scored entries are kept; None scores without caching.
-    """
-    from benchmark.evaluate import evaluate
-    from benchmark.formats import load_submission
-
-    key = cache_key(submission_sha256, ground_truth_sha256, config.scoring_config())
-    if cache is not None and (hit := cache.get(key)) is not None:
-        return hit
-    submission = load_submission(path)
-    options = config.scoring_config()
-    result = evaluate(submission, ground_truth, n_resamples=options["n_resamples"], seed=options["seed"],
-                      r_auc_intervals=tuple(options["r_auc_intervals"]), f_metrics=tuple(options["f_metrics"]),
-                      f_auc_intervals=tuple(options["f_auc_intervals"]), ood_interval=options["ood_interval"])
-    replicates = {name: np.asarray(s.bootstrap.r_auc["cnll"].replicates) for name, s in result.subsets.items()
-                  if s.bootstrap is not None}
-    score = CachedScore(result=result.to_json_dict(), metadata=json_safe(dict(submission.metadata)),
-                        per_request=_normalise_per_request(result.per_request), replicates=replicates or None)
-    if cache is not None:
-        cache.put(key, score)
-    return score
-
-
-def _score_submissions(paths: Sequence[Path], shas: Sequence[str], ground_truth: Any, ground_truth_sha256: str,
-                       config: LeaderboardConfig, cache: ScoreCache | None) -> list[CachedScore]:
-    return [score_submission(p, sha, ground_truth, ground_truth_sha256, config, cache)
-            for p, sha in zip(paths, shas, strict=True)]
-
-
-def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: LeaderboardConfig,
-                  cache: ScoreCache | None, workers: int | None = None) -> tuple[list[ScoredEntry], GroundTruthInfo]:
-    """Load the ground truth once and score every submission file (each once, cached), in ``workers`` processes.
-
-    Cached entries are read here; the others are split evenly over the processes, one job each.
-
-    Returns:
-        The entries, in the order of ``paths``, and the ground truth's identity.
-    """
-    from benchmark.formats import load_ground_truth
-
-    gt_path = Path(ground_truth_path)
-    if not gt_path.is_file():
-        raise BenchmarkError(f"ground truth {str(gt_path)!r} does not exist")
-    gt_sha = file_sha256(gt_path)
-    ground_truth = load_ground_truth(gt_path)
-    gt_keys = pd.DataFrame({"scene_id": ground_truth.scene_id.astype(str), "track_id": ground_truth.track_id})
-    shas = [file_sha256(p) for p in paths]
-    scores: list[CachedScore | None] = [None] * len(paths)
-    if cache is not None:  # hits are read here: a job pickles the whole ground truth to its process
-        for i, sha in enumerate(shas):
-            scores[i] = cache.get(cache_key(sha, gt_sha, config.scoring_config()))
-    missing = [i for i, score in enumerate(scores) if score is None]
-    chunks = [missing[k::resolved_workers(workers)] for k in range(min(resolved_workers(workers), len(missing)))]
-    jobs = [([paths[i] for i in chunk], [shas[i] for i in chunk], ground_truth, gt_sha, config, cache)
-            for chunk in chunks]  # one job per process, so that the ground truth is sent once to each
-    for chunk, scored in zip(chunks, parallel_map(_score_submissions, jobs, workers), strict=True):
-        for i, score in zip(chunk, scored, strict=True):
-            scores[i] = score
-    entries = []
-    for entry_id, path, sha, score in zip(entry_ids(paths), paths, shas, scores, strict=True):
-        per_request = gt_keys.merge(score.per_request, on=["scene_id", "track_id"], how="left", validate="1:1")
-        entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
-                                   score.metadata, score.result, per_request, score.replicates))
-    info = GroundTruthInfo(str(gt_path), gt_sha, int(ground_truth.n), int(np.sum(ground_truth.is_ood)))
-    return entries, info
 
 
 def _rank_key(cells: Mapping[str, Estimate], entry_id: str) -> tuple[float, float, float, str]:
@@ -391,7 +286,8 @@ def rank_entries(entries: Sequence[ScoredEntry], config: LeaderboardConfig,
 
 
 def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthInfo,
-                      config: LeaderboardConfig = LeaderboardConfig(), workers: int | None = None) -> Leaderboard:
+                      config: LeaderboardConfig = LeaderboardConfig(), workers: int | None = None,
+                      rejected: Sequence[RejectedEntry] = ()) -> Leaderboard:
     """Rank scored entries and compute the shift analysis.
 
     Args:
@@ -399,20 +295,32 @@ def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthI
         ground_truth: identity of the ground truth.
         config: the leaderboard configuration.
         workers: processes for the per-entry work (None: one per CPU).
+        rejected: submissions that could not be scored, kept on the record to be listed.
+
+    Raises:
+        RejectedSubmissionsError: no entry to rank, but some submissions were rejected (listing them).
+        BenchmarkError: no entry at all.
     """
     entries = list(entries)
     if not entries:
+        if rejected:
+            raise RejectedSubmissionsError(f"no submission could be scored: all {len(rejected)} were rejected",
+                                           rejected, len(rejected))
         raise BenchmarkError("a leaderboard needs at least one scored submission; got none")
     tables = rank_entries(entries, config, workers)
     by_id = {e.entry_id: e for e in entries}
     ranked = tuple(by_id[row.entry_id] for row in tables["full"].rows)
-    return Leaderboard(ranked, tables, shift_analysis(ranked, tables, config), ground_truth, config)
+    return Leaderboard(ranked, tables, shift_analysis(ranked, tables, config), ground_truth, config, tuple(rejected))
 
 
 def leaderboard(submissions: Sequence[str | Path] = (), *, ground_truth: str | Path,
                 config: LeaderboardConfig = LeaderboardConfig(),
-                cache_dir: str | Path | None = DEFAULT_CACHE_DIR, workers: int | None = None) -> Leaderboard:
+                cache_dir: str | Path | None = DEFAULT_CACHE_DIR, workers: int | None = None,
+                strict: bool = False) -> Leaderboard:
     """Collect, score (cached) and rank submissions against one ground truth: the ``bench leaderboard`` call.
+
+    A submission that cannot be scored is rejected: the others are ranked, and the board's ``rejected``
+    lists it with every reason.
 
     Args:
         submissions: files and folders; empty means ``submissions/``.
@@ -420,8 +328,17 @@ def leaderboard(submissions: Sequence[str | Path] = (), *, ground_truth: str | P
         config: the leaderboard configuration.
         cache_dir: where scored entries are cached; None disables the cache.
         workers: processes for scoring and intervals (None: one per CPU); results do not depend on it.
+        strict: raise instead of ranking when any submission is rejected.
+
+    Raises:
+        RejectedSubmissionsError: every submission was rejected, or ``strict`` and at least one was; the
+            error lists each with its reasons.
+        BenchmarkError: a submission path or the ground truth is missing or invalid.
     """
     paths = collect_submissions(submissions)
     cache = ScoreCache(cache_dir) if cache_dir is not None else None
-    entries, info = score_entries(paths, ground_truth, config, cache, workers)
-    return build_leaderboard(entries, info, config, workers)
+    entries, rejected, info = score_entries(paths, ground_truth, config, cache, workers)
+    if strict and rejected:
+        raise RejectedSubmissionsError(f"{len(rejected)} of {len(paths)} submissions rejected; nothing ranked (strict)",
+                                       rejected, len(paths))
+    return build_leaderboard(entries, info, config, workers, rejected)

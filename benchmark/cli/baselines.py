@@ -1,7 +1,8 @@
 """Commands of the `baselines` room: ``bench list baselines``, ``bench run-baseline``, ``bench train-baseline``,
 ``bench predict``.
 
-torch and the models are imported inside the commands, so that ``import benchmark.cli`` stays light.
+torch and the models are imported inside the commands, so that ``import benchmark.cli`` stays light;
+each command first checks that torch is installed (else: exit 2, install ``shifts-bench[torch]``).
 """
 
 from __future__ import annotations
@@ -14,11 +15,16 @@ from rich.console import Console
 from rich.table import Table
 
 from benchmark.cli import app, list_app
-
+from benchmark.cli.render import print_whole, stdout_console
+from benchmark.report.optional import require
 
 
 def _console() -> Console:
-    return Console(highlight=False)  # made per command, so that it sees the terminal of the call
+    return stdout_console()  # made per command, so that it sees the terminal of the call
+
+
+def _require_torch(command: str) -> None:
+    require("torch", purpose=f"bench {command} (the baselines)")
 
 Preset = Annotated[str | None, typer.Option("--preset", "-p", help="Preset name (the baseline's default if omitted).")]
 Data = Annotated[Path | None, typer.Option("--data", help="Dataset folder (default: the embedded default benchmark).")]
@@ -32,6 +38,7 @@ Pb = Annotated[bool, typer.Option("--pb", help="Also write the Shifts protobuf s
 @list_app.command("baselines")
 def list_baselines() -> None:
     """Registered baselines with their presets (default first) and descriptions."""
+    _require_torch("list baselines")
     from baselines.registry import BASELINES
 
     table = Table("name", "trains", "presets", "description")
@@ -63,6 +70,7 @@ def run_baseline(
     """Train (or reuse a matching checkpoint), predict dev and eval, write the eval submission, score it."""
     console = _console()
     _check_device(device)
+    _require_torch("run-baseline")
     from baselines.run import run_baseline as run
 
     out = out or Path("submissions") / f"{name}.npz"
@@ -71,8 +79,8 @@ def run_baseline(
     if result is None:  # the other ranks of a torchrun job: rank 0 reports
         return
     trained = result.trained
-    console.print(_results_table({"dev": result.dev_result, "eval": result.eval_result},
-                                 f"{name} ({trained.preset}, seed {trained.seed})"))
+    print_whole(console, [_results_table({"dev": result.dev_result, "eval": result.eval_result},
+                                         f"{name} ({trained.preset}, seed {trained.seed})")])
     if trained.spec.trains:
         state = "reused the finished checkpoints in" if trained.reused else "trained into"
         console.print(f"{state} {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
@@ -93,6 +101,7 @@ def train_baseline(
     """Train only; runs under `torchrun --nproc_per_node N -m benchmark train-baseline ...` (docs/training.md)."""
     console = _console()
     _check_device(device)
+    _require_torch("train-baseline")
     from baselines.run import train_baseline as train
     from baselines.train import shutdown_distributed
 
@@ -122,11 +131,12 @@ def predict(
     """Inference only with a trained checkpoint; prints metrics and the speed."""
     console = _console()
     _check_device(device)
+    _require_torch("predict")
     from baselines.run import predict_checkpoint
 
     result = predict_checkpoint(name, checkpoint, data_dir=data, split=split, out=out, pb=pb, device=device,
                                 batch_size=batch_size)
-    console.print(_results_table({split: result.result}, f"{name} from {checkpoint}"))
+    print_whole(console, [_results_table({split: result.result}, f"{name} from {checkpoint}")])
     if result.submission_path is not None:
         console.print(f"wrote {result.submission_path} ({result.prediction.submission.n} requests)")
     _speed(console, device, result.prediction)
@@ -134,7 +144,9 @@ def predict(
 
 def _results_table(results: dict[str, Any], title: str) -> Table:
     """One row per (split, subset) of EvaluationResults: size, cNLL and its R-AUC, minADE, minFDE."""
-    table = Table("split", "subset", "requests", "cNLL", "R-AUC cNLL", "minADE (m)", "minFDE (m)", title=title)
+    table = Table(title=title)
+    for header in ("split", "subset", "requests", "cNLL", "R-AUC cNLL", "minADE (m)", "minFDE (m)"):
+        table.add_column(header, no_wrap=True)
     for split, result in results.items():
         if result is None:
             table.add_row(split, "-", "no ground truth", "", "", "", "")

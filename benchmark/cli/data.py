@@ -6,13 +6,11 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from benchmark.cli import data_app
+from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError
-
-console = Console(highlight=False)
 
 DirArg = Annotated[Path, typer.Argument(help="dataset folder holding <split>_pb/ and <split>_tags.txt")]
 SkipOpt = Annotated[bool, typer.Option("--skip-invalid", help="leave out unusable scenes/requests and count them")]
@@ -29,31 +27,34 @@ def info(root: DirArg, skip_invalid: SkipOpt = False, workers: WorkersOpt = None
     from benchmark.data.summary import summarize
 
     s = summarize(root, skip_invalid=skip_invalid, workers=workers)
+    console = stdout_console()
+    tables = []
     table = Table(title=f"{root}: folders")
     for col in ("folder", "scenes", "usable", "requests", "skipped"):
         table.add_column(col, justify="left" if col in ("folder", "skipped") else "right")
     for f in s.folders:
         table.add_row(f.folder, str(f.scenes), str(f.usable_scenes), str(f.requests), _skipped(f.skipped))
-    console.print(table)
+    tables.append(table)
     table = Table(title="canonical splits")
     for col in ("split", "scenes", "requests", "shifted requests"):
         table.add_column(col, justify="left" if col == "split" else "right")
     for r in s.splits:
         table.add_row(r.split, str(r.scenes), str(r.requests), str(r.ood_requests))
-    console.print(table)
+    tables.append(table)
     table = Table(title="scene tags (all folders)")
     for col in ("tag", "value", "scenes", "requests"):
         table.add_column(col, justify="left" if col in ("tag", "value") else "right")
     for tag, values in s.scene_tags.items():
         for value, (scenes, requests) in values.items():
             table.add_row(tag, value, str(scenes), str(requests))
-    console.print(table)
+    tables.append(table)
     table = Table(title="trajectory tags (all folders)")
     table.add_column("tag")
     table.add_column("requests", justify="right")
     for tag, n in s.trajectory_tags.items():
         table.add_row(tag, str(n))
-    console.print(table)
+    tables.append(table)
+    print_whole(console, tables)
     skipped = sum(sum(f.skipped.values()) for f in s.folders)
     if skipped:
         console.print(f"skipped: {skipped} ({', '.join(f'{f.folder}: {_skipped(f.skipped)}' for f in s.folders)})")
@@ -73,7 +74,13 @@ def render(
     scale: Annotated[int, typer.Option("--scale", help="PNG pixels per raster pixel")] = 4,
     skip_invalid: SkipOpt = False,
 ) -> None:
-    """Render one request as a picture (--out) and/or the raw raster (--raw)."""
+    """Render one request as a picture (--out) and/or the raw raster (--raw).
+
+    Needs the render extra: pip install 'shifts-bench[render]'.
+    """
+    from benchmark.report.optional import require
+
+    require("render", purpose="bench data render (OpenCV draws the raster)")
     import numpy as np
 
     from benchmark.data.preview import picture, write_png
@@ -93,9 +100,9 @@ def render(
         with atomic_path(raw) as tmp, open(tmp, "wb") as f:  # a file object: np.save adds no suffix
             np.save(f, pic.raster)
     r = pic.request
-    console.print(f"scene {r.scene_id!r} track {r.track_id} ({pic.split}): raster {tuple(pic.raster.shape)}, "
+    stdout_console().print(f"scene {r.scene_id!r} track {r.track_id} ({pic.split}): raster {tuple(pic.raster.shape)}, "
                   f"speed {r.speed:.2f} m/s, state from past step {r.state.offset}"
-                  + "".join(f", wrote {p}" for p in (out, raw) if p is not None))
+                  + "".join(f", wrote {p}" for p in (out, raw) if p is not None), soft_wrap=True)
 
 
 @data_app.command("ground-truth")
@@ -116,5 +123,5 @@ def ground_truth(
     gt = ground_truth_for(root, split, skip_invalid=skip_invalid, workers=workers)
     save_ground_truth(gt, output)
     skipped = gt.metadata.get("skipped", {})
-    console.print(f"wrote {gt.n} requests ({int(gt.is_ood.sum())} shifted) of split {split!r} to {output}"
-                  + (f"; skipped: {_skipped(skipped)}" if skipped else ""))
+    stdout_console().print(f"wrote {gt.n} requests ({int(gt.is_ood.sum())} shifted) of split {split!r} to {output}"
+                  + (f"; skipped: {_skipped(skipped)}" if skipped else ""), soft_wrap=True)

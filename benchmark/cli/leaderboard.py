@@ -1,23 +1,36 @@
-"""``bench leaderboard``, ``bench report`` and ``bench challenge prepare``."""
+"""``bench leaderboard``, ``bench report`` and ``bench challenge prepare``.
+
+A submission that cannot be scored is rejected, not fatal: the others are ranked, the rejected ones are
+listed with their reasons on stdout and in every written file, a warning goes to stderr and the
+command exits with 3 (:data:`~benchmark.cli.EXIT_REJECTED`) after writing its files. ``--strict``
+makes any rejection an error (exit 2, nothing written).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
 
-from benchmark.cli import app, resolve_ground_truth
+from benchmark.cli import EXIT_REJECTED, app, err_console, resolve_ground_truth
+from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError
 
 challenge_app = typer.Typer(help="Run a challenge: publish scenes without futures, keep the ground truth.",
                             no_args_is_help=True)
 app.add_typer(challenge_app, name="challenge")
 
+EXIT_STATUS_HELP = (
+    "Exit status: 0 when every submission was ranked; 3 when the valid ones were ranked and others rejected "
+    "(each listed with its reasons, on stdout and in every written file); 2 on invalid input or options, when no "
+    "submission could be scored, or with --strict when any was rejected (then nothing is written)."
+)
+
 
 def _console() -> Console:
-    return Console(highlight=False)  # made per command: it reads the terminal width then
+    return stdout_console()  # made per command: it reads the terminal width then
 
 
 Submissions = Annotated[list[Path] | None, typer.Argument(
@@ -31,6 +44,10 @@ Seed = Annotated[int, typer.Option(help="Seed of all resampling.")]
 MinTagCount = Annotated[int, typer.Option(help="Hide per-tag cells with fewer requests than this.")]
 CacheDir = Annotated[Path, typer.Option(help="Where scored submissions are cached.")]
 NoCache = Annotated[bool, typer.Option("--no-cache", help="Score every submission again; write no cache.")]
+Strict = Annotated[bool, typer.Option("--strict", help="Rank nothing and exit 2 when any submission is rejected, "
+                                      "listing every rejected one.")]
+Wide = Annotated[bool, typer.Option("--wide", help="Print every column (gap to the leader, significance, all "
+                                    "metrics), one line per entry; the written files always have them all.")]
 LadderRoot = Annotated[Path | None, typer.Option(
     "--ladder", help="A dataset root with a shift-severity ladder (<root>/ladder/ladder.json): adds its section "
     "to the page and writes ladder.json and ladder.csv; needs --ladder-submissions.", show_default=False)]
@@ -40,15 +57,30 @@ LadderSubmissions = Annotated[Path | None, typer.Option(
 
 
 def _board(submissions: list[Path] | None, ground_truth: Path | None, n_resamples: int, seed: int, min_tag_count: int,
-           cache_dir: Path, no_cache: bool):  # noqa: ANN202  (the Leaderboard type is imported lazily)
+           cache_dir: Path, no_cache: bool, strict: bool):  # noqa: ANN202  (the Leaderboard type is imported lazily)
     from benchmark.leaderboard import LeaderboardConfig, leaderboard
 
     config = LeaderboardConfig(n_resamples=n_resamples, seed=seed, min_tag_count=min_tag_count)
     return leaderboard(submissions or (), ground_truth=resolve_ground_truth(ground_truth), config=config,
-                       cache_dir=None if no_cache else cache_dir)
+                       cache_dir=None if no_cache else cache_dir, strict=strict)
 
 
-@app.command("leaderboard")
+def print_rejected(console: Console, board: Any) -> None:
+    """List the rejected submissions on ``console`` (one line per reason) and exit with EXIT_REJECTED, if any."""
+    from benchmark.report.writers import rejected_lines
+
+    lines = rejected_lines(board)
+    if not lines:
+        return
+    for line in lines:
+        console.print(line, markup=False, soft_wrap=True)
+    total = len(board.rejected) + len(board.entries)
+    err_console.print(f"warning: {len(board.rejected)} of {total} submissions rejected and not ranked (listed on "
+                      f"stdout and in the written files); exit status {EXIT_REJECTED}", markup=False, soft_wrap=True)
+    raise typer.Exit(EXIT_REJECTED)
+
+
+@app.command("leaderboard", epilog=EXIT_STATUS_HELP)
 def leaderboard_command(
     submissions: Submissions = None,
     ground_truth: GroundTruthOption = None,
@@ -58,16 +90,22 @@ def leaderboard_command(
     min_tag_count: MinTagCount = 30,
     cache_dir: CacheDir = Path(".bench-cache"),
     no_cache: NoCache = False,
+    strict: Strict = False,
+    wide: Wide = False,
 ) -> None:
-    """Score and rank submissions by R-AUC of cNLL; print the tables and write CSV, JSON and Markdown."""
+    """Score and rank submissions by R-AUC of cNLL; print the tables and write CSV, JSON and Markdown.
+
+    The tables printed are compact (rank, entry, R-AUC cNLL, cNLL, minADE, minFDE, each value over its 95%
+    interval); --wide prints every column. Submissions that cannot be scored are listed, not ranked.
+    """
     from benchmark.report.writers import rich_tables, write_tables
 
-    board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache)
+    board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache, strict)
     console = _console()
-    for table in rich_tables(board):
-        console.print(table)
+    print_whole(console, rich_tables(board, wide=wide))
     paths = write_tables(board, out)
-    console.print(f"wrote {', '.join(str(p) for p in paths.values())}", markup=False)
+    console.print(f"wrote {', '.join(str(p) for p in paths.values())}", markup=False, soft_wrap=True)
+    print_rejected(console, board)
 
 
 def _ladder(root: Path | None, submissions: Path | None, n_resamples: int, seed: int):  # noqa: ANN202
@@ -84,7 +122,7 @@ def _ladder(root: Path | None, submissions: Path | None, n_resamples: int, seed:
     return score_ladder(read_ladder(root), submissions, n_resamples=n_resamples, seed=seed, workers=DEFAULT_WORKERS)
 
 
-@app.command("report")
+@app.command("report", epilog=EXIT_STATUS_HELP)
 def report_command(
     submissions: Submissions = None,
     ground_truth: GroundTruthOption = None,
@@ -97,19 +135,28 @@ def report_command(
     no_cache: NoCache = False,
     ladder: LadderRoot = None,
     ladder_submissions: LadderSubmissions = None,
+    strict: Strict = False,
 ) -> None:
     """Write the self-contained HTML report (and the tables) for the ranked submissions.
 
     With --ladder, every entry of --ladder-submissions is also scored on each shift-severity level, first:
     a bad ladder stops the command before the leaderboard is scored and before any file is written.
+    Submissions that cannot be scored are listed on the page, not ranked. The page's figures need
+    matplotlib (pip install 'shifts-bench[report]').
     """
+    from benchmark.report.optional import require
     from benchmark.report.writers import write_report
 
+    require("report", purpose="bench report (the page's figures)", modules=("matplotlib",))  # before any scoring
     scored_ladder = _ladder(ladder, ladder_submissions, n_resamples, seed)
-    board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache)
+    board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache, strict)
     paths = write_report(board, out, title=title, ladder=scored_ladder)
     extra = "" if scored_ladder is None else f"; ladder {paths['ladder_json']}"
-    _console().print(f"wrote {paths['html']} ({len(board.entries)} entries){extra}", markup=False)
+    rejected = f", {len(board.rejected)} rejected" if board.rejected else ""
+    console = _console()
+    console.print(f"wrote {paths['html']} ({len(board.entries)} entries{rejected}){extra}", markup=False,
+                  soft_wrap=True)
+    print_rejected(console, board)
 
 
 @challenge_app.command("prepare")

@@ -6,9 +6,10 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
 from benchmark.cli import app
+from benchmark.cli.leaderboard import print_rejected
+from benchmark.cli.render import print_whole, stdout_console
 
 
 @app.command("reproduce")
@@ -25,13 +26,21 @@ def reproduce_command(
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Seed of every baseline run and of the resampling.")] = 0,
     ladder: Annotated[bool, typer.Option("--ladder", help="Also score every baseline on the shift-severity ladder.")] = False,
+    wide: Annotated[bool, typer.Option("--wide", help="Print every column of the ranked tables, one line per entry.")] = False,
 ) -> None:
-    """Simulate the benchmark (first use), run every baseline on it, rank them and write the HTML report."""
+    """Simulate the benchmark (first use), run every baseline on it, rank them and write the HTML report.
+
+    Needs the torch, sim and report extras (pip install 'shifts-bench[all]'). Exits with 3 when a
+    baseline's submission was rejected (listed after the tables), as bench leaderboard does.
+    """
     if device not in ("cpu", "cuda"):
         raise typer.BadParameter(f"--device must be cpu or cuda; got {device!r}")
+    from benchmark.report.optional import require
+
+    require("torch", "sim", "report", purpose="bench reproduce (training, simulation and the report)")
     from baselines.reproduce import reproduce
 
-    console = Console(highlight=False)
+    console = stdout_console()
 
     def announce(entry, result) -> None:  # noqa: ANN001 (typed in baselines.reproduce)
         figures = result.eval_metrics if result is not None else {}
@@ -42,6 +51,6 @@ def reproduce_command(
                        device=device, epochs=epochs, seed=seed, on_entry=announce, ladder=ladder)
     from benchmark.report.writers import rich_tables
 
-    for table in rich_tables(result.board):
-        console.print(table)
-    console.print(f"wrote {result.report['html']}", markup=False)
+    print_whole(console, rich_tables(result.board, wide=wide))
+    console.print(f"wrote {result.report['html']}", markup=False, soft_wrap=True)
+    print_rejected(console, result.board)

@@ -11,16 +11,16 @@ import enum
 from pathlib import Path
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from benchmark.cli import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
+from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError, InvalidInputError
 
 MAX_LISTED = 1000  # problems printed in full before the report summarises the rest (counts stay exact)
-
-console = Console(highlight=False)
-TABLE_WIDTH = 160  # the aggregates table is printed this wide even when stdout is not a terminal
+# rows of the compact table: (label, metric, statistic); the ranked metric and the three the Shifts paper reports
+COMPACT_ROWS = (("R-AUC cNLL", "cnll", "r_auc"), ("cNLL", "cnll", "mean"), ("minADE (m)", "min_ade", "mean"),
+                ("minFDE (m)", "min_fde", "mean"))
 
 
 class Normalization(str, enum.Enum):
@@ -47,7 +47,7 @@ def _fail(error: BenchmarkError) -> None:
 
 
 def _say(message: str, *, to_stderr: bool = False) -> None:
-    (err_console if to_stderr else console).print(message, markup=False, soft_wrap=True)
+    (err_console if to_stderr else stdout_console()).print(message, markup=False, soft_wrap=True)
 
 
 @app.command()
@@ -111,8 +111,14 @@ def evaluate(
     normalize_weights: Normalization | None = typer.Option(
         None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
     ),
+    wide: bool = typer.Option(
+        False, "--wide", help="Print every metric with its R-AUC and F1-AUC; the JSON always has them all."
+    ),
 ) -> None:
-    """Score a submission: aggregates for full / in-distribution / shifted with 95% intervals."""
+    """Score a submission: aggregates for full / in-distribution / shifted with 95% intervals.
+
+    The table printed is compact (R-AUC cNLL, cNLL, minADE, minFDE by subset); --wide prints every metric.
+    """
     from benchmark.evaluate import check_output_path, evaluate_files
 
     try:
@@ -135,39 +141,72 @@ def evaluate(
         result.save_json(json_out)
     if per_request is not None:
         result.save_per_request(per_request)
-    Console(highlight=False, width=max(console.width, TABLE_WIDTH)).print(_table(result))
+    console = stdout_console()
+    console.print(f"{result.submission_source} vs {result.ground_truth_source}", markup=False, soft_wrap=True)
+    print_whole(console, [_table(result) if wide else _compact_table(result)])
+    console.print(_caption(result, wide), markup=False)
 
 
 def _number(value: float | None, digits: int = 4) -> str:
     return "-" if value is None else f"{value:.{digits}g}"
 
 
-def _table(result) -> Table:
+def _with_interval(value: float | None, interval) -> str:  # noqa: ANN001 (a metrics.Interval or None)
+    return _number(value) + ("" if interval is None else f" [{_number(interval.low)}, {_number(interval.high)}]")
+
+
+def _caption(result, wide: bool) -> str:  # noqa: ANN001 (an EvaluationResult)
+    config = result.config
+    f_auc = (f" F1-AUC: F-beta retention at {config.f_threshold:g} m, beta {config.f_beta:g} (higher is better)."
+             if wide else "")
+    return (f"mean [{config.confidence:.0%} scene-bootstrap interval, {config.n_resamples} resamples, seed "
+            f"{config.seed}]. R-AUC: area under the retention curve by uncertainty (lower is better).{f_auc} "
+            f"OOD ROC-AUC of uncertainty: {_number(result.subsets['full'].ood_roc_auc)}.")
+
+
+def _plain_table() -> Table:
+    """A table as the leaderboard prints them: a rule under the header, no frame."""
+    from rich import box
+
+    return Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
+
+
+def _compact_table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
+    """One row per headline metric (lower is better), one column per subset: value [95% interval]."""
+    from benchmark.report.columns import SUBSET_LABELS
+
+    table = _plain_table()
+    table.add_column("metric", no_wrap=True)
+    for subset in result.subsets.values():
+        table.add_column(f"{SUBSET_LABELS.get(subset.name, subset.name)} (n={subset.n})", justify="right",
+                         no_wrap=True)
+    for label, name, statistic in COMPACT_ROWS:
+        cells = []
+        for subset in result.subsets.values():
+            m = subset.metrics[name]
+            cells.append(_with_interval(m.r_auc, m.r_auc_ci95) if statistic == "r_auc" else
+                         _with_interval(m.mean, m.ci95))
+        table.add_row(f"{label} \u2193", *cells)
+    return table
+
+
+def _table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
     from benchmark.evaluate import CORE_METRICS
 
     subsets = list(result.subsets.values())
     config = result.config
-    table = Table(
-        title=f"{result.submission_source} vs {result.ground_truth_source}",
-        caption=(
-            f"mean [{config.confidence:.0%} scene-bootstrap interval, {config.n_resamples} resamples, seed "
-            f"{config.seed}]; R-AUC: area under the retention curve by uncertainty (lower is better); F1-AUC: "
-            f"F-beta retention at {config.f_threshold:g} m, beta {config.f_beta:g} (higher is better); "
-            f"OOD ROC-AUC of uncertainty: {_number(result.subsets['full'].ood_roc_auc)}"
-        ),
-    )
-    table.add_column("metric")
-    table.add_column("better")
+    table = _plain_table()
+    table.add_column("metric", no_wrap=True)
+    table.add_column("better", no_wrap=True)
     for subset in subsets:
-        table.add_column(f"{subset.name} (n={subset.n}) mean", justify="right")
-        table.add_column("R-AUC", justify="right")
-        table.add_column("F1-AUC", justify="right")
+        table.add_column(f"{subset.name} (n={subset.n}) mean", justify="right", no_wrap=True)
+        table.add_column("R-AUC", justify="right", no_wrap=True)
+        table.add_column("F1-AUC", justify="right", no_wrap=True)
     for name in CORE_METRICS:
         cells = [name, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
         for subset in subsets:
             m = subset.metrics[name]
-            interval = "" if m.ci95 is None else f" [{_number(m.ci95.low)}, {_number(m.ci95.high)}]"
             f_auc = _number(m.f_auc) if name in config.f_metrics else ""
-            cells += [_number(m.mean) + interval, _number(m.r_auc), f_auc]
+            cells += [_with_interval(m.mean, m.ci95), _number(m.r_auc), f_auc]
         table.add_row(*cells)
     return table

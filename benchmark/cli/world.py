@@ -7,12 +7,10 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from benchmark.cli import data_app
-
-_console = Console(highlight=False)
+from benchmark.cli.render import print_whole, stdout_console
 
 
 @data_app.command("generate")
@@ -24,7 +22,13 @@ def generate_command(
     progress: bool = typer.Option(True, help="Show progress bars."),
     ladder: bool = typer.Option(False, help="Also write the shift-severity ladder under OUT/ladder (docs/world.md)."),
 ) -> None:
-    """Simulate the benchmark with SUMO (resumable: rerun after an interruption to continue)."""
+    """Simulate the benchmark with SUMO (resumable: rerun after an interruption to continue).
+
+    Needs the sim extra: pip install 'shifts-bench[sim]'.
+    """
+    from benchmark.report.optional import require
+
+    require("sim", purpose="bench data generate (the SUMO simulation)")
     from benchmark.world.generate import generate
     from benchmark.world.progress import rich_progress
 
@@ -43,9 +47,10 @@ def generate_command(
     for folder, c in manifest.get("ladder", {}).get("levels", {}).items():
         rej = ", ".join(f"{k} {v}" for k, v in manifest["ladder"]["rejections"][folder].items()) or "-"
         table.add_row(f"ladder {folder}", str(c["scenes"]), str(c["requests"]), rej)
-    _console.print(table)
+    console = stdout_console()
+    print_whole(console, [table])
     t = manifest["timings"]
-    _console.print(
+    console.print(
         f"{t['wall_s']} s wall on {t['workers']} workers; {t['scenes_per_core_s']} scenes/s per core", markup=False
     )
 
@@ -72,8 +77,9 @@ def stats_command(
         with atomic_path(csv) as tmp:
             frame.to_csv(tmp, index=False)
     # a plain fixed-width table: 18 columns do not fit a rich table in a terminal
-    _console.print(frame.to_string(index=False, float_format=lambda v: f"{v:.3g}"), markup=False, soft_wrap=True)
+    console = stdout_console()
+    console.print(frame.to_string(index=False, float_format=lambda v: f"{v:.3g}"), markup=False, soft_wrap=True)
     if made_of is not None:
         shares = made_of.drop(columns=[c for c in made_of.columns if c.endswith(("_min", "_max"))])
-        _console.print("\nwhat each city is made of (shares of requests; means weighted by requests):", markup=False)
-        _console.print(shares.to_string(index=False, float_format=lambda v: f"{v:.2f}"), markup=False, soft_wrap=True)
+        console.print("\nwhat each city is made of (shares of requests; means weighted by requests):", markup=False)
+        console.print(shares.to_string(index=False, float_format=lambda v: f"{v:.2f}"), markup=False, soft_wrap=True)

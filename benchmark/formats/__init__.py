@@ -3,7 +3,8 @@
 Public API: :func:`load_submission`, :func:`save_submission`, :func:`load_ground_truth`,
 :func:`save_ground_truth`, :func:`validate_submission` (returns a :class:`ValidationReport`) and
 :func:`convert`. The file formats are documented in :mod:`benchmark.formats.files` (submissions) and
-:mod:`benchmark.formats.ground_truth`.
+:mod:`benchmark.formats.ground_truth`; what a reader accepts before reading (caps on sizes and
+counts) in :mod:`benchmark.formats.limits`.
 """
 
 from __future__ import annotations

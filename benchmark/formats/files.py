@@ -20,6 +20,9 @@ array              shape, dtype     meaning
 
 The ``.pb`` format is the Shifts ``Submission`` message (see :mod:`benchmark.formats.pb`); it has no
 place for ``metadata``, so converting to it drops that (the conversion report says so).
+
+Files are read at a cost bounded by :mod:`benchmark.formats.limits` (headers checked before data,
+caps on sizes and counts); a file over a cap is refused with a message naming the cap.
 """
 
 from __future__ import annotations
@@ -32,10 +35,16 @@ import numpy as np
 
 from benchmark.errors import BenchmarkError
 from benchmark.formats import pb
-from benchmark.formats.ground_truth import _from_pb, ground_truth_arrays, ground_truth_from_arrays, read_ground_truth
-from benchmark.formats.raw import RawArrays, file_format, read_npz, read_pb
+from benchmark.formats.ground_truth import (
+    GROUND_TRUTH_LAYOUT,
+    _from_pb,
+    ground_truth_arrays,
+    ground_truth_from_arrays,
+    read_ground_truth,
+)
+from benchmark.formats.raw import RawArrays, file_format, npz_names, read_npz, read_pb
 from benchmark.formats.types import GroundTruth, Submission
-from benchmark.formats.validate import validate_submission
+from benchmark.formats.validate import SUBMISSION_LAYOUT, validate_submission
 from benchmark.io import atomic_path
 
 KINDS = ("auto", "submission", "ground_truth")
@@ -59,8 +68,11 @@ def load_submission(
         The frozen, validated Submission.
 
     Raises:
-        UnreadableFileError: the file cannot be read at all (one line naming it).
-        InvalidInputError: every problem of the content, each with its request.
+        UnreadableFileError: the file cannot be read at all (one line naming it), or declares more than
+            :mod:`benchmark.formats.limits` accepts.
+        InvalidInputError: every problem of the content, each with its request; for an ``.npz``, a
+            member whose header declares an impossible dtype or shape (or, with ``ground_truth``, more
+            than twice its N requests) is reported without its data being read.
     """
     return validate_submission(path, ground_truth, normalize_weights=normalize_weights).raise_if_invalid()
 
@@ -181,9 +193,14 @@ def convert(src: str | os.PathLike[str], dst: str | os.PathLike[str], *, kind: s
     if kind not in KINDS:
         raise BenchmarkError(f"kind must be one of {', '.join(KINDS)}; got {kind!r}")
     dst_fmt = file_format(dst)
-    raw = read_npz(src, "file") if file_format(src) == ".npz" else read_pb(src, "file", coord_dtype=np.float64)
-    if kind == "auto":
-        kind = _guess_kind(raw)
+    if file_format(src) == ".npz":
+        if kind == "auto":
+            kind = _kind_of_arrays(npz_names(src, "file"), os.fspath(src))
+        raw = read_npz(src, "file", GROUND_TRUTH_LAYOUT if kind == "ground_truth" else SUBMISSION_LAYOUT)
+    else:
+        raw = read_pb(src, "file", coord_dtype=np.float64)
+        if kind == "auto":
+            kind = _kind_of_pb(raw.decoded)
     if kind == "ground_truth":
         gt = ground_truth_from_arrays(_from_pb(raw) if raw.decoded is not None else raw)
         save_ground_truth(gt, dst)
@@ -198,18 +215,19 @@ def convert(src: str | os.PathLike[str], dst: str | os.PathLike[str], *, kind: s
     return ConversionReport(kind, sub.n, tuple(dropped))
 
 
-def _guess_kind(raw: RawArrays) -> str:
-    if raw.decoded is not None:
-        d = raw.decoded
-        one = d.mode_mask.shape[1] == 1 and bool(np.all(d.mode_mask))
-        if one and np.all(d.weights == 1) and np.all(d.uncertainty == 0):
-            return "ground_truth"
+def _kind_of_pb(d: pb.DecodedPredictions) -> str:
+    one = d.mode_mask.shape[1] == 1 and bool(np.all(d.mode_counts == 1))
+    if one and np.all(d.weights == 1) and np.all(d.uncertainty == 0):
+        return "ground_truth"
+    return "submission"
+
+
+def _kind_of_arrays(names: list[str], source: str) -> str:
+    if "trajectories" in names:
         return "submission"
-    if "trajectories" in raw.arrays or "trajectories" in raw.unusable:
-        return "submission"
-    if "trajectory" in raw.arrays or "trajectory" in raw.unusable:
+    if "trajectory" in names:
         return "ground_truth"
     raise BenchmarkError(
-        f"cannot tell whether {raw.source} is a submission (array 'trajectories') or ground truth "
+        f"cannot tell whether {source} is a submission (array 'trajectories') or ground truth "
         "(array 'trajectory'); pass the kind explicitly"
     )

@@ -9,6 +9,9 @@ Two formats are read and written:
 - ``.pb``: the Shifts convention, a ``Submission`` message with one trajectory of weight 1 per request
   and ``is_ood`` set; coordinates are the file's doubles, unrounded. It has no place for tags or
   metadata.
+
+Coordinates must be finite and within ``MAX_ABS_COORDINATE_M`` of the agent: the scorer squares
+distances, and a position farther than that is not one a vehicle reaches in 5 s.
 """
 
 from __future__ import annotations
@@ -21,13 +24,30 @@ from typing import Any
 import numpy as np
 
 from benchmark.errors import InvalidInputError, Problem
+from benchmark.formats.keys import ProblemList, check_keys
+from benchmark.formats.limits import MAX_METADATA_CHARS
+from benchmark.formats.npy import NUMERIC, TEXT, ArraySpec, Layout
 from benchmark.formats.raw import RawArrays, file_format, read_npz, read_pb
 from benchmark.formats.types import HORIZON_STEPS, GroundTruth
-from benchmark.formats.keys import ProblemList, check_keys
 from benchmark.formats.validate import _frozen
 
 TAG_PREFIX = "tag_"
-_ARRAYS = ("scene_id", "track_id", "trajectory", "is_ood", "metadata")
+MAX_ABS_COORDINATE_M = 1e6  # metres from the agent (1000 km); the scorer squares distances, which overflows above 1e154
+
+# what the headers of a ground-truth .npz may declare; dtypes and shapes are then checked exactly below
+GROUND_TRUTH_LAYOUT = Layout(
+    "ground truth",
+    {
+        "scene_id": ArraySpec(("N",), TEXT, "a unicode string dtype"),
+        "track_id": ArraySpec(("N",), NUMERIC, "an integer dtype (int64)"),
+        "trajectory": ArraySpec(("N", HORIZON_STEPS, 2), NUMERIC, "dtype float32 or float64"),
+        "is_ood": ArraySpec(("N",), NUMERIC, "dtype bool"),
+        "metadata": ArraySpec((), TEXT, "a 0-d unicode array holding JSON", MAX_METADATA_CHARS),
+    },
+    prefix=TAG_PREFIX,
+    prefixed=ArraySpec(("N",), TEXT + NUMERIC, "a unicode dtype (scene tags) or bool (trajectory tags)"),
+)
+_ARRAYS = tuple(GROUND_TRUTH_LAYOUT.arrays)
 
 
 def read_ground_truth(path: str | os.PathLike[str]) -> GroundTruth:
@@ -38,14 +58,14 @@ def read_ground_truth(path: str | os.PathLike[str]) -> GroundTruth:
         InvalidInputError: with every problem of its content.
     """
     if file_format(path) == ".npz":
-        return ground_truth_from_arrays(read_npz(path, "ground truth"))
+        return ground_truth_from_arrays(read_npz(path, "ground truth", GROUND_TRUTH_LAYOUT))
     return ground_truth_from_arrays(_from_pb(read_pb(path, "ground truth", coord_dtype=np.float64)))
 
 
 def _from_pb(raw: RawArrays) -> RawArrays:
     """The ground-truth arrays of a decoded ``Submission``, with a problem per request not in convention."""
     a, found = raw.arrays, list(raw.problems)
-    count = a["mode_mask"].sum(axis=1)
+    count = raw.decoded.mode_counts  # modes beyond MAX_MODES are counted, not decoded
     key = lambda i: (str(a["scene_id"][i]), int(a["track_id"][i]))  # noqa: E731
     for i in np.flatnonzero(count != 1):
         found.append(
@@ -95,8 +115,7 @@ def ground_truth_from_arrays(raw: RawArrays | Mapping[str, Any]) -> GroundTruth:
                 "metadata": "a 0-d unicode array holding JSON",
             }[name]
         else:
-            known = ", ".join(_ARRAYS)
-            found.array("unknown_array", f"unknown array {name!r} in {src}; ground truth has {known}, tag_<name>")
+            found.add(GROUND_TRUTH_LAYOUT.unknown(name, src))
             continue
         if kind_ok:
             good.add(name)
@@ -130,14 +149,21 @@ def ground_truth_from_arrays(raw: RawArrays | Mapping[str, Any]) -> GroundTruth:
     else:
         key = lambda i: ("?", int(i))  # noqa: E731
     if "trajectory" in good:
-        bad = (~np.isfinite(a["trajectory"])).reshape(n, -1).sum(axis=1)
+        trajectory = a["trajectory"]
+        bad = (~np.isfinite(trajectory)).sum(axis=(1, 2), dtype=np.int64)
         for i in np.flatnonzero(bad):
             found.add(Problem("nonfinite", f"trajectory must be finite; got {int(bad[i])} NaN/inf value(s)", key(i)))
+        with np.errstate(invalid="ignore"):
+            far = np.abs(trajectory).max(axis=(1, 2), initial=0.0) > MAX_ABS_COORDINATE_M
+        for i in np.flatnonzero(far & (bad == 0)):
+            largest = float(np.abs(trajectory[i]).max())
+            message = f"trajectory must be within {MAX_ABS_COORDINATE_M:g} m of the agent; got {largest:g}"
+            found.add(Problem("range", message, key(i)))
     metadata: dict[str, Any] = {}
     if "metadata" in good:
         try:
             metadata = json.loads(str(a["metadata"][()])) if a["metadata"].ndim == 0 else None
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):
             metadata = None
         if not isinstance(metadata, dict):
             found.array("metadata", f"metadata must be a 0-d unicode array holding a JSON object in {src}")

@@ -11,6 +11,11 @@ nothing is fixed silently. The rules are those of ``spec/METRICS.md`` ("Inputs a
   default tolerance, ``|sum - 1| <= 1e-8 + 1e-5`` (sums taken in float64);
 - keys non-empty, unique and, given ground truth, exactly its keys.
 
+A file is read within the limits of :mod:`benchmark.formats.limits`: the header of every ``.npz``
+member is checked against :data:`SUBMISSION_LAYOUT` before its data is read (a member declaring an
+impossible dtype or shape, K > 25, or more requests than twice the ground truth's is reported and not
+read), and a ``.pb`` over its caps is refused before it is parsed.
+
 All-equal uncertainty is a warning, not an error: every R-AUC then equals its random baseline, which is
 what an omitted ``uncertainty_measure`` in a ``.pb`` (read as 0.0) produces.
 
@@ -32,6 +37,8 @@ import numpy as np
 
 from benchmark.errors import InvalidInputError, Problem
 from benchmark.formats.keys import ProblemList, check_keys, match_keys
+from benchmark.formats.limits import MAX_METADATA_CHARS
+from benchmark.formats.npy import NUMERIC, TEXT, ArraySpec, Layout
 from benchmark.formats.raw import RawArrays, file_format, read_npz, read_pb
 from benchmark.formats.types import HORIZON_STEPS, MAX_MODES, GroundTruth, Submission
 
@@ -39,6 +46,22 @@ REQUIRED = ("scene_id", "track_id", "trajectories", "weights", "uncertainty")
 OPTIONAL = ("is_ood", "mode_mask", "metadata")
 NORMALIZATIONS = ("sum", "softmax")
 _FLOAT32 = ("trajectories", "weights", "uncertainty")
+_MODE_ARRAYS = frozenset({"trajectories", "weights", "mode_mask"})
+
+# what the headers of a submission .npz may declare; dtypes and shapes are then checked exactly below
+SUBMISSION_LAYOUT = Layout(
+    "a submission",
+    {
+        "scene_id": ArraySpec(("N",), TEXT, "a unicode string dtype (e.g. <U16)"),
+        "track_id": ArraySpec(("N",), NUMERIC, "an integer dtype (int64)"),
+        "trajectories": ArraySpec(("N", "K", HORIZON_STEPS, 2), NUMERIC, "dtype float32"),
+        "weights": ArraySpec(("N", "K"), NUMERIC, "dtype float32"),
+        "uncertainty": ArraySpec(("N",), NUMERIC, "dtype float32"),
+        "is_ood": ArraySpec(("N",), NUMERIC, "dtype bool"),
+        "mode_mask": ArraySpec(("N", "K"), NUMERIC, "dtype bool"),
+        "metadata": ArraySpec((), TEXT, "a 0-d unicode array holding JSON", MAX_METADATA_CHARS),
+    },
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,10 +128,12 @@ def validate_submission(
         A report with every error and warning; ``report.submission`` is set when there are no errors.
 
     Raises:
-        UnreadableFileError: the file cannot be read at all (one line naming it).
+        UnreadableFileError: the file cannot be read at all (one line naming it), or declares more than
+            the limits of :mod:`benchmark.formats.limits` accept (with ``ground_truth``, N is capped
+            relative to its N).
         BenchmarkError: unknown file type or normalisation.
     """
-    raw = as_raw(sub_or_raw)
+    raw = as_raw(sub_or_raw, None if ground_truth is None else ground_truth.n)
     if normalize_weights not in (None, *NORMALIZATIONS):
         raise InvalidInputError(
             raw.source,
@@ -122,10 +147,17 @@ def validate_submission(
     return report
 
 
-def as_raw(sub_or_raw: Submission | RawArrays | Mapping[str, Any] | str | os.PathLike[str]) -> RawArrays:
-    """The arrays of any accepted submission input, unvalidated."""
+def as_raw(
+    sub_or_raw: Submission | RawArrays | Mapping[str, Any] | str | os.PathLike[str], reference_n: int | None = None
+) -> RawArrays:
+    """The arrays of any accepted submission input, unvalidated.
+
+    Args:
+        sub_or_raw: see :func:`validate_submission`.
+        reference_n: N of the ground truth a file will be checked against; it caps what is read.
+    """
     if isinstance(sub_or_raw, RawArrays):
-        return sub_or_raw
+        return _from_pb(sub_or_raw) if sub_or_raw.decoded is not None else sub_or_raw
     if isinstance(sub_or_raw, Submission):
         arrays = {
             name: getattr(sub_or_raw, name)
@@ -136,8 +168,27 @@ def as_raw(sub_or_raw: Submission | RawArrays | Mapping[str, Any] | str | os.Pat
     if isinstance(sub_or_raw, Mapping):
         return RawArrays("<arrays>", dict(sub_or_raw))
     if file_format(sub_or_raw) == ".npz":
-        return read_npz(sub_or_raw, "submission")
-    return read_pb(sub_or_raw, "submission")
+        return read_npz(sub_or_raw, "submission", SUBMISSION_LAYOUT, reference_n=reference_n)
+    return _from_pb(read_pb(sub_or_raw, "submission", reference_n=reference_n))
+
+
+def _from_pb(raw: RawArrays) -> RawArrays:
+    """A decoded ``.pb``'s arrays, with a problem per request of more than MAX_MODES modes.
+
+    Only MAX_MODES modes of a request are decoded, so when one has more, the mode arrays are not
+    checked further (their problems would be those of the modes left out).
+    """
+    counts = raw.decoded.mode_counts
+    over = np.flatnonzero(counts > MAX_MODES)
+    if over.size == 0:
+        return raw
+    d = raw.decoded
+    found = tuple(
+        Problem("too_many_modes", _too_many(int(counts[i]), "request has"), (str(d.scene_id[i]), int(d.track_id[i])))
+        for i in over
+    )
+    arrays = {name: value for name, value in raw.arrays.items() if name not in _MODE_ARRAYS}
+    return RawArrays(raw.source, arrays, raw.problems + found, raw.unusable | _MODE_ARRAYS, d)
 
 
 def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | None) -> ValidationReport:
@@ -145,8 +196,7 @@ def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | No
     found = ProblemList(raw.problems)
     for name in a:
         if name not in REQUIRED + OPTIONAL:
-            known = ", ".join(REQUIRED + OPTIONAL)
-            found.array("unknown_array", f"unknown array {name!r} in {src}; a submission has {known}")
+            found.add(SUBMISSION_LAYOUT.unknown(name, src))
     for name in REQUIRED:
         if name not in a and name not in raw.unusable:
             found.array("missing_array", f"{name} is missing from {src}")
@@ -280,6 +330,9 @@ def _metadata(value: Any, src: str, found: ProblemList) -> Mapping[str, Any]:
     except json.JSONDecodeError as error:
         found.array("metadata", f"metadata must hold a JSON object; got invalid JSON ({error}) in {src}")
         return {}
+    except RecursionError:
+        found.array("metadata", f"metadata must hold a JSON object; got JSON nested too deeply to read in {src}")
+        return {}
     if not isinstance(parsed, dict):
         found.array("metadata", f"metadata must hold a JSON object; got {type(parsed).__name__} in {src}")
         return {}
@@ -331,11 +384,7 @@ def _key_function(a: dict[str, Any], keys_ok: bool):
 
 def _finite(name: str, values: np.ndarray, key, found: ProblemList) -> None:
     bad = ~np.isfinite(values)
-    if values.ndim > 1:
-        bad = bad.reshape(values.shape[0], -1)
-        counts = bad.sum(axis=1)
-    else:
-        counts = bad.astype(np.int64)
+    counts = bad.sum(axis=tuple(range(1, values.ndim)), dtype=np.int64)  # (N,); empty arrays give zeros
     for i in np.flatnonzero(counts):
         found.add(Problem("nonfinite", f"{name} must be finite; got {int(counts[i])} NaN/inf value(s)", key(i)))
 

@@ -26,6 +26,18 @@ class WireError(Exception):
     """The bytes are not a well-formed protobuf message; ``str()`` says what and where."""
 
 
+class LimitError(Exception):
+    """The bytes declare more than the reader was told to accept; ``str()`` says what was found.
+
+    Attributes:
+        limit: the name of the limit exceeded (a field of :class:`benchmark.formats.pb.DecodeLimits`).
+    """
+
+    def __init__(self, message: str, limit: str) -> None:
+        super().__init__(message)
+        self.limit = limit
+
+
 @dataclass(frozen=True)
 class Fields:
     """Every field of a set of messages, ordered by message and then by position within it.
@@ -136,20 +148,27 @@ def write_fixed(out: np.ndarray, pos: np.ndarray, values: np.ndarray, dtype: str
         out[pos + j] = raw[:, j]
 
 
-def scan_fields(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> Fields:
+def scan_fields(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray, max_fields: int | None = None) -> Fields:
     """Split each message ``buf[starts[m]:ends[m]]`` into its fields.
 
     One round decodes the next field of every message not yet exhausted, so the cost is about
-    (number of fields of the longest message) NumPy passes over the messages.
+    (number of fields of the longest message) NumPy passes over the messages; ``max_fields`` bounds
+    that number.
 
     Raises:
         WireError: a key or value is malformed or runs past the end of its message.
+        LimitError: a message has more than ``max_fields`` fields.
     """
     rounds: list[tuple[np.ndarray, ...]] = []
     cursor = starts.astype(np.int64).copy()
     ends = ends.astype(np.int64)
     active = np.flatnonzero(cursor < ends)
     while active.size:
+        if len(rounds) == max_fields:
+            j = int(active[0])
+            raise LimitError(
+                f"a message of more than {max_fields} fields (at byte {int(starts[j])})", "max_message_fields"
+            )
         pos, end = cursor[active], ends[active]
         key, key_size = read_varints(buf, pos, end)
         number = (key >> np.uint64(3)).astype(np.int64)
@@ -192,23 +211,33 @@ def scan_fields(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> Fields
     return Fields(*(c[order] for c in columns))
 
 
-def top_level_spans(data: bytes | memoryview, number: int) -> tuple[np.ndarray, np.ndarray]:
+def top_level_spans(
+    data: bytes | memoryview, number: int, max_fields: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Payload spans of every length-delimited field ``number`` of the outermost message.
 
     The outermost message is one long run of fields, so it is walked in plain Python (about 1 us a
     field); other fields are skipped.
+
+    Args:
+        data: the serialized message.
+        number: the field wanted.
+        max_fields: the most fields (of any number) the outermost message may have; None: no limit.
 
     Returns:
         ``(starts, ends)``: (F,) int64 payload offsets, in file order.
 
     Raises:
         WireError: the data is truncated or malformed.
+        LimitError: the message has more than ``max_fields`` fields.
     """
     size = len(data)
     starts: list[int] = []
     ends: list[int] = []
     wanted = (number << 3) | LEN
     pos = 0
+    fields = 0
+    limit = -1 if max_fields is None else max_fields
 
     def varint(at: int) -> tuple[int, int]:
         result = shift = 0
@@ -225,6 +254,9 @@ def top_level_spans(data: bytes | memoryview, number: int) -> tuple[np.ndarray, 
                 raise WireError(f"varint longer than 10 bytes before byte {at}")
 
     while pos < size:
+        if fields == limit:
+            raise LimitError(f"more than {max_fields} requests (top-level fields)", "max_requests")
+        fields += 1
         key_at = pos
         key = data[pos]
         pos += 1

@@ -4,10 +4,11 @@ A submission is scored once per (submission bytes, ground-truth bytes, scoring c
 version): the cache key is the sha256 of those four, so editing either file, changing the seed or the
 number of resamples, or upgrading the harness gives a new key and the entry is scored again. An
 entry is a folder ``<cache>/<key>/`` with ``result.json`` (the evaluation record),
-``per_request.parquet`` (the per-request table) and, when the scoring kept them, ``replicates.npz``
-(bootstrap replicates by subset); the record also keeps the submission's metadata so that a cached
-entry is shown without reading the submission again. All are written atomically and ``result.json``
-last, so a folder without it is ignored and overwritten.
+``per_request.npz`` (the per-request table, see :func:`table_arrays`) and, when the scoring kept them,
+``replicates.npz`` (bootstrap replicates by subset); the record also keeps the submission's metadata so
+that a cached entry is shown without reading the submission again. All are written atomically and
+``result.json`` last, so a folder without it is ignored and overwritten. Only NumPy writes them: the
+cache works on a plain install, without pyarrow.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from benchmark.provenance import SCHEMA_VERSION, package_version
 log = logging.getLogger(__name__)
 
 DEFAULT_CACHE_DIR = Path(".bench-cache")
+TABLE_FILE = "per_request.npz"
 _CHUNK = 1 << 20
 
 
@@ -60,6 +62,39 @@ def cache_key(submission_sha256: str, ground_truth_sha256: str, config: Mapping[
         sort_keys=True,
     )
     return hashlib.sha256(material.encode("utf-8")).hexdigest()
+
+
+def table_arrays(table: pd.DataFrame) -> dict[str, np.ndarray]:
+    """A frame as plain NumPy arrays that ``np.load(..., allow_pickle=False)`` reads back.
+
+    ``columns`` holds the column names in order; a numeric or bool column ``i`` is ``c<i>``; any other
+    column (text) is ``c<i>_codes`` (int64 index into its distinct values, -1 where missing) and
+    ``c<i>_values`` (the distinct values as text), which keeps repeated scene ids and tags small.
+    """
+    arrays = {"columns": np.array([str(c) for c in table.columns], dtype=str)}
+    for i, name in enumerate(table.columns):
+        column = table[name]
+        if isinstance(column.dtype, np.dtype) and column.dtype.kind in "biuf":
+            arrays[f"c{i}"] = column.to_numpy()
+        else:
+            codes, values = pd.factorize(column, use_na_sentinel=True)
+            arrays[f"c{i}_codes"] = codes.astype(np.int64)
+            arrays[f"c{i}_values"] = np.asarray([str(v) for v in values], dtype=str)
+    return arrays
+
+
+def table_from_arrays(arrays: Mapping[str, np.ndarray]) -> pd.DataFrame:
+    """The frame of :func:`table_arrays` (text columns as ``str``, missing text as None)."""
+    columns = {}
+    for i, name in enumerate(arrays["columns"].tolist()):
+        if f"c{i}" in arrays:
+            columns[name] = arrays[f"c{i}"]
+        else:
+            codes, values = arrays[f"c{i}_codes"], arrays[f"c{i}_values"].astype(object)
+            text = values[np.clip(codes, 0, None)] if len(values) else np.full(len(codes), None, dtype=object)
+            text[codes < 0] = None
+            columns[name] = pd.array(text, dtype="str")
+    return pd.DataFrame(columns)
 
 
 @dataclass(frozen=True)
@@ -96,12 +131,13 @@ class ScoreCache:
     def get(self, key: str) -> CachedScore | None:
         """The cached score for ``key``, or None when absent or unreadable (then it is re-scored)."""
         folder = self._folder(key)
-        result_path, table_path = folder / "result.json", folder / "per_request.parquet"
+        result_path, table_path = folder / "result.json", folder / TABLE_FILE
         if not result_path.is_file() or not table_path.is_file():
             return None
         try:
             record = json.loads(result_path.read_text(encoding="utf-8"))
-            per_request = pd.read_parquet(table_path)
+            with np.load(table_path, allow_pickle=False) as arrays:
+                per_request = table_from_arrays(arrays)
             replicates = None
             if (folder / "replicates.npz").is_file():
                 with np.load(folder / "replicates.npz", allow_pickle=False) as arrays:
@@ -115,8 +151,8 @@ class ScoreCache:
     def put(self, key: str, score: CachedScore) -> None:
         """Store ``score`` under ``key``, the table and replicates first and the record last."""
         folder = self._folder(key)
-        with atomic_path(folder / "per_request.parquet") as tmp:
-            score.per_request.to_parquet(tmp, index=False)
+        with atomic_path(folder / TABLE_FILE) as tmp:
+            np.savez(tmp, **table_arrays(score.per_request))
         if score.replicates:
             with atomic_path(folder / "replicates.npz") as tmp:
                 np.savez(tmp, **score.replicates)

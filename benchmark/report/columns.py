@@ -66,6 +66,17 @@ COLUMNS: tuple[Column, ...] = (
 )
 COLUMNS_BY_KEY = {c.key: c for c in COLUMNS}
 RANK_COLUMN = "r_auc_cnll"  # the Shifts challenge's headline metric
+# the columns of the compact terminal table: the ranked metric and the three the Shifts paper reports with it
+COMPACT_COLUMNS: tuple[Column, ...] = tuple(COLUMNS_BY_KEY[k] for k in ("r_auc_cnll", "cnll", "min_ade", "min_fde"))
+SUBSET_LABELS = {"full": "full set", "in_distribution": "in-distribution", "shifted": "shifted"}
+
+
+def fmt(value: float | None) -> str:
+    """A number for display: ``n/a`` when undefined, fewer decimals as magnitude grows."""
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    magnitude = abs(value)
+    return f"{value:.1f}" if magnitude >= 100 else f"{value:.2f}" if magnitude >= 10 else f"{value:.3f}"
 
 
 @dataclass(frozen=True)

@@ -18,22 +18,14 @@ from importlib import resources
 from string import Template
 from typing import TYPE_CHECKING, Any
 
-from benchmark.report.columns import COLUMNS, COLUMNS_BY_KEY, Estimate
-from benchmark.report.plots import SUBSET_LABELS, horizon_figure, retention_figure, shifted_share_figure
+from benchmark.report.columns import COLUMNS, COLUMNS_BY_KEY, SUBSET_LABELS, Estimate, fmt
+from benchmark.report.plots import horizon_figure, retention_figure, shifted_share_figure
 from benchmark.report.text import clean_text, esc
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
 
 if TYPE_CHECKING:
     from benchmark.ladder import LadderResult
     from benchmark.leaderboard import Leaderboard, SubsetTable
-
-
-def fmt(value: float | None) -> str:
-    """A number for display: ``n/a`` when undefined, fewer decimals as magnitude grows."""
-    if value is None or not math.isfinite(value):
-        return "n/a"
-    magnitude = abs(value)
-    return f"{value:.1f}" if magnitude >= 100 else f"{value:.2f}" if magnitude >= 10 else f"{value:.3f}"
 
 
 def _sort_value(value: float | None) -> str:
@@ -149,6 +141,21 @@ def _tag_tables(board: Leaderboard) -> str:
     return f'<p class="note">Cells of rows with fewer than {minimum} requests are hidden.</p>' + "".join(parts)
 
 
+def _rejected_section(board: Leaderboard) -> str:
+    """The rejected submissions, each with its reasons (untrusted: escaped); empty when none was rejected."""
+    if not board.rejected:
+        return ""
+    head = _header("entry", numeric=False) + _header("sha256", numeric=False) + _header("reasons", numeric=False)
+    rows = "".join(
+        f'<tr data-rejected="{esc(r.entry_id)}"><td class="text">{esc(clean_text(r.entry_id))}</td>'
+        f'<td class="text"><code>{esc(r.sha256 or "unreadable")}</code></td><td class="text">'
+        + "<br>".join(esc(clean_text(x, 1000)) for x in r.reasons) + "</td></tr>"
+        for r in board.rejected)
+    return (f'<h2 id="rejected">Rejected submissions</h2><p class="caveat">{len(board.rejected)} submission(s) '
+            f'could not be scored and are not ranked.</p><table class="sortable" data-table="rejected"><thead><tr>'
+            f'{head}</tr></thead><tbody>{rows}</tbody></table>')
+
+
 def _metadata_list(items: Mapping[str, Any]) -> str:
     rows = []
     for key, value in items.items():
@@ -204,9 +211,12 @@ def render_html(board: Leaderboard, title: str = "Shifts motion prediction leade
         f'({board.ground_truth.n_shifted} shifted). Ranked by R-AUC of cNLL on the full set, lower is better; '
         f'ties go to the lower cNLL, then the lower minADE, then the entry id. Intervals are 95% scene-bootstrap '
         f'intervals ({cfg.n_resamples} resamples, seed {cfg.seed}); "significant" is a paired scene bootstrap of '
-        f'the R-AUC cNLL gap to the table\'s leader at p &lt; {cfg.alpha}. Click a column header to sort.</p>',
+        f'the R-AUC cNLL gap to the table\'s leader at p &lt; {cfg.alpha}. Click a column header to sort.'
+        + (f' {len(board.rejected)} submission(s) rejected and not ranked: see Rejected submissions below.'
+           if board.rejected else "") + '</p>',
         '<h2 id="ranking">Ranking</h2>',
         *(_ranked_table(board, board.tables[s]) for s in ("full", "in_distribution", "shifted")),
+        _rejected_section(board),
         _published_table(),
         '<h2 id="shift">Shift analysis</h2><h3>In-distribution vs shifted</h3>',
         _gap_table(board),

@@ -14,9 +14,8 @@ from collections.abc import Mapping, Sequence
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from benchmark.report.columns import SUBSET_LABELS
 from benchmark.report.shift import HorizonErrors, RetentionCurves, ShiftedShare
-
-SUBSET_LABELS = {"full": "full set", "in_distribution": "in-distribution", "shifted": "shifted"}
 _DPI = 100
 
 

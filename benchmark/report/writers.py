@@ -3,6 +3,10 @@
 Every output treats entry names and metadata as untrusted text: Markdown escapes HTML and Markdown
 syntax, CSV neutralises cells a spreadsheet would run as a formula, rich shows names as plain text
 (never as console markup), and the HTML page escapes them (see :mod:`benchmark.report.html`).
+Rejected submissions are listed with their reasons in every output, and never ranked.
+
+Only the HTML page draws figures: it needs matplotlib (the ``report`` extra), imported when the page is
+rendered; the tables, CSV, JSON and Markdown work on a plain install.
 """
 
 from __future__ import annotations
@@ -13,21 +17,24 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pandas as pd
+from rich import box
 from rich.table import Table
 from rich.text import Text
 
 from benchmark.io import atomic_write_text
-from benchmark.report.columns import COLUMNS, Estimate
-from benchmark.report.html import fmt, render_html
-from benchmark.report.plots import SUBSET_LABELS
-from benchmark.report.text import csv_text, markdown_text
+from benchmark.report.columns import COLUMNS, COMPACT_COLUMNS, SUBSET_LABELS, Estimate, fmt
+from benchmark.report.optional import require
 from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
+from benchmark.report.text import clean_text, csv_text, markdown_text
 
 if TYPE_CHECKING:
     from benchmark.ladder import LadderResult
     from benchmark.leaderboard import Leaderboard
 
 _ARROW = {"lower": "\u2193", "higher": "\u2191"}
+# plain text tables: a rule under the header, one space between columns, no frame (logs read them best)
+_STYLE = {"box": box.SIMPLE_HEAD, "show_edge": False, "pad_edge": False, "collapse_padding": True,
+          "title_justify": "left"}
 
 
 def _interval(e: Estimate) -> str:
@@ -38,10 +45,12 @@ def table_frame(board: Leaderboard) -> pd.DataFrame:
     """All three ranked tables as one flat frame: one row per (subset, entry).
 
     Column names carry the direction, e.g. ``"r_auc_cnll (lower is better)"``, followed by its
-    ``ci95_low``/``ci95_high`` columns; the last columns compare the entry with its table's leader.
+    ``ci95_low``/``ci95_high`` columns; then the columns that compare the entry with its table's leader.
+    Each rejected submission follows as one row of subset ``"rejected"``, without rank or figures; the
+    last column, ``rejected_reason``, gives its reasons (``"; "`` between them), empty on ranked rows.
     """
     names = {e.entry_id: e for e in board.entries}
-    records = []
+    records: list[dict[str, object]] = []
     for subset, table in board.tables.items():
         for row in table.rows:
             entry = names[row.entry_id]
@@ -56,8 +65,14 @@ def table_frame(board: Leaderboard) -> pd.DataFrame:
             record["gap ci95_low"], record["gap ci95_high"] = (v.low, v.high) if v else (math.nan, math.nan)
             record["gap p_value"] = v.p_value if v else math.nan
             record["gap significant"] = ("yes" if v.significant else "no") if v else "leader"
+            record["rejected_reason"] = ""
             records.append(record)
-    return pd.DataFrame.from_records(records)
+    for r in board.rejected:
+        records.append({"subset": "rejected", "rank": None, "entry_id": csv_text(r.entry_id),
+                        "name": csv_text(clean_text(r.path.stem)), "sha256": r.sha256 or "",
+                        "rejected_reason": csv_text("; ".join(clean_text(x, 1000) for x in r.reasons))})
+    frame = pd.DataFrame.from_records(records)
+    return frame.astype({"rank": "Int64"})[list(records[0])] if records else frame
 
 
 def render_csv(board: Leaderboard) -> str:
@@ -73,10 +88,12 @@ def render_json(board: Leaderboard) -> str:
 def render_markdown(board: Leaderboard) -> str:
     """The three ranked tables and the published figures as GitHub-flavoured Markdown."""
     names = {e.entry_id: e.name for e in board.entries}
+    rejected = (f" {len(board.rejected)} submission(s) rejected, not ranked: see "
+                f"[Rejected submissions](#rejected-submissions)." if board.rejected else "")
     lines = ["# Leaderboard", "",
              f"Ranked by R-AUC of cNLL on the full set (lower is better; ties: cNLL, then minADE, then entry id). "
              f"95% scene-bootstrap intervals, {board.config.n_resamples} resamples, seed {board.config.seed}. "
-             f"Ground truth sha256 `{board.ground_truth.sha256}`.", ""]
+             f"Ground truth sha256 `{board.ground_truth.sha256}`.{rejected}", ""]
     for subset, table in board.tables.items():
         lines += [f"## {SUBSET_LABELS[subset]} ({table.n_requests} requests)", ""]
         header = ["rank", "entry", f"{COLUMNS[0].label} \u2193", "gap to leader \u2193", "p", "significant"]
@@ -90,6 +107,13 @@ def render_markdown(board: Leaderboard) -> str:
             cells += [markdown_text(_interval(row.cells[c.key])) for c in COLUMNS[1:]]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
+    if board.rejected:
+        lines += ["## Rejected submissions", "", "Not ranked: these files could not be scored.", "",
+                  "| entry | sha256 | reasons |", "|---|---|---|"]
+        for r in board.rejected:
+            reasons = "<br>".join(markdown_text(clean_text(x, 1000)) for x in r.reasons)
+            lines.append(f"| {markdown_text(r.entry_id)} | {markdown_text(r.sha256 or 'unreadable')} | {reasons} |")
+        lines.append("")
     lines += ["## Reported on the real Shifts evaluation set (not comparable)", "", markdown_text(PUBLISHED_CAVEAT), "",
               "| team / method | " + " | ".join(f"{label} \u2193" for _, label in PUBLISHED_COLUMNS) + " | source |",
               "|" + "---|" * (len(PUBLISHED_COLUMNS) + 2)]
@@ -99,36 +123,68 @@ def render_markdown(board: Leaderboard) -> str:
     return "\n".join(lines) + "\n"
 
 
-def rich_tables(board: Leaderboard) -> list[Table]:
-    """The three ranked tables and the published table as rich tables; names are plain ``Text``."""
+def _stacked(e: Estimate) -> Text:
+    """The value over its interval: two lines, so that four columns and a name fit 100 characters."""
+    return Text(fmt(e.value) if not math.isfinite(e.low) else f"{fmt(e.value)}\n[{fmt(e.low)}, {fmt(e.high)}]")
+
+
+def rich_tables(board: Leaderboard, wide: bool = False) -> list[Table]:
+    """The three ranked tables and the published table as rich tables; names are plain ``Text``.
+
+    Args:
+        board: the leaderboard.
+        wide: every column, the gap to the leader and its significance, each cell on one line (as the CSV
+            and Markdown files); otherwise the compact tables: rank, entry and the four columns of
+            ``COMPACT_COLUMNS``, each value over its 95% interval: 67 characters and the longest name.
+
+    No column folds or cuts its cells (``no_wrap``): print a table no narrower than its measured width,
+    even past the terminal's, to keep every name and number whole.
+    """
     names = {e.entry_id: e.name for e in board.entries}
     tables = []
     for subset, t in board.tables.items():
-        table = Table(title=f"{SUBSET_LABELS[subset]} ({t.n_requests} requests)", title_justify="left")
-        table.add_column("#", justify="right")
-        table.add_column("entry", overflow="fold", max_width=28)
-        table.add_column(Text(f"{COLUMNS[0].label} \u2193"), justify="right")
-        table.add_column(Text("gap to leader \u2193"), justify="right")
-        table.add_column("sig.", justify="center")
-        for c in COLUMNS[1:]:
-            table.add_column(Text(f"{c.label} {_ARROW[c.direction]}"), justify="right")
+        table = Table(title=f"{SUBSET_LABELS[subset]} ({t.n_requests} requests)", **_STYLE)
+        table.add_column("#", justify="right", no_wrap=True)
+        table.add_column("entry", no_wrap=True)
+        columns = COLUMNS if wide else COMPACT_COLUMNS
+        table.add_column(Text(f"{columns[0].label} \u2193"), justify="right", no_wrap=True)
+        if wide:
+            table.add_column(Text("gap to leader \u2193"), justify="right", no_wrap=True)
+            table.add_column("sig.", justify="center", no_wrap=True)
+        for c in columns[1:]:
+            table.add_column(Text(f"{c.label} {_ARROW[c.direction]}"), justify="right", no_wrap=True)
+        cell = (lambda e: Text(_interval(e))) if wide else _stacked
         for row in t.rows:
             v = row.versus_leader
-            cells = [Text(str(row.rank)), Text(names[row.entry_id]), Text(_interval(row.cells[COLUMNS[0].key]))]
-            cells += ([Text(_interval(Estimate(v.difference, v.low, v.high))), Text("yes" if v.significant else "no")]
-                      if v else [Text("leader"), Text("")])
-            cells += [Text(_interval(row.cells[c.key])) for c in COLUMNS[1:]]
+            cells = [Text(str(row.rank)), Text(names[row.entry_id]), cell(row.cells[columns[0].key])]
+            if wide:
+                cells += ([Text(_interval(Estimate(v.difference, v.low, v.high))),
+                           Text("yes" if v.significant else "no")] if v else [Text("leader"), Text("")])
+            cells += [cell(row.cells[c.key]) for c in columns[1:]]
             table.add_row(*cells)
         tables.append(table)
-    published = Table(title="Reported on the real Shifts evaluation set: NOT comparable", title_justify="left",
-                      caption=PUBLISHED_CAVEAT)
-    published.add_column("team / method")
+    published = Table(title="Reported on the real Shifts evaluation set: NOT comparable", caption=PUBLISHED_CAVEAT,
+                      caption_justify="left", **_STYLE)
+    published.add_column("team / method", no_wrap=True)
     for _, label in PUBLISHED_COLUMNS:
-        published.add_column(Text(f"{label} \u2193"), justify="right")
+        published.add_column(Text(f"{label} \u2193"), justify="right", no_wrap=True)
     for r in PUBLISHED_RESULTS:
         published.add_row(Text(r.name), *(Text(published_text(getattr(r, k))) for k, _ in PUBLISHED_COLUMNS))
     tables.append(published)
     return tables
+
+
+def rejected_lines(board: Leaderboard) -> list[str]:
+    """The rejected submissions as plain lines: a heading, then per entry its id and first reason, and
+    its further reasons indented; empty when none was rejected. Control characters are replaced."""
+    if not board.rejected:
+        return []
+    total = len(board.entries) + len(board.rejected)
+    lines = [f"rejected, not ranked ({len(board.rejected)} of {total} submissions):"]
+    for r in board.rejected:
+        lines.append(f"  {clean_text(r.entry_id)}: {clean_text(r.reasons[0], 1000)}")
+        lines += [f"    {clean_text(x, 1000)}" for x in r.reasons[1:]]
+    return lines
 
 
 def _write_all(texts: dict[str, tuple[Path, str]]) -> dict[str, Path]:
@@ -160,10 +216,16 @@ def write_report(board: Leaderboard, out_dir: str | Path, title: str = "Shifts m
     figures, tables) is rendered in memory before the first file is touched, and every file is replaced
     atomically, so a failure or interruption while rendering leaves the previous report as it was.
 
+    Raises:
+        MissingDependencyError: matplotlib is not installed (nothing is written).
+
     Returns:
         ``{"html": path, "csv": path, "json": path, "md": path}``, and ``"ladder_json"`` and
         ``"ladder_csv"`` with a ladder.
     """
+    require("report", purpose="the HTML report's figures", modules=("matplotlib",))
+    from benchmark.report.html import render_html
+
     out = Path(out_dir)
     texts = {"html": (out / "index.html", render_html(board, title, ladder)),
              "csv": (out / "leaderboard.csv", render_csv(board)),

@@ -137,8 +137,9 @@ class TestEvaluate:
             "--per-request", d / "per.csv", "--resamples", "40", "--seed", "3",
         )
         assert (code, err) == (0, "")
-        assert "full (n=60) mean" in out and "in_distribution" in out and "shifted" in out
-        assert "cnll" in out and "lower" in out and "F1-AUC" in out
+        assert "full set (n=60)" in out and "in-distribution (n=" in out and "shifted (n=" in out
+        assert "R-AUC cNLL" in out and "minFDE (m)" in out and "F1-AUC" not in out  # the compact table
+        assert max(map(len, out.splitlines()[1:])) <= 100  # under the title line (two paths)
         doc = json.loads((d / "r.json").read_text())
         assert doc["seed"] == 3 and doc["config"]["n_resamples"] == 40
         assert doc["submission"]["metadata"] == {"team": "cli"}
@@ -146,6 +147,14 @@ class TestEvaluate:
         assert cnll["ci95"]["low"] < cnll["mean"] < cnll["ci95"]["high"]
         per = pd.read_csv(d / "per.csv")
         assert list(per.columns[:2]) == ["scene_id", "track_id"] and len(per) == 60
+
+    def test_wide_table_has_every_metric(self, capsys, monkeypatch, files):
+        d, _, _ = files
+        code, out, err = bench(capsys, monkeypatch, "evaluate", d / "sub.npz", "-g", d / "gt.npz", "--resamples",
+                               "40", "--wide")
+        assert (code, err) == (0, "")
+        assert "full (n=60) mean" in out and "in_distribution" in out and "shifted" in out
+        assert "weighted_fde" in out and "lower" in out and "F1-AUC" in out
 
     def test_invalid_submission_exits_2_and_writes_nothing(self, capsys, monkeypatch, files):
         d, sub, _ = files

@@ -12,6 +12,7 @@ import pytest
 from rich.console import Console
 
 import benchmark.report.writers as writers
+from benchmark.report.html import render_html
 from benchmark.leaderboard import LeaderboardConfig, leaderboard
 from benchmark.report.text import clean_text
 from benchmark.report.writers import render_csv, render_markdown, rich_tables, write_report
@@ -36,7 +37,7 @@ def board(benchmark_files, tmp_path):
 
 
 def test_html_shows_hostile_text_as_text(board):
-    page = writers.render_html(board)
+    page = render_html(board)
     scripts = re.findall(r"<script\b[^>]*>", page)
     assert scripts == ["<script>"]  # the page's own sorting script only
     assert "<img src=x" not in page and "</style><script>" not in page
@@ -47,7 +48,7 @@ def test_html_shows_hostile_text_as_text(board):
 
 
 def test_html_loads_nothing_from_anywhere(board):
-    page = writers.render_html(board)
+    page = render_html(board)
     assert not re.search(r"""(src|href)\s*=\s*["'](?!data:)""", page)
     assert "url(" not in page and "@import" not in page
     csp = re.search(r'http-equiv="Content-Security-Policy" content="([^"]+)"', page).group(1)

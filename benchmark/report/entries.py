@@ -1,0 +1,251 @@
+"""Leaderboard entries: each submission file scored once (through the cache), or rejected with its reasons.
+
+A file that cannot be scored (empty, unreadable, truncated, or failing the checker) is a
+:class:`RejectedEntry` listing every reason; it never stops the other files from being scored. The
+ranking itself is :mod:`benchmark.leaderboard`'s.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from benchmark.errors import BenchmarkError, InvalidInputError
+from benchmark.report.cache import CachedScore, ScoreCache, cache_key, file_sha256
+from benchmark.report.collect import display_name, entry_ids, json_safe
+from benchmark.report.parallel import parallel_map, resolved_workers
+
+if TYPE_CHECKING:  # the leaderboard module imports this one
+    from benchmark.leaderboard import LeaderboardConfig
+
+MAX_REASONS = 20  # problems listed for one rejected submission before the rest are counted
+
+
+@dataclass(frozen=True, eq=False)
+class ScoredEntry:
+    """One scored submission.
+
+    Attributes:
+        entry_id: unique id within the leaderboard (the file name, or the path when names clash).
+        name: display name (team and method from the metadata, else the file stem), control
+            characters replaced; still untrusted text that every writer escapes.
+        path: the submission file.
+        sha256: hex sha256 of the submission file.
+        metadata: the submission's own metadata, untrusted.
+        result: the evaluation record (``EvaluationResult.to_json_dict()``).
+        per_request: one row per request in ground-truth order, with ``scene_id``, ``track_id``,
+            ``is_ood``, ``uncertainty``, every per-request metric and the tag columns.
+        replicates: subset -> (n_resamples,) R-AUC cNLL on each of the evaluation's scene resamples, or
+            None (not kept by the cache entry).
+    """
+
+    entry_id: str
+    name: str
+    path: Path
+    sha256: str
+    metadata: Mapping[str, Any]
+    result: Mapping[str, Any]
+    per_request: pd.DataFrame
+    replicates: Mapping[str, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class RejectedEntry:
+    """A submission that could not be scored, and why; it is listed, never ranked.
+
+    Attributes:
+        entry_id: unique id within the leaderboard, as a scored entry's (the file name, or the path when
+            names clash).
+        path: the submission file.
+        sha256: hex sha256 of the file, or None when it could not be read.
+        reasons: one line per problem; the first names the file or counts the problems by kind. Text
+            from the file (request keys) is untrusted: every writer escapes it.
+    """
+
+    entry_id: str
+    path: Path
+    sha256: str | None
+    reasons: tuple[str, ...]
+
+
+class RejectedSubmissionsError(BenchmarkError):
+    """Raised when submissions were rejected and nothing can be ranked, or when a strict leaderboard rejects one.
+
+    Attributes:
+        rejected: every rejected submission with its reasons, in the order given.
+        n_submissions: how many submission files were given.
+    """
+
+    def __init__(self, headline: str, rejected: Sequence[RejectedEntry], n_submissions: int) -> None:
+        self.rejected = tuple(rejected)
+        self.n_submissions = n_submissions
+        lines = [headline]
+        for entry in self.rejected:
+            lines.append(f"  {entry.entry_id}: {entry.reasons[0]}")
+            lines += [f"    {reason}" for reason in entry.reasons[1:]]
+        super().__init__("\n".join(lines))
+
+
+@dataclass(frozen=True)
+class _Rejection:
+    """Why one submission was not scored (what a scoring process sends back instead of a score)."""
+
+    reasons: tuple[str, ...]
+
+
+
+
+@dataclass(frozen=True)
+class GroundTruthInfo:
+    """What identifies the ground truth every entry was scored against."""
+
+    path: str
+    sha256: str
+    n_requests: int
+    n_shifted: int
+
+
+
+def _normalise_per_request(table: pd.DataFrame) -> pd.DataFrame:
+    if not {"scene_id", "track_id"} <= set(table.columns):
+        table = table.reset_index()
+    missing = {"scene_id", "track_id", "is_ood", "uncertainty", "cnll"} - set(table.columns)
+    if missing:
+        raise BenchmarkError(f"per-request table lacks columns {sorted(missing)}; has {list(table.columns)}")
+    return table.reset_index(drop=True)
+
+
+def score_submission(path: Path, submission_sha256: str, ground_truth: Any, ground_truth_sha256: str,
+                     config: LeaderboardConfig, cache: ScoreCache | None) -> CachedScore:
+    """Evaluate one submission file, through the cache when one is given.
+
+    Args:
+        path: the submission file (``.npz`` or ``.pb``).
+        submission_sha256: hex sha256 of that file (part of the cache key).
+        ground_truth: a loaded ``GroundTruth``.
+        ground_truth_sha256: hex sha256 of the ground-truth file (part of the cache key).
+        config: its ``scoring_config()`` is passed to ``evaluate`` and is part of the key.
+        cache: where scored entries are kept; None scores without caching.
+
+    Raises:
+        BenchmarkError: the file cannot be read or checked (an ``InvalidInputError`` lists every problem).
+    """
+    from benchmark.evaluate import evaluate
+
+    key = cache_key(submission_sha256, ground_truth_sha256, config.scoring_config())
+    if cache is not None and (hit := cache.get(key)) is not None:
+        return hit
+    submission = _read_submission(path)
+    options = config.scoring_config()
+    result = evaluate(submission, ground_truth, n_resamples=options["n_resamples"], seed=options["seed"],
+                      r_auc_intervals=tuple(options["r_auc_intervals"]), f_metrics=tuple(options["f_metrics"]),
+                      f_auc_intervals=tuple(options["f_auc_intervals"]), ood_interval=options["ood_interval"])
+    replicates = {name: np.asarray(s.bootstrap.r_auc["cnll"].replicates) for name, s in result.subsets.items()
+                  if s.bootstrap is not None}
+    score = CachedScore(result=result.to_json_dict(), metadata=json_safe(dict(submission.metadata)),
+                        per_request=_normalise_per_request(result.per_request), replicates=replicates or None)
+    if cache is not None:
+        cache.put(key, score)
+    return score
+
+
+def _read_submission(path: Path) -> Any:
+    """The checked ``Submission`` of ``path``; a checker that fails on the file's content is reported as its problem."""
+    from benchmark.formats import load_submission
+
+    try:
+        return load_submission(path)
+    except BenchmarkError:
+        raise
+    except (ValueError, TypeError, IndexError, KeyError, OverflowError) as error:
+        # a participant's file that the checker cannot handle is still that file's problem, not the board's
+        raise BenchmarkError(f"cannot check submission {path}: the checker failed on its content "
+                             f"({type(error).__name__}: {error})") from error
+
+
+def _reasons(error: BenchmarkError) -> tuple[str, ...]:
+    """One line per problem of ``error``, at most MAX_REASONS of them and a count of the rest."""
+    if type(error) is InvalidInputError:
+        error = InvalidInputError(error.source, error.problems, max_listed=MAX_REASONS)
+    lines = tuple(line.strip() for line in str(error).splitlines() if line.strip())
+    return lines or (type(error).__name__,)
+
+
+def _score_or_reject(path: Path, sha: str, ground_truth: Any, ground_truth_sha256: str, config: LeaderboardConfig,
+                     cache: ScoreCache | None) -> CachedScore | _Rejection:
+    try:
+        return score_submission(path, sha, ground_truth, ground_truth_sha256, config, cache)
+    except BenchmarkError as error:
+        return _Rejection(_reasons(error))
+
+
+def _score_submissions(paths: Sequence[Path], shas: Sequence[str], ground_truth: Any, ground_truth_sha256: str,
+                       config: LeaderboardConfig, cache: ScoreCache | None) -> list[CachedScore | _Rejection]:
+    return [_score_or_reject(p, sha, ground_truth, ground_truth_sha256, config, cache)
+            for p, sha in zip(paths, shas, strict=True)]
+
+
+def _hash_or_reject(path: Path) -> tuple[str | None, _Rejection | None]:
+    """The file's sha256 (None when it cannot be read), and why it is rejected before it is read, if it is."""
+    try:
+        sha = file_sha256(path)
+    except OSError as error:
+        return None, _Rejection((f"cannot read submission {path}: {error.strerror or error}",))
+    if path.stat().st_size == 0:
+        return sha, _Rejection((f"cannot read submission {path}: the file is empty (0 bytes)",))
+    return sha, None
+
+
+def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: LeaderboardConfig,
+                  cache: ScoreCache | None, workers: int | None = None
+                  ) -> tuple[list[ScoredEntry], list[RejectedEntry], GroundTruthInfo]:
+    """Load the ground truth once and score every submission file (each once, cached), in ``workers`` processes.
+
+    Cached entries are read here; the others are split evenly over the processes, one job each. A file
+    that is empty, unreadable, or fails the checker is rejected with every reason; the others are
+    scored all the same.
+
+    Returns:
+        The scored entries and the rejected ones, each in the order of ``paths``, and the ground truth's
+        identity.
+
+    Raises:
+        BenchmarkError: the ground truth is missing or invalid (nothing can be scored).
+    """
+    from benchmark.formats import load_ground_truth
+
+    gt_path = Path(ground_truth_path)
+    if not gt_path.is_file():
+        raise BenchmarkError(f"ground truth {str(gt_path)!r} does not exist")
+    gt_sha = file_sha256(gt_path)
+    ground_truth = load_ground_truth(gt_path)
+    gt_keys = pd.DataFrame({"scene_id": ground_truth.scene_id.astype(str), "track_id": ground_truth.track_id})
+    hashed = [_hash_or_reject(p) for p in paths]
+    shas = [sha for sha, _ in hashed]
+    scores: list[CachedScore | _Rejection | None] = [early for _, early in hashed]
+    if cache is not None:  # hits are read here: a job pickles the whole ground truth to its process
+        for i, sha in enumerate(shas):
+            if scores[i] is None:
+                scores[i] = cache.get(cache_key(sha, gt_sha, config.scoring_config()))
+    missing = [i for i, score in enumerate(scores) if score is None]
+    chunks = [missing[k::resolved_workers(workers)] for k in range(min(resolved_workers(workers), len(missing)))]
+    jobs = [([paths[i] for i in chunk], [shas[i] for i in chunk], ground_truth, gt_sha, config, cache)
+            for chunk in chunks]  # one job per process, so that the ground truth is sent once to each
+    for chunk, scored in zip(chunks, parallel_map(_score_submissions, jobs, workers), strict=True):
+        for i, score in zip(chunk, scored, strict=True):
+            scores[i] = score
+    entries, rejected = [], []
+    for entry_id, path, sha, score in zip(entry_ids(paths), paths, shas, scores, strict=True):
+        if isinstance(score, _Rejection):
+            rejected.append(RejectedEntry(entry_id, path, sha, score.reasons))
+            continue
+        per_request = gt_keys.merge(score.per_request, on=["scene_id", "track_id"], how="left", validate="1:1")
+        entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
+                                   score.metadata, score.result, per_request, score.replicates))
+    info = GroundTruthInfo(str(gt_path), gt_sha, int(ground_truth.n), int(np.sum(ground_truth.is_ood)))
+    return entries, rejected, info
