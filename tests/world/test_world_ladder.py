@@ -39,7 +39,10 @@ def test_ladder_is_added_to_a_finished_folder(tiny_root: Path, tmp_path: Path):
 
     root = tmp_path / "bench"
     shutil.copytree(tiny_root, root)
-    before = {f: f.read_bytes() for f in sorted(root.rglob("*")) if f.is_file() and f.name != "manifest.json"}
+    from benchmark.world.generate import LOCK_FILE
+
+    before = {f: f.read_bytes() for f in sorted(root.rglob("*"))
+              if f.is_file() and f.name not in ("manifest.json", LOCK_FILE)}
     generate("tiny", root, seed=0, workers=2, ladder=True)
     for f, data in before.items():
         assert f.read_bytes() == data, f
