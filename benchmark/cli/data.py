@@ -76,7 +76,7 @@ def render(
 ) -> None:
     """Render one request as a picture (--out) and/or the raw raster (--raw).
 
-    Needs the render extra: pip install 'shifts-bench[render]'.
+    Needs the render extra of shifts-bench (a missing one is named with its pip command).
     """
     from benchmark.report.optional import require
 

@@ -142,7 +142,7 @@ def report_command(
     With --ladder, every entry of --ladder-submissions is also scored on each shift-severity level, first:
     a bad ladder stops the command before the leaderboard is scored and before any file is written.
     Submissions that cannot be scored are listed on the page, not ranked. The page's figures need
-    matplotlib (pip install 'shifts-bench[report]').
+    matplotlib, in the report extra of shifts-bench.
     """
     from benchmark.report.optional import require
     from benchmark.report.writers import write_report

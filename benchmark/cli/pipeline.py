@@ -30,7 +30,7 @@ def reproduce_command(
 ) -> None:
     """Simulate the benchmark (first use), run every baseline on it, rank them and write the HTML report.
 
-    Needs the torch, sim and report extras (pip install 'shifts-bench[all]'). Exits with 3 when a
+    Needs the torch, sim and report extras (the all extra of shifts-bench). Exits with 3 when a
     baseline's submission was rejected (listed after the tables), as bench leaderboard does.
     """
     if device not in ("cpu", "cuda"):

@@ -24,7 +24,7 @@ def generate_command(
 ) -> None:
     """Simulate the benchmark with SUMO (resumable: rerun after an interruption to continue).
 
-    Needs the sim extra: pip install 'shifts-bench[sim]'.
+    Needs the sim extra of shifts-bench (a missing one is named with its pip command).
     """
     from benchmark.report.optional import require
 
