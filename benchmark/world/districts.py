@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from benchmark.world.cities import CityStyle
+from benchmark.world.weather import draw_name
 
 ORIGIN_RANGE_M = (4000.0, 46000.0)  # every city's districts are placed in the same square
 
@@ -86,12 +87,6 @@ class District:
         return f"{self.track}-{self.index:02d}"
 
 
-def _pick(rng: np.random.Generator, table: tuple[tuple[str, float], ...]) -> str:
-    names = [n for n, p in table if p > 0]
-    probs = np.array([p for _, p in table if p > 0], dtype=float)
-    return names[int(rng.choice(len(names), p=probs / probs.sum()))]
-
-
 def _u(rng: np.random.Generator, r: tuple[float, float]) -> float:
     return float(rng.uniform(r[0], r[1]))
 
@@ -143,7 +138,7 @@ def draw_district(style: CityStyle, index: int, rng: np.random.Generator) -> Dis
     Returns:
         The district; every parameter is uniform over the style's range unless said otherwise.
     """
-    family = _pick(rng, style.families)
+    family = draw_name(rng, style.families)
     layout_args, roundabouts = _layout(style, family, rng)
     arterial = family == "arterial"
     lanes = _i(rng, style.arterial_lanes if arterial else style.lanes)
@@ -157,7 +152,7 @@ def draw_district(style: CityStyle, index: int, rng: np.random.Generator) -> Dis
         layout_args=layout_args,
         roundabouts=roundabouts,
         # a roundabout district's rings have right of way whatever the city's mix
-        control="priority" if family == "roundabouts" else _pick(rng, style.controls),
+        control="priority" if family == "roundabouts" else draw_name(rng, style.controls),
         control_purity=style.control_purity,
         lanes=lanes,
         # netgenerate draws random lane counts; the roundabout builder keeps them fixed

@@ -26,8 +26,9 @@ import numpy as np
 
 from benchmark.io import atomic_write_text
 from benchmark.world.cities import CityStyle
-from benchmark.world.districts import District, RoundaboutGrid, _pick
+from benchmark.world.districts import District, RoundaboutGrid
 from benchmark.world.sumo_tools import binary, run_checked
+from benchmark.world.weather import draw_name
 
 NET_FILE = "city.net.xml"
 PLAIN = "plain"  # prefix of the plain XML files
@@ -162,7 +163,7 @@ def transform_plain(folder: Path, district: District, style: CityStyle, rng: np.
             n.set("shape", _fmt(turn(_xy(n.get("shape", "")))))
         # a roundabout's ring keeps its right of way: only netgenerate's junctions are re-controlled
         if not keep_shapes and len(neighbours[n.get("id", "")]) >= 3 and n.get("type") != "dead_end":
-            control = district.control if rng.random() < district.control_purity else _pick(rng, style.controls)
+            control = district.control if rng.random() < district.control_purity else draw_name(rng, style.controls)
             n.set("type", control)
             n.attrib.pop("tl", None)
             n.attrib.pop("tlType", None)

@@ -80,7 +80,8 @@ def weather(precipitation: str) -> Weather:
         raise BenchmarkError(f"unknown precipitation {precipitation!r}; known: {', '.join(WEATHERS)}") from None
 
 
-def _draw(rng: np.random.Generator, table: tuple[tuple[str, float], ...]) -> str:
+def draw_name(rng: np.random.Generator, table: tuple[tuple[str, float], ...]) -> str:
+    """One name of a ``(name, probability)`` table, drawn with ``rng`` (probabilities normalised)."""
     names = [n for n, _ in table]
     probs = np.array([p for _, p in table], dtype=float)
     return names[int(rng.choice(len(names), p=probs / probs.sum()))]
@@ -111,9 +112,9 @@ def draw_conditions(w: Weather, rng: np.random.Generator) -> Conditions:
     Darkness (astronomical night, or night-time twilight) scales the tracking noise by
     ``NIGHT_NOISE_SCALE`` and adds ``NIGHT_DROPOUT_ADD`` to the dropout rate.
     """
-    day_time = _draw(rng, DAY_TIMES)
-    sun_phase = _draw(rng, SUN_PHASES[day_time])
-    season = _draw(rng, w.seasons)
+    day_time = draw_name(rng, DAY_TIMES)
+    sun_phase = draw_name(rng, SUN_PHASES[day_time])
+    season = draw_name(rng, w.seasons)
     dark = sun_phase == "kAstronomicalNight" or day_time == "kNight"
     scale = NIGHT_NOISE_SCALE if dark else 1.0
     return Conditions(
