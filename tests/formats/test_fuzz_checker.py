@@ -32,6 +32,7 @@ from benchmark.formats import (
 )
 from benchmark.formats.ground_truth import ground_truth_from_arrays
 from benchmark.formats.synthetic import synthetic_arrays
+from _wire import length_delimited as _field, varint as _varint
 
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
@@ -288,17 +289,6 @@ def _npy(array: np.ndarray) -> bytes:
 # --- .pb files
 
 
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while value >= 0x80:
-        out.append(value & 0x7F | 0x80)
-        value >>= 7
-    out.append(value)
-    return bytes(out)
-
-
-def _field(number: int, payload: bytes) -> bytes:
-    return _varint(number << 3 | 2) + _varint(len(payload)) + payload
 
 
 @st.composite

@@ -24,6 +24,7 @@ from benchmark.formats import (
 from benchmark.formats.limits import MAX_PB_BYTES, max_pb_bytes
 from benchmark.formats.pb import DecodeLimits, decode_predictions
 from benchmark.formats.synthetic import synthetic_arrays
+from _wire import length_delimited as _field, varint as _varint
 
 N, K = 8, 3
 
@@ -212,17 +213,6 @@ class TestContent:
         assert "nested too deeply" in report.errors[0].message
 
 
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while value >= 0x80:
-        out.append(value & 0x7F | 0x80)
-        value >>= 7
-    out.append(value)
-    return bytes(out)
-
-
-def _field(number: int, payload: bytes) -> bytes:
-    return _varint(number << 3 | 2) + _varint(len(payload)) + payload
 
 
 class TestPb:

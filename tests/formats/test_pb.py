@@ -6,6 +6,7 @@ import pytest
 from benchmark.formats import shifts_pb2 as pb
 from benchmark.formats.pb import decode_predictions, encode_predictions
 from benchmark.formats.wire import WireError
+from _wire import varint as _varint
 
 
 def _random_case(seed, n=60, k=4):
@@ -63,14 +64,6 @@ def test_decoding_matches_the_generated_classes(seed):
         assert not got.trajectories[i, modes.size :].any()
     assert np.all(got.point_counts[got.mode_mask] == 25)
 
-
-def _varint(value):
-    out = bytearray()
-    while value >= 0x80:
-        out.append(value & 0x7F | 0x80)
-        value >>= 7
-    out.append(value)
-    return bytes(out)
 
 
 def test_decoding_follows_protobuf_merge_rules():
