@@ -80,20 +80,29 @@ def request_noise(scene_ids: Sequence[str], track_ids: Any, salt: Sequence[int],
     Returns:
         (B, size) float32.
     """
+    half = (size + 1) // 2
+    uniform = request_uniforms(scene_ids, track_ids, salt, 2 * half)
+    u1, u2 = 1.0 - uniform[:, :half], uniform[:, half:]  # u1 in (0, 1]
+    radius = np.sqrt(-2.0 * np.log(u1))
+    normal = np.concatenate([radius * np.cos(2 * np.pi * u2), radius * np.sin(2 * np.pi * u2)], axis=1)
+    return normal[:, :size].astype(np.float32)
+
+
+def request_uniforms(scene_ids: Sequence[str], track_ids: Any, salt: Sequence[int], size: int) -> np.ndarray:
+    """Uniforms in [0, 1) keyed by request, the stream :func:`request_noise` turns into normals.
+
+    Returns:
+        (B, size) float64.
+    """
     tracks = np.asarray(track_ids.cpu() if isinstance(track_ids, torch.Tensor) else track_ids, dtype=np.int64)
     scenes = np.array([zlib.crc32(str(s).encode()) for s in scene_ids], dtype=np.uint64)
     with np.errstate(over="ignore"):
         key = np.zeros(len(scenes), dtype=np.uint64)
         for part in [*(np.uint64(int(s) % 2**64) for s in salt), scenes, tracks.astype(np.uint64)]:
             key = _splitmix64(key ^ part)
-        half = (size + 1) // 2
-        counters = key[:, None] + _GOLDEN * np.arange(1, 2 * half + 1, dtype=np.uint64)  # (B, 2 * half)
+        counters = key[:, None] + _GOLDEN * np.arange(1, size + 1, dtype=np.uint64)  # (B, size)
         bits = _splitmix64(counters)
-    uniform = (bits >> np.uint64(11)).astype(np.float64) * 2.0**-53  # [0, 1)
-    u1, u2 = 1.0 - uniform[:, :half], uniform[:, half:]  # u1 in (0, 1]
-    radius = np.sqrt(-2.0 * np.log(u1))
-    normal = np.concatenate([radius * np.cos(2 * np.pi * u2), radius * np.sin(2 * np.pi * u2)], axis=1)
-    return normal[:, :size].astype(np.float32)
+    return (bits >> np.uint64(11)).astype(np.float64) * 2.0**-53
 
 
 def _splitmix64(x: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ from torch import nn
 from baselines.batch import ModelOutput
 from baselines.registry import BaselineSpec
 from baselines.rip import EnsembleConfig
-from baselines.train import TrainConfig
+from baselines.train import TEST_AUGMENT, TrainConfig
 
 # MobileNetV2's stages: (expansion t, output channels c, repeats n, stride of the first block s)
 MOBILENET_V2_STAGES = ((1, 16, 1, 1), (6, 24, 2, 2), (6, 32, 3, 2), (6, 64, 4, 2), (6, 96, 3, 1),
@@ -164,14 +164,14 @@ SPEC = BaselineSpec(
             CNNConfig(width_mult=0.35, stages=MOBILENET_V2_STAGES[:5], head_channels=256, feature_dim=128,
                       use_kinematics=True),
             TrainConfig(adamw_epochs=4, sgd_epochs=0, global_batch_size=64, adamw_lr=1e-3, weight_decay=0.0,
-                        warmup_epochs=0.5, dev_requests=1000),
+                        warmup_epochs=0.5),
         ),
         # seconds, for tests and smoke runs; two members so that RIP runs too
         "tiny": CNNBaselineConfig(
             CNNConfig(width_mult=0.25, stages=MOBILENET_V2_STAGES[:3], head_channels=64, feature_dim=32,
                       use_kinematics=True),
             TrainConfig(adamw_epochs=2, sgd_epochs=0, global_batch_size=16, adamw_lr=3e-3, weight_decay=0.0,
-                        warmup_epochs=0.2),
+                        warmup_epochs=0.2, augment=TEST_AUGMENT),
             EnsembleConfig(size=2),
         ),
     },

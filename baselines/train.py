@@ -35,6 +35,7 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader, Sampler
 
+from baselines.augment import AugmentConfig, augment_batch
 from baselines.batch import model_inputs
 from baselines.checkpoint import make_checkpoint, resume_state, save_checkpoint
 from baselines.losses import motion_loss
@@ -43,6 +44,14 @@ from benchmark.data.torch_dataset import collate, request_order
 from benchmark.errors import BenchmarkError
 
 log = logging.getLogger(__name__)
+
+# dev figures best.pt may be chosen by (all lower-is-better); "r_auc_cnll_all" is what the Shifts
+# challenge ranked by, on the full development set (in-distribution and shifted together)
+SELECTION_METRICS = ("r_auc_cnll_all", "cnll_all", "cnll_in", "min_ade_all")
+# the augmentation of the tiny presets, so that every test run exercises it; the reference presets
+# (cpu, cpu_small, paper) train without augmentation (docs/training.md)
+TEST_AUGMENT = AugmentConfig(max_rotation_deg=10.0, mirror=True)
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -65,6 +74,12 @@ class TrainConfig:
     grouped_shuffle: bool = True  # keep a scene's requests together: each scene is read once per epoch
     eval_batch_size: int = 256
     dev_requests: int | None = None  # dev requests scored per epoch (evenly spaced, fixed); None: all of them
+    select_by: str = "r_auc_cnll_all"  # the dev figure (lower is better) that picks best.pt; see SELECTION_METRICS
+    augment: AugmentConfig = field(default_factory=AugmentConfig)  # training-time raster augmentation
+
+    def __post_init__(self) -> None:
+        if self.select_by not in SELECTION_METRICS:
+            raise BenchmarkError(f"select_by must be one of {', '.join(SELECTION_METRICS)}; got {self.select_by!r}")
 
     @property
     def epochs(self) -> int:
@@ -113,7 +128,7 @@ class TrainResult:
 
     Attributes:
         last_path: checkpoint of the last epoch (weights, optimiser, RNG: resumable).
-        best_path: weights of the epoch with the lowest dev in-distribution cNLL (train loss without dev).
+        best_path: weights of the epoch with the best dev figure (``TrainConfig.select_by``; train loss without dev).
         best_epoch: 1-based epoch of ``best_path``.
         history: one record per epoch, resumed epochs included.
         train_seconds: wall time of all epochs, resumed runs included.
@@ -309,6 +324,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                     kind, optimizer = kind_now, _optimizer(kind_now, net, config)
                 for group in optimizer.param_groups:
                     group["lr"] = lr
+                if config.augment.enabled:
+                    batch = augment_batch(batch, config.augment, (seed, 1 + epoch))
                 inputs = model_inputs(batch, ctx.device, model.noise_shape, (seed, 1 + epoch))
                 with autocast:
                     out = net(*inputs)
@@ -345,7 +362,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
             record = EpochRecord(epoch + 1, means[0], means[1], means[2], lr, seconds,
                                  steps_per_epoch * config.global_batch_size / seconds, dev)
             history.append(record)
-            score = dev.get("cnll_in", dev.get("cnll_all", record.loss))
+            score = selection_score(dev, config.select_by, record.loss)
             if ctx.rank == 0:
                 if score < state["best_score"] or state["best_epoch"] == 0:
                     state["best_score"], state["best_epoch"] = score, epoch + 1
@@ -373,6 +390,17 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         state["best_epoch"] = int(best.item())
     return TrainResult(last_path, best_path, state["best_epoch"], history, sum(r.seconds for r in history),
                        resumed_epochs)
+
+
+def selection_score(dev: dict[str, float], select_by: str, train_loss: float) -> float:
+    """The figure best.pt is chosen by: ``dev[select_by]``; without a dev split (or when the figure is
+    undefined, e.g. no shifted requests for an R-AUC of them all) the in-distribution cNLL, then the
+    full-dev cNLL, then the epoch's training loss."""
+    for key in (select_by, "cnll_in", "cnll_all"):
+        value = dev.get(key)
+        if value is not None and math.isfinite(value):
+            return float(value)
+    return train_loss
 
 
 def _progress():

@@ -23,7 +23,7 @@ from torch import nn
 from baselines.batch import ModelOutput
 from baselines.registry import BaselineSpec
 from baselines.rip import EnsembleConfig
-from baselines.train import TrainConfig
+from baselines.train import TEST_AUGMENT, TrainConfig
 from benchmark.errors import BenchmarkError
 
 
@@ -219,14 +219,14 @@ SPEC = BaselineSpec(
             ViTConfig(n_layer=4, n_head=4, n_embd=128, latent_dim=128, dec_layer=2, dec_head=4, dec_ff=256,
                       use_kinematics=True),
             TrainConfig(adamw_epochs=4, sgd_epochs=2, global_batch_size=64, adamw_lr=5e-4, weight_decay=1e-2,
-                        warmup_epochs=0.5, sgd_lr=1e-3, restart_epochs=1, dev_requests=1000),
+                        warmup_epochs=0.5, sgd_lr=1e-3, restart_epochs=1),
         ),
         # seconds, for tests and smoke runs
         "tiny": ViTBaselineConfig(
             ViTConfig(patch_size=32, n_layer=1, n_head=2, n_embd=32, latent_dim=32, dec_layer=1, dec_head=2,
                       dec_ff=64, use_kinematics=True),
             TrainConfig(adamw_epochs=1, sgd_epochs=1, global_batch_size=16, adamw_lr=3e-3, weight_decay=1e-2,
-                        warmup_epochs=0.2, sgd_lr=1e-3, restart_epochs=1),
+                        warmup_epochs=0.2, sgd_lr=1e-3, restart_epochs=1, augment=TEST_AUGMENT),
         ),
     },
     default_preset="cpu_small",
