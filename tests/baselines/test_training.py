@@ -8,7 +8,8 @@ from baselines.batch import model_inputs
 from baselines.checkpoint import load_checkpoint
 from baselines.losses import motion_loss
 from baselines.registry import config_from_dict, get_baseline
-from baselines.train import TrainConfig, dev_subset, train
+from baselines.augment import AugmentConfig
+from baselines.train import TrainConfig, dev_subset, selection_score, train
 from benchmark.data.torch_dataset import collate
 from benchmark.errors import BenchmarkError
 from benchmark.provenance import package_version
@@ -113,14 +114,38 @@ def test_finished_run_is_returned_without_training(tmp_path):
     torch.testing.assert_close(model.state_dict(), again.state_dict(), rtol=0, atol=0)
 
 
-def test_best_checkpoint_is_the_epoch_of_lowest_dev_in_distribution_cnll(tmp_path):
-    spec, config = _setup("cnn", adamw_epochs=3, adamw_lr=3e-2)  # a large lr makes epochs worse and better
+@pytest.mark.parametrize("select_by", ["r_auc_cnll_all", "cnll_in"])
+def test_best_checkpoint_is_the_epoch_of_the_best_dev_figure(tmp_path, select_by):
+    # a large lr makes epochs worse and better
+    spec, config = _setup("cnn", adamw_epochs=4, adamw_lr=3e-2, select_by=select_by)
     result = train(spec.factory(config, 0), config.train, split(32, "train"), split(16, "dev"), out_dir=tmp_path,
                    seed=0)
-    scores = [r.dev["cnll_in"] for r in result.history]
+    scores = [r.dev[select_by] for r in result.history]
     assert result.best_epoch == 1 + int(np.argmin(scores))
     assert load_checkpoint(result.best_path)["epoch"] == result.best_epoch
-    assert set(result.history[0].dev) >= {"cnll_in", "cnll_shifted", "min_ade_in", "min_fde_shifted"}
+    assert set(result.history[0].dev) >= {"cnll_in", "cnll_shifted", "min_ade_in", "min_fde_shifted", "r_auc_cnll_all"}
+
+
+def test_selection_falls_back_when_the_figure_is_missing_and_refuses_unknown_names():
+    assert selection_score({"r_auc_cnll_all": 3.0, "cnll_in": 1.0}, "r_auc_cnll_all", 9.0) == 3.0
+    assert selection_score({"cnll_in": 1.0, "cnll_all": 2.0}, "r_auc_cnll_all", 9.0) == 1.0
+    assert selection_score({"r_auc_cnll_all": float("nan"), "cnll_all": 2.0}, "r_auc_cnll_all", 9.0) == 2.0
+    assert selection_score({}, "r_auc_cnll_all", 9.0) == 9.0
+    with pytest.raises(BenchmarkError, match="select_by must be one of"):
+        TrainConfig(select_by="accuracy")
+
+
+def test_augmentation_changes_what_training_sees(tmp_path):
+    spec, config = _setup("vit_transformer", adamw_epochs=1, sgd_epochs=0)
+    assert config.train.augment.enabled  # the tiny presets train with it
+    data = split(32, "train")
+    weights = {}
+    for on in (True, False):
+        model = spec.factory(config, 0)
+        changes = {} if on else {"augment": AugmentConfig()}
+        train(model, dataclasses.replace(config.train, **changes), data, out_dir=tmp_path / str(on), seed=0)
+        weights[on] = torch.cat([p.detach().flatten() for p in model.parameters()])
+    assert not torch.allclose(weights[True], weights[False])
 
 
 def test_training_split_smaller_than_a_batch_is_an_error(tmp_path):
