@@ -15,6 +15,7 @@ runs are spread over ``workers`` processes started with ``spawn``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import multiprocessing
@@ -199,6 +200,52 @@ def generate(
         if _finished(out, p, seed, ladder):
             return out
         return _generate(p, out, seed, workers, progress, stop_after_runs, ladder)
+
+
+def generate_split(
+    preset: str | Preset,
+    root: str | os.PathLike[str],
+    split: str = "evaluation",
+    seed: int = DEFAULT_SEED,
+    workers: int | None = None,
+) -> Path:
+    """Generate one canonical split of a preset alone: the same bytes as that split of a full
+    :func:`generate` with the same seed (each run and district is seeded by its own name), in a
+    fraction of the time, for checks that need one split (e.g. the reference entries' scores).
+
+    Writes ``<root>/<split>_pb`` and ``<root>/<split>_tags.txt`` and no manifest (the folder is not a
+    full benchmark; the data readers take it as a folder with that one split).
+
+    Args:
+        preset: a preset name or instance.
+        root: output folder (created).
+        split: ``train``, ``development`` or ``evaluation``.
+        seed: global seed.
+        workers: processes running simulations; default the number of CPU cores.
+
+    Returns:
+        The root folder.
+    """
+    p = get_preset(preset) if isinstance(preset, str) else preset
+    if split not in SPLITS:
+        raise BenchmarkError(f"unknown split {split!r}; expected one of {', '.join(SPLITS)}")
+    out = Path(root)
+    tags = out / f"{split}_tags.txt"
+    with exclusive_lock(out / LOCK_FILE):
+        if tags.exists() and (out / f"{split}_pb").is_dir():
+            return out
+        staging = out / STAGING
+        staging.mkdir(parents=True, exist_ok=True)
+        _check_plan(staging, dataclasses.replace(p, name=f"{p.name}:{split}"), seed)
+        specs = [s for s in plan_runs(p, seed) if s.split == split]
+        workers = workers or os.cpu_count() or 1
+        _run_all([(prepare_district, (t, d, seed, staging)) for t, d in sorted({(s.track, s.district) for s in specs})],
+                 workers, lambda _: None)
+        todo = [s for s in specs if not (staging / "runs" / s.key / "run.json").exists()]
+        _run_all([(execute_run, (s, p, staging)) for s in todo], workers, lambda _: None)
+        _assemble_folder(staging, specs, out / f"{split}_pb", tags, p.shard_size)
+        shutil.rmtree(staging)
+    return out
 
 
 def _finished(out: Path, p: Preset, seed: int, ladder: bool) -> bool:
