@@ -39,7 +39,8 @@ def info(root: DirArg, skip_invalid: SkipOpt = False, workers: WorkersOpt = None
     for col in ("split", "scenes", "requests", "shifted requests"):
         table.add_column(col, justify="left" if col == "split" else "right")
     for r in s.splits:
-        table.add_row(r.split, str(r.scenes), str(r.requests), str(r.ood_requests))
+        shifted = "unknown" if r.ood_requests is None else str(r.ood_requests)  # a folder without partition tags
+        table.add_row(r.split, str(r.scenes), str(r.requests), shifted)
     tables.append(table)
     table = Table(title="scene tags (all folders)")
     for col in ("tag", "value", "scenes", "requests"):

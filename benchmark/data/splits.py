@@ -13,6 +13,10 @@ eval_shifted   evaluation    AnnArbor, TelAviv               kNoPrecipitation, k
 ``dev`` and ``eval`` are the unions of their in-distribution and shifted parts (sleet is excluded
 from eval_shifted, as the official code does). Any other scene folder of the root can be named by
 its folder name (``development``) and gives all of its scenes, with is_ood False.
+
+A folder whose tags carry none of the partition fields (``PARTITION_TAGS``), such as a public
+challenge copy, cannot be partitioned: ``dev`` and ``eval`` then give all of its scenes with is_ood
+False (unknown), and the parts (``eval_in``, ``eval_shifted``, ...) raise.
 """
 
 from __future__ import annotations
@@ -26,9 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.data.arrays import SCENE_TAG_FIELDS, TRAJECTORY_TAGS
-from benchmark.data.folders import folder_names
+from benchmark.data.folders import folder_names, tags_path
 from benchmark.data.index import FolderIndex, load_folder_index
 from benchmark.errors import BenchmarkError
+from benchmark.formats import shifts_pb2
 
 SceneFilter = Mapping[str, "str | Collection[str]"] | Callable[[dict[str, str]], bool]
 TrajectoryFilter = Collection[str] | Callable[[list[str]], bool]
@@ -43,6 +48,9 @@ class SplitPart:
     precipitation: frozenset[str]
     is_ood: bool
 
+
+PARTITION_TAGS = ("track", "precipitation")  # the scene tags the canonical partition reads
+_ZERO_NAMES = {f.name: f.enum_type.values_by_number[0].name for f in shifts_pb2.SceneTags.DESCRIPTOR.fields}
 
 _IN = frozenset({"Moscow"}), frozenset({"kNoPrecipitation"})
 _WET = frozenset({"kNoPrecipitation", "kRain", "kSnow"})
@@ -234,16 +242,36 @@ def open_folder(
     return _select(Path(root), folder, (part,), skip_invalid, cache, workers)
 
 
+def is_partitioned(tags: Mapping[str, np.ndarray]) -> bool:
+    """Whether any scene of a folder's tags (field -> (S,) enum names) sets a partition field."""
+    return any(bool(np.any(tags[k] != _ZERO_NAMES[k])) for k in PARTITION_TAGS)
+
+
+def _whole_folder_hint(folder: str) -> str:
+    names = [n for n, p in SPLITS.items() if p[0].folder == folder and len({q.is_ood for q in p}) == 2]
+    names += [] if folder in SPLITS else [folder]
+    if not names:
+        return f"read all of its scenes with open_folder(root, {folder!r})"
+    return f"read all of its scenes as split {' or '.join(map(repr, names))}"
+
+
 def _select(root: Path, split: str, parts: tuple[SplitPart, ...], skip_invalid: bool, cache: bool,
             workers: int | None) -> RequestIndex:
     folder = parts[0].folder  # every split reads one folder; unions are of parts of that folder
     index = load_folder_index(root, folder, skip_invalid=skip_invalid, cache=cache, workers=workers)
     keep = np.zeros(index.files.shape[0], bool)
     ood = np.zeros(index.files.shape[0], bool)
-    for part in parts:
-        mask = _part_mask(index, part)
-        keep |= mask
-        ood |= mask & part.is_ood
+    if any(part.tracks for part in parts) and not is_partitioned(index.tags):
+        if len({part.is_ood for part in parts}) < 2:  # a part, not a union of both sides
+            raise BenchmarkError(
+                f"split {split!r} selects scenes of {folder} by {' and '.join(PARTITION_TAGS)}, which no line of "
+                f"{tags_path(root, folder)} sets (a public challenge copy?); {_whole_folder_hint(folder)}")
+        keep = index.usable.copy()  # the union over a folder without partition tags: all of it, shift unknown
+    else:
+        for part in parts:
+            mask = _part_mask(index, part)
+            keep |= mask
+            ood |= mask & part.is_ood
     return RequestIndex(
         root=root, split=split, scene_file=index.files, scene_id=index.scene_id, scene_tags=index.tags,
         scene_is_ood=ood, has_future=index.has_future, request_scene=index.request_scene,

@@ -10,6 +10,7 @@ from benchmark.data import (
 )
 from benchmark.data import index as index_module
 from benchmark.data.folders import list_scene_files
+from benchmark.data.summary import summarize
 from benchmark.data.synthetic import random_scene
 from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.formats import shifts_pb2 as pb
@@ -131,6 +132,25 @@ def test_canonical_partition(tmp_path):
         open_split(tmp_path, "dev_shfted")
     with pytest.raises(BenchmarkError, match=r"train_pb does not exist"):
         open_split(tmp_path, "train")
+
+
+def test_a_folder_without_partition_tags_is_read_whole(tmp_path):
+    """A public challenge copy: tag lines without track and precipitation (``{}``, or only the time of day)."""
+    scenes = [_scene(i) for i in range(3)]
+    for scene in scenes:
+        scene.ClearField("scene_tags")
+    scenes[1].scene_tags.day_time = pb.kNight
+    write_dataset_split(tmp_path, "evaluation", scenes)
+    assert (tmp_path / "evaluation_tags.txt").read_text().splitlines() == ["{}", '{"day_time": "kNight"}', "{}"]
+    whole = open_split(tmp_path, "eval", workers=1)
+    assert whole.scene_id.tolist() == ["s000", "s001", "s002"] and whole.n > 0 and not whole.is_ood.any()
+    assert whole.scene_tags["day_time"].tolist() == ["_kUnusedDayTime", "kNight", "_kUnusedDayTime"]
+    for part in ("eval_in", "eval_shifted"):
+        with pytest.raises(BenchmarkError, match=rf"split '{part}' selects scenes of evaluation by track and "
+                           r"precipitation, which no line of .*evaluation_tags.txt sets .*'eval' or 'evaluation'"):
+            open_split(tmp_path, part)
+    summary = summarize(tmp_path, workers=1)
+    assert [(s.split, s.scenes, s.requests, s.ood_requests) for s in summary.splits] == [("eval", 3, whole.n, None)]
 
 
 def test_scene_and_trajectory_tag_filters(tmp_path):
