@@ -62,7 +62,7 @@ def resolve_ground_truth(path: Path | None) -> Path:
 
 def _register_commands() -> None:
     # imported for their side effect of adding commands; none imports torch or SUMO at module level
-    from benchmark.cli import baselines, data, leaderboard, pipeline, scoring, world  # noqa: F401
+    from benchmark.cli import baselines, challenge, data, leaderboard, pipeline, scoring, world  # noqa: F401
 
 
 def main() -> None:

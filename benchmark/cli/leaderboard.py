@@ -1,4 +1,4 @@
-"""``bench leaderboard``, ``bench report`` and ``bench challenge prepare``.
+"""``bench leaderboard`` and ``bench report``.
 
 A submission that cannot be scored is rejected, not fatal: the others are ranked, the rejected ones are
 listed with their reasons on stdout and in every written file, a warning goes to stderr and the
@@ -17,10 +17,6 @@ from rich.console import Console
 from benchmark.cli import EXIT_REJECTED, app, err_console, resolve_ground_truth
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError
-
-challenge_app = typer.Typer(help="Run a challenge: publish scenes without futures, keep the ground truth.",
-                            no_args_is_help=True)
-app.add_typer(challenge_app, name="challenge")
 
 EXIT_STATUS_HELP = (
     "Exit status: 0 when every submission was ranked; 3 when the valid ones were ranked and others rejected "
@@ -157,18 +153,3 @@ def report_command(
     console.print(f"wrote {paths['html']} ({len(board.entries)} entries{rejected}){extra}", markup=False,
                   soft_wrap=True)
     print_rejected(console, board)
-
-
-@challenge_app.command("prepare")
-def challenge_prepare_command(
-    dataset: Annotated[Path, typer.Argument(help="A Shifts dataset folder (<root>/<folder>_pb/...).")],
-    out: Annotated[Path, typer.Option(help="Public folder: the scenes without their futures.")],
-    ground_truth: Annotated[Path, typer.Option("--ground-truth", "-g", help="Where to write the private ground truth.")],
-    split: Annotated[str, typer.Option(help="The split to publish (a named split or a folder name).")] = "eval",
-) -> None:
-    """Publish a split's scenes without futures and write its ground truth, kept private."""
-    from benchmark.challenge import prepare_challenge
-
-    summary = prepare_challenge(dataset, out, ground_truth, split=split)
-    _console().print(f"wrote {summary.n_scenes} scenes ({summary.n_requests} requests) to {summary.public_dir}; "
-                  f"ground truth {summary.ground_truth_path} (keep it private)", markup=False)
