@@ -1,17 +1,19 @@
-"""``bench challenge prepare``."""
+"""``bench challenge prepare`` and ``bench challenge audit``."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.table import Table
 
 from benchmark.cli import app
-from benchmark.cli.render import stdout_console
+from benchmark.cli.render import print_whole, stdout_console
 
 challenge_app = typer.Typer(help="Run a challenge: publish scenes without futures or anything naming their shift, "
-                            "keep the ground truth.", no_args_is_help=True)
+                            "keep the ground truth, audit the public copy.", no_args_is_help=True)
 app.add_typer(challenge_app, name="challenge")
 
 
@@ -40,3 +42,40 @@ def challenge_prepare_command(
     stdout_console().print(f"wrote {summary.n_scenes} scenes ({summary.n_requests} requests{unturned}) to "
                            f"{summary.public_dir}; ground truth {summary.ground_truth_path} (it holds the key: keep "
                            "it private)", markup=False, soft_wrap=True)
+
+
+@challenge_app.command("audit")
+def challenge_audit_command(
+    root: Annotated[Path, typer.Argument(help="The copy to audit: a public folder, or a full dataset to compare.")],
+    ground_truth: Annotated[Path, typer.Option("--ground-truth", "-g", help="Ground truth of the copy's requests.")],
+    reference: Annotated[Path, typer.Option(help="A dataset folder with the training data (<reference>/train_pb).")],
+    folder: Annotated[str | None, typer.Option(help="The scene folder to audit; default: the copy's only one, or "
+                                               "the ground truth's split's.", show_default=False)] = None,
+    permutations: Annotated[int, typer.Option(help="Label permutations of each chance band.")] = 2000,
+    seed: Annotated[int, typer.Option(help="Seed of the permutations.")] = 0,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Also write the audit as JSON here.",
+                                                  show_default=False)] = None,
+) -> None:
+    """Try the cheap shortcuts (tags, coordinates, ids, file order, scene size, ...) on a copy and print the
+    OOD ROC-AUC each reaches, with its 95% chance band."""
+    from benchmark.challenge.audit import audit_leaks
+    from benchmark.formats import load_ground_truth
+    from benchmark.io import atomic_write_text
+
+    audit = audit_leaks(root, load_ground_truth(ground_truth), reference, folder=folder,
+                        n_permutations=permutations, seed=seed)
+    table = Table(title=f"{root} ({audit.folder}): {audit.n_scenes} scenes ({audit.n_shifted_scenes} shifted), "
+                  f"{audit.n_requests} requests")
+    for col in ("shortcut", "kind", "OOD ROC-AUC", "chance 95%", "U"):
+        table.add_column(col, justify="right" if col in ("OOD ROC-AUC", "chance 95%") else "left")
+    for s in audit.shortcuts:
+        flag = "" if s.within_chance else " *"
+        table.add_row(s.name, s.kind, f"{s.auc:.3f}{flag}", f"{s.chance_low:.2f}-{s.chance_high:.2f}", s.description)
+    console = stdout_console()
+    print_whole(console, [table])
+    leaks = audit.leaks()
+    console.print("metadata shortcuts outside their chance band (*): "
+                  + (", ".join(s.name for s in leaks) if leaks else "none"), markup=False, soft_wrap=True)
+    if json_out is not None:
+        atomic_write_text(json_out, json.dumps(audit.to_json_dict(), indent=1) + "\n")
+        console.print(f"wrote {json_out}", markup=False, soft_wrap=True)

@@ -100,6 +100,14 @@ def test_command_works_on_a_base_install(base, name):
     assert "Traceback" not in out.stderr + out.stdout
 
 
+def test_challenge_audit_works_on_a_base_install(base):
+    d, run = base
+    assert run("challenge", "prepare", "data", "--out", "audited", "-g", "audited.npz").returncode == 0
+    out = run("challenge", "audit", "audited", "-g", "audited.npz", "--reference", "data", "--permutations", "50")
+    assert out.returncode == 0, out.stderr
+    assert "coordinates" in out.stdout and "Traceback" not in out.stderr
+
+
 def test_leaderboard_cache_needs_no_pyarrow(base):
     d, run = base
     assert run(*WORKS["leaderboard"]).returncode == 0
