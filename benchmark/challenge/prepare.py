@@ -77,12 +77,13 @@ def split_folders(split: str) -> list[str]:
     return list(dict.fromkeys(part.folder for part in SPLITS[split])) if split in SPLITS else [split]
 
 
-def challenge_key(seed: int | None = None) -> bytes:
-    """The copy's secret: 32 bytes of ``os.urandom``, or SHA-256 of ``seed`` for a copy made again byte
-    for byte (then the seed is as secret as the key)."""
+def challenge_key(seed: int | None = None, split: str = "eval") -> bytes:
+    """The copy's secret: 32 bytes of ``os.urandom``, or SHA-256 of ``seed`` and ``split`` for a copy made
+    again byte for byte (then the seed is as secret as the key; each split gets a key of its own, so a
+    development copy whose ground truth is handed out for validation tells nothing of the evaluation copy's)."""
     if seed is None:
         return os.urandom(32)
-    return hashlib.sha256(f"shifts-bench challenge key\0{int(seed)}".encode()).digest()
+    return hashlib.sha256(f"shifts-bench challenge key\0{int(seed)}\0{split}".encode()).digest()
 
 
 def public_scene(scene: shifts_pb2.Scene, keep_tracks: Collection[int], keep_tags: Collection[str] = ()
@@ -256,7 +257,7 @@ def prepare_challenge(dataset: str | Path, public_dir: str | Path, ground_truth_
     requested: dict[str, set[int]] = {}
     for s, t in zip(gt.scene_id, gt.track_id, strict=True):
         requested.setdefault(str(s), set()).add(int(t))
-    key = challenge_key(seed)
+    key = challenge_key(seed, split)
     layouts, scored = _read_folders(dataset, split_folders(split), key, requested)
     if not any(scored.values()):
         raise BenchmarkError(f"split {split!r} of {str(dataset)!r} has no request to score")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.challenge import FUTURE_FIELDS, prepare_challenge
+from benchmark.challenge import FUTURE_FIELDS, challenge_key, prepare_challenge
 from benchmark.challenge import anonymize
 from benchmark.challenge.anonymize import (
     FRAME_TOLERANCE_M, PLACEMENT_RANGE_M, ROTATION_DRAWS, anonymize_scene, frame_deviation, public_scene_id,
@@ -142,6 +142,7 @@ def test_the_key_decides_the_copy(dataset, tmp_path):
     scenes = {name for name in first if name.endswith(".pb")}
     assert not scenes & set(other) and not scenes & set(unseeded)
     assert len(load_ground_truth(tmp_path / "d.npz").metadata["challenge"]["key"]) == 64
+    assert challenge_key(7, "eval") == challenge_key(7, "eval") != challenge_key(7, "dev")  # a key per split
 
 
 def test_an_anonymized_scene_is_a_rigid_motion_with_consistent_ids():
