@@ -177,11 +177,6 @@ class RunResult:
     submission_path: Path | None
 
     @property
-    def dev_metrics(self) -> dict[str, float]:
-        """Flat dev figures (:func:`baselines.predict.summary_metrics`)."""
-        return summary_metrics(self.dev_result)
-
-    @property
     def eval_metrics(self) -> dict[str, float]:
         """Flat eval figures (:func:`baselines.predict.summary_metrics`)."""
         return summary_metrics(self.eval_result)

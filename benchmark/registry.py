@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Generic, TypeVar
 
 from benchmark.errors import BenchmarkError
@@ -33,21 +33,13 @@ class Registry(Generic[T]):
         self.kind = kind
         self._entries: dict[str, T | str] = {}
 
-    def register(self, name: str, entry: T | str | None = None) -> Callable[[T], T] | None:
-        """Register ``entry`` under ``name``; without ``entry`` returns a decorator."""
-        if entry is None:
-
-            def decorator(obj: T) -> T:
-                self.register(name, obj)
-                return obj
-
-            return decorator  # type: ignore[return-value]
+    def register(self, name: str, entry: T | str) -> None:
+        """Register ``entry`` (an object, or a ``"module:attribute"`` string) under ``name``."""
         if name in self._entries:
             raise BenchmarkError(
                 f"{self.kind} {name!r} is registered twice: {self._entries[name]!r} and {entry!r}"
             )
         self._entries[name] = entry
-        return None
 
     def get(self, name: str) -> T:
         """The entry called ``name``, importing it if it was registered as a string."""

@@ -53,7 +53,7 @@ from benchmark.metrics.retention import (
     r_auc_weighted,
     retention_curve,
 )
-from benchmark.metrics.multiplicity import CountScores, CountsLayout, counts_layout, r_auc_of_counts, score_counts
+from benchmark.metrics.multiplicity import CountScores, CountsLayout, counts_layout, score_counts
 
 __all__ = [
     "EXTENSION_METRICS",
@@ -92,7 +92,6 @@ __all__ = [
     "CountScores",
     "CountsLayout",
     "counts_layout",
-    "r_auc_of_counts",
     "score_counts",
     "retention_curve",
     "scene_bootstrap",

@@ -308,11 +308,6 @@ def _score(layout: CountsLayout, batch: _Batch, ws: Workspace) -> CountScores:
     return CountScores(r_auc, roc, f_auc)
 
 
-def r_auc_of_counts(layout: CountsLayout, counts: np.ndarray) -> np.ndarray:
-    """(m, B) R-AUC of the layout's error arrays for each count vector ((m,) for one): ``score_counts(...).r_auc``."""
-    return score_counts(layout, counts).r_auc
-
-
 def _walk(layout: CountsLayout, table: np.ndarray, ws: Workspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Walks the blocks: (p + 1, B) P at the probes (the last row P_{-1} = 0), (B,) M, and the (m + s, B)
     ``sum_j w_j c_j P_j`` of each cell weight w."""

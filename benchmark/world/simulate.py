@@ -75,15 +75,6 @@ class Recording:
     bad_events: np.ndarray
     bad_kinds: np.ndarray
 
-    def tls_state_at(self, tls_id: str, step: int) -> str | None:
-        """State string of ``tls_id`` in force at ``step``, or ``None`` before its first switch."""
-        entry = self.tls_states.get(tls_id)
-        if entry is None:
-            return None
-        steps, states = entry
-        i = int(np.searchsorted(steps, step, side="right")) - 1
-        return states[i] if i >= 0 else None
-
     def tls_states_between(self, tls_id: str, start: int, stop: int) -> list[str | None]:
         """States of ``tls_id`` in force at each step of ``start .. stop - 1``."""
         entry = self.tls_states.get(tls_id)
