@@ -24,7 +24,6 @@ from benchmark.data.render import RasterConfig
 from benchmark.data.splits import RequestIndex, open_split
 
 _LIST_KEYS = ("scene_id", "track_id")  # kept as Python lists by collate
-DEFAULT_RASTER = RasterConfig()  # the paper's 17 x 128 x 128 at 1 m per pixel
 
 
 class RequestDataset(Dataset):
@@ -35,9 +34,9 @@ class RequestDataset(Dataset):
 
     Args:
         index: a :class:`~benchmark.data.splits.RequestIndex`, or a dataset folder with ``split``.
-        split: the split name when ``index`` is a folder; with an index, a raster config may stand
-            here instead (``RequestDataset(index, config)``).
-        raster_config: raster geometry; None for items without ``raster`` (e.g. for a constant-velocity model).
+        split: the split name when ``index`` is a folder; None with an index.
+        raster_config: raster geometry, by default the paper's 17 x 128 x 128 at 1 m per pixel; None for
+            items without ``raster`` (e.g. for a constant-velocity model).
         raster_cache: a file made by :func:`~benchmark.data.raster_cache.build_raster_cache` for
             this index and config; rasters are then read from it (float16, returned as float32).
         skip_invalid: passed to :func:`~benchmark.data.splits.open_split` when opening a folder.
@@ -47,17 +46,13 @@ class RequestDataset(Dataset):
     def __init__(
         self,
         index: RequestIndex | str | os.PathLike[str],
-        split: str | RasterConfig | None = None,
-        raster_config: RasterConfig | None = DEFAULT_RASTER,
+        split: str | None = None,
+        raster_config: RasterConfig | None = RasterConfig(),
         *,
         raster_cache: str | os.PathLike[str] | None = None,
         skip_invalid: bool = False,
         scene_cache_size: int = 2,
     ) -> None:
-        if isinstance(split, RasterConfig):  # RequestDataset(index, config): no split, a config in its place
-            if raster_config is not DEFAULT_RASTER:
-                raise ValueError("RequestDataset got two raster configs (in split's place and raster_config=)")
-            split, raster_config = None, split
         if isinstance(index, RequestIndex):
             if split is not None:
                 raise ValueError(f"split={split!r} is for a dataset folder; the index given is split {index.split!r}")

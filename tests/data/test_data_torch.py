@@ -44,7 +44,7 @@ def test_items_have_the_documented_keys_types_and_shapes(root):
     assert "raster" not in RequestDataset(index, raster_config=None)[3]
     with pytest.raises(ValueError, match=r"split='dev' is for a dataset folder"):
         RequestDataset(index, "dev")
-    assert RequestDataset(index, SMALL)[3]["raster"].shape == (17, 32, 32)  # a config in split's place
+    assert RequestDataset(index, raster_config=SMALL)[3]["raster"].shape == (17, 32, 32)
     assert RequestDataset(root, "development", SMALL)[3]["track_id"] == item["track_id"]
     with pytest.raises(IndexError):
         ds[len(ds)]
