@@ -35,8 +35,8 @@ err_console = Console(stderr=True, highlight=False)
 
 EXIT_INVALID_INPUT = 2
 EXIT_REJECTED = 3  # ranked the valid submissions; some were rejected (bench leaderboard, report, reproduce)
-# threads for scoring and the bootstrap: all cores, at most two (the results do not depend on it)
-DEFAULT_WORKERS = max(1, min(2, os.cpu_count() or 1))
+# threads for scoring and the bootstrap: one per core (the results do not depend on it)
+DEFAULT_WORKERS = os.cpu_count() or 1
 
 
 def resolve_ground_truth(path: Path | None) -> Path:
