@@ -98,7 +98,7 @@ class MobileNetV2Encoder(nn.Module):
 
     def forward(self, raster: torch.Tensor) -> torch.Tensor:
         # channels-last (NHWC): the CPU and GPU depthwise convolutions are faster in that layout
-        # (a training step of the cpu preset took 0.45 s instead of 0.65 s on 2 CPU cores)
+        # (figures in docs/training.md)
         x = raster.contiguous(memory_format=torch.channels_last)
         return self.fc(self.features(x).mean(dim=(-2, -1)))
 
