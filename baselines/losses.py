@@ -1,6 +1,6 @@
 """Losses shared by the learned baselines.
 
-The trajectory loss is the per-request corrected NLL of ``shared/spec/METRICS.md``: the negative log
+The trajectory loss is the per-request corrected NLL of ``docs/metrics.md``: the negative log
 likelihood of a Gaussian mixture with unit covariance, without its constant,
 
     cNLL = -log sum_k w_k exp(-1/2 sum_t ||p_kt - g_t||^2),

@@ -1,7 +1,7 @@
 """The submission checker: arrays in, a frozen :class:`~benchmark.formats.types.Submission` out.
 
 Every problem is found in one pass and reported with the request ``(scene_id, track_id)`` it concerns;
-nothing is fixed silently. The rules are those of ``spec/METRICS.md`` ("Inputs a scorer accepts"):
+nothing is fixed silently. The rules, with their sources, are in ``docs/metrics.md`` ("What a submission must satisfy"):
 
 - arrays ``scene_id`` (N,) unicode, ``track_id`` (N,) integer >= 0, ``trajectories`` (N, K, 25, 2)
   float32, ``weights`` (N, K) float32, ``uncertainty`` (N,) float32, optional ``is_ood`` (N,) bool,

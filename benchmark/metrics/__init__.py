@@ -1,8 +1,8 @@
 """Pure NumPy metrics: displacement, likelihood, retention, OOD detection, scene bootstrap. No I/O.
 
-Conventions follow the official Shifts scorer exactly as written down in ``spec/METRICS.md``; everything
-beyond it (miss rate, Brier-minFDE, per-horizon errors, tie-grouped F-beta, bootstrap intervals) is an
-extension and is named as one where it is defined.
+Conventions follow the official Shifts scorer exactly; ``docs/metrics.md`` states each one with its source
+in the Shifts devkit or paper. Everything beyond it (miss rate, Brier-minFDE, per-horizon errors,
+tie-grouped F-beta, bootstrap intervals) is an extension and is named as one there and where it is defined.
 
 Typical use::
 

@@ -1,6 +1,6 @@
 """Per-mode displacement errors: the building blocks of every trajectory metric.
 
-Definitions (METRICS.md, "Per-request metrics"; Shifts devkit ``ysdc_dataset_api/evaluation/metrics.py``):
+Definitions (``docs/metrics.md``, "Per-request metrics"; Shifts devkit ``ysdc_dataset_api/evaluation/metrics.py``):
 
     d[i, k, t] = || p[i, k, t] - g[i, t] ||          Euclidean, metres
     ADE[i, k]  = (1 / T) sum_t d[i, k, t]

@@ -1,4 +1,4 @@
-"""F-beta retention: the secondary Shifts uncertainty metric (METRICS.md, "F-beta retention").
+"""F-beta retention: the secondary Shifts uncertainty metric (``docs/metrics.md``, "F-beta").
 
 Convention of the official scorer (devkit ``sdc/assessment.py``, ``f_beta_metrics``):
 

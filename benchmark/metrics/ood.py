@@ -1,4 +1,4 @@
-"""How well U separates shifted from in-distribution requests (METRICS.md, "Splits and subsets")."""
+"""How well U separates shifted from in-distribution requests (``docs/metrics.md``, "Subsets")."""
 
 from __future__ import annotations
 

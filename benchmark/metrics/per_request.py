@@ -1,6 +1,6 @@
 """Every per-request metric of a submission in one chunked, vectorised pass.
 
-Official metrics (METRICS.md "Per-request metrics", the Shifts devkit ``ysdc_dataset_api/evaluation``),
+Official metrics (``docs/metrics.md`` "Per-request metrics", the Shifts devkit ``ysdc_dataset_api/evaluation``),
 with ADE_k, FDE_k as in :mod:`benchmark.metrics.displacement` and only valid (unmasked) modes taking part:
 
     min_ade, min_fde            min_k ADE_k, min_k FDE_k                                  metres, lower better
@@ -96,9 +96,8 @@ def per_request_metrics(
             counts: not in a min, an average, top1, weighted sums nor the likelihood.
         chunk_size: requests per chunk; the float64 working memory is about ``12 * K * T * chunk_size``
             bytes per worker (12 MB for K = 5, T = 25 at the default). Each chunk costs a fixed number
-            of NumPy calls, which hold the GIL, so larger chunks let threads overlap better: the chunk
-            sweep of benchmarks/bench_metrics.py on 2 cores gave 1.23 M requests/s with 2 workers at
-            8192 against 1.00 M at 2048 and 1.12 M at 16384 (one worker: 0.96 M, 0.89 M, 0.92 M).
+            of NumPy calls, which hold the GIL, so larger chunks let threads overlap better, up to the
+            point where a chunk leaves the cache (measured figures in ``docs/metrics.md``, "Speed").
         workers: threads scoring chunks in parallel (NumPy releases the GIL in its loops); the result does
             not depend on it.
 

@@ -1,4 +1,4 @@
-"""Retention curves and R-AUC: how well the uncertainty U ranks the errors (METRICS.md, "Retention").
+"""Retention curves and R-AUC: how well the uncertainty U ranks the errors (``docs/metrics.md``, "Retention").
 
 The Shifts convention (devkit ``sdc/assessment.py``, ``calc_uncertainty_regection_curve``), for one
 per-request error e (lower is better) and the submitted U (higher = less certain):

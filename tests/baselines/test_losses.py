@@ -8,7 +8,7 @@ from benchmark.metrics import per_request_metrics
 
 
 def reference_cnll(trajectories, weights, ground_truth):
-    """cNLL of METRICS.md written from the definition: a loop over requests and modes, scipy's logsumexp."""
+    """cNLL of docs/metrics.md written from the definition: a loop over requests and modes, scipy's logsumexp."""
     out = []
     for p, w, g in zip(trajectories, weights, ground_truth):
         terms = []

@@ -1,4 +1,4 @@
-"""Slow, independent reference implementations written straight from spec/METRICS.md.
+"""Slow, independent reference implementations written straight from the definitions of docs/metrics.md.
 
 One request at a time, in plain Python floats where possible, explicit sorts and explicit tie groups,
 ``scipy.special.logsumexp`` for the likelihood. Nothing here is shared with ``benchmark.metrics``: the
