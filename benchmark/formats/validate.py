@@ -27,7 +27,6 @@ real modes (negative values allowed); the rule is recorded on the Submission.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -36,6 +35,14 @@ from typing import Any
 import numpy as np
 
 from benchmark.errors import InvalidInputError, Problem
+from benchmark.formats.array_checks import (
+    check_finite,
+    check_shapes,
+    check_weights,
+    dtype_ok,
+    key_function,
+    parse_metadata,
+)
 from benchmark.formats.keys import ProblemList, check_keys, match_keys
 from benchmark.formats.limits import MAX_METADATA_CHARS
 from benchmark.formats.npy import NUMERIC, TEXT, ArraySpec, Layout
@@ -45,7 +52,6 @@ from benchmark.formats.types import HORIZON_STEPS, MAX_MODES, GroundTruth, Submi
 REQUIRED = ("scene_id", "track_id", "trajectories", "weights", "uncertainty")
 OPTIONAL = ("is_ood", "mode_mask", "metadata")
 NORMALIZATIONS = ("sum", "softmax")
-_FLOAT32 = ("trajectories", "weights", "uncertainty")
 _MODE_ARRAYS = frozenset({"trajectories", "weights", "mode_mask"})
 
 # what the headers of a submission .npz may declare; dtypes and shapes are then checked exactly below
@@ -200,14 +206,14 @@ def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | No
     for name in REQUIRED:
         if name not in a and name not in raw.unusable:
             found.array("missing_array", f"{name} is missing from {src}")
-    good = {name for name in a if name in REQUIRED + OPTIONAL and _dtype_ok(name, a[name], src, found)}
-    metadata = _metadata(a.get("metadata"), src, found) if "metadata" in good else {}
+    good = {name for name in a if name in REQUIRED + OPTIONAL and dtype_ok(name, a[name], src, found)}
+    metadata = parse_metadata(a.get("metadata"), src, found) if "metadata" in good else {}
 
     sized = ("track_id", "scene_id", "uncertainty", "trajectories", "weights")
     n = next((int(np.shape(a[x])[0]) for x in sized if x in good and np.ndim(a[x]) >= 1), None)
-    k = _shapes(a, good, n, src, found)
+    k = check_shapes(a, good, n, src, found)
     keys_ok = {"scene_id", "track_id"} <= good
-    key = _key_function(a, keys_ok)
+    key = key_function(a, keys_ok)
     if n == 0:
         found.array("empty", f"{src} has no requests")
 
@@ -217,7 +223,7 @@ def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | No
             match_keys(a["scene_id"], a["track_id"], ground_truth, key, found)
     for name in ("trajectories", "uncertainty"):
         if name in good:
-            _finite(name, a[name], key, found)
+            check_finite(name, a[name], key, found)
 
     mask = a["mode_mask"] if "mode_mask" in good else None
     if k is not None:
@@ -232,7 +238,7 @@ def _check(raw: RawArrays, ground_truth: GroundTruth | None, normalize: str | No
 
     weights = None
     if "weights" in good and k is not None:
-        weights = _weights(a["weights"], mask, normalize, key, found)
+        weights = check_weights(a["weights"], mask, normalize, key, found)
 
     warning = None
     if "uncertainty" in good and n == len(a["uncertainty"]):
@@ -287,144 +293,3 @@ def _too_many(count: int, what: str) -> str:
         f"{what} {count} modes; at most {MAX_MODES} are allowed (the official Shifts scorer would silently keep "
         f"the {MAX_MODES} largest weights without renormalising, which changes avgADE and breaks the weight sum)"
     )
-
-
-def _dtype_ok(name: str, value: Any, src: str, found: ProblemList) -> bool:
-    if name == "metadata" and isinstance(value, Mapping):
-        return True
-    if not isinstance(value, np.ndarray):
-        found.array("dtype", f"{name} must be a NumPy array; got {type(value).__name__} in {src}")
-        return False
-    kind = value.dtype.kind
-    expected = {
-        "scene_id": ("U", "a unicode string dtype (e.g. <U16)"),
-        "track_id": ("iu", "an integer dtype (int64)"),
-        "is_ood": ("b", "dtype bool"),
-        "mode_mask": ("b", "dtype bool"),
-        "metadata": ("U", "a 0-d unicode array holding JSON"),
-    }
-    if name in _FLOAT32:
-        if value.dtype == np.float32:
-            return True
-        found.array(
-            "dtype",
-            f"{name} must have dtype float32; got {value.dtype} in {src} (convert with .astype(np.float32); "
-            "values are never rounded silently)",
-        )
-        return False
-    kinds, text = expected[name]
-    if kind in kinds:
-        return True
-    found.array("dtype", f"{name} must have {text}; got {value.dtype} in {src}")
-    return False
-
-
-def _metadata(value: Any, src: str, found: ProblemList) -> Mapping[str, Any]:
-    if isinstance(value, Mapping):
-        return dict(value)
-    if value.ndim != 0:
-        found.array("shape", f"metadata must be a 0-d unicode array holding JSON; got shape {value.shape} in {src}")
-        return {}
-    try:
-        parsed = json.loads(str(value[()]))
-    except json.JSONDecodeError as error:
-        found.array("metadata", f"metadata must hold a JSON object; got invalid JSON ({error}) in {src}")
-        return {}
-    except RecursionError:
-        found.array("metadata", f"metadata must hold a JSON object; got JSON nested too deeply to read in {src}")
-        return {}
-    if not isinstance(parsed, dict):
-        found.array("metadata", f"metadata must hold a JSON object; got {type(parsed).__name__} in {src}")
-        return {}
-    return parsed
-
-
-def _shapes(a: dict[str, Any], good: set[str], n: int | None, src: str, found: ProblemList) -> int | None:
-    """Check every shape against N and K; drops arrays of wrong shape from ``good``; returns K.
-
-    K is the trajectories' mode count, or (when they are unusable) that of weights or mode_mask, so
-    that the weights are still checked when only the trajectories are wrong.
-    """
-    k = None
-    if "trajectories" in good:
-        shape = a["trajectories"].shape
-        if len(shape) != 4 or shape[3] != 2 or (n is not None and shape[0] != n):
-            found.array("shape", f"trajectories must have shape (N, K, 25, 2) with N = {n}; got {shape} in {src}")
-        elif shape[2] != HORIZON_STEPS:
-            found.array(
-                "horizon",
-                f"trajectories must have shape (N, K, 25, 2); got {shape} in {src} "
-                f"(T = {shape[2]} steps; the Shifts horizon is 25 steps of 0.2 s)",
-            )
-        elif shape[1] == 0 and "mode_mask" not in a:
-            found.array("shape", f"trajectories must have at least one mode; got shape {shape} in {src}")
-        else:
-            k = shape[1]
-        if k is None:
-            good.discard("trajectories")
-    for name in ("weights", "mode_mask"):
-        if k is None and name in good and a[name].ndim == 2 and a[name].shape[0] == n:
-            k = a[name].shape[1]
-        if name in good and a[name].shape != (n, k):
-            found.array("shape", f"{name} must have shape (N, K) = {(n, k)}; got {a[name].shape} in {src}")
-            good.discard(name)
-    for name in ("scene_id", "track_id", "uncertainty", "is_ood"):
-        if name in good and a[name].shape != (n,):
-            found.array("shape", f"{name} must have shape (N,) = ({n},); got {a[name].shape} in {src}")
-            good.discard(name)
-    return k
-
-
-def _key_function(a: dict[str, Any], keys_ok: bool):
-    if keys_ok and a["scene_id"].ndim == 1 and a["track_id"].shape == a["scene_id"].shape:
-        scene, track = a["scene_id"], a["track_id"]
-        return lambda i: (str(scene[i]), int(track[i]))
-    return lambda i: ("?", int(i))  # keys unusable: name the row instead
-
-
-def _finite(name: str, values: np.ndarray, key, found: ProblemList) -> None:
-    bad = ~np.isfinite(values)
-    counts = bad.sum(axis=tuple(range(1, values.ndim)), dtype=np.int64)  # (N,); empty arrays give zeros
-    for i in np.flatnonzero(counts):
-        found.add(Problem("nonfinite", f"{name} must be finite; got {int(counts[i])} NaN/inf value(s)", key(i)))
-
-
-def _weights(w: np.ndarray, mask: np.ndarray | None, normalize: str | None, key, found: ProblemList) -> np.ndarray:
-    """Check (and, when asked, normalise) the weights; returns the weights a Submission stores."""
-    finite = np.isfinite(w).all(axis=1)
-    _finite("weights", w, key, found)
-    real = mask if mask is not None else np.ones(w.shape, dtype=bool)
-    if mask is not None:
-        for i in np.flatnonzero(((w != 0) & ~mask).any(axis=1) & finite):
-            found.add(Problem("padded_weight", "weights of padded modes (mode_mask False) must be 0", key(i)))
-    if normalize != "softmax":
-        negative = (w < 0) & real
-        for i in np.flatnonzero(negative.any(axis=1)):
-            modes = np.flatnonzero(negative[i])
-            message = f"weights must be >= 0; got {float(w[i, modes[0]])!r} at mode {int(modes[0])}"
-            found.add(Problem("negative_weight", message, key(i)))
-    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # non-finite rows are reported above
-        w64 = _normalized(w, real, finite, normalize, key, found)
-    if normalize is None:
-        total = w64.sum(axis=1)
-        for i in np.flatnonzero(~np.isclose(total, 1.0) & finite):
-            message = f"weights must sum to 1 (|sum - 1| <= 1e-8 + 1e-5); got {float(total[i])!r}"
-            found.add(Problem("weight_sum", message, key(i)))
-        return w
-    return w64.astype(np.float32)
-
-
-def _normalized(w, real, finite, normalize, key, found: ProblemList) -> np.ndarray:
-    """(N, K) float64 weights of the real modes (0 elsewhere), after the opt-in rule when one is given."""
-    w64 = np.where(real, w.astype(np.float64), 0.0)
-    if normalize == "sum":
-        total = w64.sum(axis=1)
-        for i in np.flatnonzero((total == 0) & finite):
-            found.add(Problem("weight_sum", "weights sum to 0; normalize_weights='sum' cannot rescale them", key(i)))
-        w64 = w64 / np.where(total == 0, 1.0, total)[:, None]
-    elif normalize == "softmax":
-        logits = np.where(real, w.astype(np.float64), -np.inf)
-        logits -= np.where(finite, logits.max(axis=1, initial=-np.inf), 0.0)[:, None]
-        w64 = np.where(real, np.exp(logits), 0.0)
-        w64 /= np.where(w64.sum(axis=1) > 0, w64.sum(axis=1), 1.0)[:, None]
-    return w64
