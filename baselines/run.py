@@ -21,7 +21,8 @@ import torch
 from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, score_split, summary_metrics
 from baselines.registry import BaselineSpec, Predictor, config_from_dict, config_to_dict, get_baseline
 from baselines.checkpoint import load_checkpoint
-from baselines.train import EpochRecord, init_distributed, shutdown_distributed, train
+from baselines.distributed import init_distributed, shutdown_distributed
+from baselines.train import EpochRecord, train
 from benchmark.errors import BenchmarkError
 from benchmark.evaluate import EvaluationResult
 from benchmark.formats import save_submission

@@ -4,15 +4,14 @@ Schedule (the winning Shifts entry's): AdamW with linear warm-up and cosine deca
 ``adamw_epochs``, then SGD with momentum and cosine warm restarts for ``sgd_epochs``. The learning rate
 is a pure function of the step, so a checkpoint needs only the step to resume it.
 
-Reproducibility: the epoch's order is a permutation seeded by ``(seed, epoch)`` (:class:`RankSampler`),
-the decoder noise is keyed by ``(seed, epoch, request)`` (:mod:`baselines.batch`), and a checkpoint
-carries weights, optimiser state, step and torch RNG state; an interrupted run resumed from its last
-checkpoint continues exactly as if it had not stopped. The global batch is fixed; each of W ranks
+Reproducibility: the epoch's order is a permutation seeded by ``(seed, epoch)``
+(:class:`~baselines.distributed.RankSampler`), the decoder noise is keyed by ``(seed, epoch, request)``
+(:mod:`baselines.batch`), and a checkpoint carries weights, optimiser state, step and torch RNG state;
+an interrupted run resumed from its last checkpoint continues exactly as if it had not stopped. The global batch is fixed; each of W ranks
 takes ``global_batch_size / W`` requests of the same global batch, so a W-rank run follows the
 single-process run (up to float summation order) for models without batch statistics.
 
-Under ``torchrun`` the process group comes from torchrun's environment (RANK, WORLD_SIZE, LOCAL_RANK,
-MASTER_ADDR, MASTER_PORT): NCCL on CUDA, gloo on CPU. See docs/training.md.
+Under ``torchrun`` each process joins the group of :mod:`baselines.distributed` first. See docs/training.md.
 """
 
 from __future__ import annotations
@@ -26,21 +25,22 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
 from torch.nn.parallel import DistributedDataParallel
-from torch.utils.data import DataLoader, Sampler
+from torch.utils.data import DataLoader
 
 from baselines.augment import AugmentConfig, augment_batch
 from baselines.batch import model_inputs
 from baselines.checkpoint import make_checkpoint, resume_state, save_checkpoint
+from baselines.distributed import DistributedContext, RankSampler, context
 from baselines.losses import motion_loss
 from baselines.registry import config_to_dict
-from benchmark.data.torch_dataset import collate, request_order
+from benchmark.data.torch_dataset import collate
 from benchmark.errors import BenchmarkError
 
 log = logging.getLogger(__name__)
@@ -143,87 +143,6 @@ class TrainResult:
     resumed_epochs: int = 0
 
 
-class DistributedContext(NamedTuple):
-    """This process's place in the job: rank, world size and the device it runs on."""
-
-    rank: int
-    world_size: int
-    device: torch.device
-
-
-def init_distributed(device: str = "cpu") -> DistributedContext:
-    """Join the process group torchrun described in the environment, or run alone when it did not.
-
-    Args:
-        device: ``"cpu"`` (gloo) or ``"cuda"`` (NCCL, one GPU per local rank).
-    """
-    if device == "cuda" and not torch.cuda.is_available():
-        raise BenchmarkError("--device cuda was asked for, but torch sees no CUDA device")
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world == 1 and not dist.is_initialized():
-        return DistributedContext(0, 1, torch.device(device))
-    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
-    if device == "cuda":
-        torch.cuda.set_device(local_rank)
-    if not dist.is_initialized():
-        dist.init_process_group("nccl" if device == "cuda" else "gloo")
-    target = torch.device("cuda", local_rank) if device == "cuda" else torch.device("cpu")
-    return DistributedContext(dist.get_rank(), dist.get_world_size(), target)
-
-
-def shutdown_distributed() -> int:
-    """Leave the process group (all ranks together), if one was joined; returns this process's rank.
-
-    The barrier first keeps a rank from tearing down its gloo/NCCL threads while another still talks to it.
-    """
-    if not (dist.is_available() and dist.is_initialized()):
-        return 0
-    rank = dist.get_rank()
-    dist.barrier()
-    dist.destroy_process_group()
-    return rank
-
-
-def epoch_order(dataset: Any, seed: int, grouped: bool = True) -> np.ndarray:
-    """(N,) the order of one epoch: the data layer's seeded order for a ``RequestDataset`` (scenes
-    shuffled, and requests within them, scenes kept together when ``grouped``), else a seeded permutation."""
-    index = getattr(dataset, "index", None)
-    if index is not None and hasattr(index, "request_scene"):
-        return request_order(index, seed, grouped=grouped)
-    return np.random.default_rng(seed).permutation(len(dataset))
-
-
-class RankSampler(Sampler[int]):
-    """This rank's share of an epoch: ``order[rank : N - N % W : W]`` for W ranks.
-
-    With per-rank batches of ``B / W``, step j of the W ranks together covers ``order[j B : (j + 1) B]``,
-    exactly the requests of step j of a single process with batch B.
-    """
-
-    def __init__(self, dataset: Any, seed: int, rank: int = 0, world_size: int = 1, grouped: bool = True) -> None:
-        self.dataset, self.seed, self.rank, self.world_size, self.grouped = dataset, seed, rank, world_size, grouped
-        self.epoch = 0
-
-    def set_epoch(self, epoch: int) -> None:
-        """Use the order of ``epoch``."""
-        self.epoch = epoch
-
-    def __iter__(self):
-        order = epoch_order(self.dataset, self.seed * 1_000_003 + self.epoch, self.grouped)
-        usable = len(order) - len(order) % self.world_size
-        return iter(order[self.rank : usable : self.world_size].tolist())
-
-    def __len__(self) -> int:
-        return len(self.dataset) // self.world_size
-
-
-def _context(device: str | torch.device) -> DistributedContext:
-    device = torch.device(device)
-    if dist.is_available() and dist.is_initialized():
-        return DistributedContext(dist.get_rank(), dist.get_world_size(), device)
-    return DistributedContext(0, 1, device)
-
-
 def _optimizer(kind: str, model: nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
     if kind == "sgd":
         return torch.optim.SGD(model.parameters(), lr=config.sgd_lr, momentum=config.sgd_momentum)
@@ -273,113 +192,39 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         BenchmarkError: too few requests for one global batch, a batch that does not split over the
             ranks, or a checkpoint in ``out_dir`` from a different run.
     """
-    ctx = _context(device)
+    ctx = context(device)
     out_dir = Path(out_dir)
-    last_path, best_path = out_dir / "last.pt", out_dir / "best.pt"
-    if config.global_batch_size % ctx.world_size:
-        raise BenchmarkError(f"global_batch_size {config.global_batch_size} does not split over {ctx.world_size} ranks")
-    per_rank = config.global_batch_size // ctx.world_size
-    sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle)
-    loader = DataLoader(train_set, batch_size=per_rank, sampler=sampler, drop_last=True, collate_fn=collate,
-                        num_workers=config.num_workers, pin_memory=ctx.device.type == "cuda")
-    steps_per_epoch = len(loader)
-    if steps_per_epoch == 0:
-        raise BenchmarkError(f"the training split has {len(train_set)} requests, fewer than one global batch "
-                             f"of {config.global_batch_size}")
+    paths = (out_dir / "last.pt", out_dir / "best.pt")
+    sampler, loader = _loader(train_set, config, ctx, seed)
     identity = {"model_config": config_to_dict(model.config), "train_config": config_to_dict(config), "seed": seed,
                 "run": run_info or {}}
 
     model.to(ctx.device)
     state: dict[str, Any] = {"epoch": 0, "step": 0, "history": [], "best_epoch": 0, "best_score": math.inf,
                              "optimizer_kind": None, "optimizer": None}
-    if resume and last_path.exists():
-        state = resume_state(last_path, identity, model)
-    net: nn.Module = model
-    if ctx.world_size > 1:
-        if ctx.device.type == "cuda":
-            net = nn.SyncBatchNorm.convert_sync_batchnorm(net)
-        net = DistributedDataParallel(net, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
-    optimizer = None
+    if resume and paths[0].exists():
+        state = resume_state(paths[0], identity, model)
+    loop = _Loop(model, _parallel(model, ctx), loader, sampler, len(loader), config, ctx, seed, _autocast(config, ctx),
+                 state["step"], state["optimizer_kind"])
     if state["optimizer_kind"] is not None and state["epoch"] < config.epochs:
-        optimizer = _optimizer(state["optimizer_kind"], net, config)
-        optimizer.load_state_dict(state["optimizer"])
-    autocast = (torch.autocast("cuda", dtype=torch.bfloat16) if config.bf16 and ctx.device.type == "cuda"
-                else contextlib.nullcontext())
+        loop.optimizer = _optimizer(state["optimizer_kind"], loop.net, config)
+        loop.optimizer.load_state_dict(state["optimizer"])
     history = [EpochRecord(**record) for record in state["history"]]
     resumed_epochs = state["epoch"]
-    step, kind = state["step"], state["optimizer_kind"]
-    bars = _progress() if progress and ctx.rank == 0 else None
+    loop.bars = _progress() if progress and ctx.rank == 0 else None
 
-    with bars or contextlib.nullcontext():
+    with loop.bars or contextlib.nullcontext():
         for epoch in range(state["epoch"], config.epochs):
-            sampler.set_epoch(epoch)
-            net.train()
-            task = bars.add_task(f"epoch {epoch + 1}/{config.epochs}", total=steps_per_epoch, loss=math.nan) \
-                if bars else None
-            totals = torch.zeros(3, dtype=torch.float64)
-            start = time.perf_counter()
-            for done_steps, batch in enumerate(loader, start=1):
-                kind_now, lr = config.learning_rate(step, steps_per_epoch)
-                if kind_now != kind or optimizer is None:
-                    kind, optimizer = kind_now, _optimizer(kind_now, net, config)
-                for group in optimizer.param_groups:
-                    group["lr"] = lr
-                if config.augment.enabled:
-                    batch = augment_batch(batch, config.augment, (seed, 1 + epoch))
-                inputs = model_inputs(batch, ctx.device, model.noise_shape, (seed, 1 + epoch))
-                with autocast:
-                    out = net(*inputs)
-                loss = motion_loss(out.trajectories, out.logits, out.uncertainty,
-                                   torch.as_tensor(batch["ground_truth"]).to(ctx.device),
-                                   torch.as_tensor(batch["has_ground_truth"]), config.uncertainty_weight)
-                optimizer.zero_grad(set_to_none=True)
-                loss.total.backward()
-                if config.grad_clip_norm is not None:
-                    nn.utils.clip_grad_norm_(net.parameters(), config.grad_clip_norm)
-                optimizer.step()
-                step += 1
-                values = torch.tensor([loss.total.item(), loss.nll.item(), loss.uncertainty_rmse.item()],
-                                      dtype=torch.float64)
-                totals += values
-                if bars:
-                    total = values[0].item()
-                    bars.update(task, advance=1, loss=total)
-                    if not bars.console.is_terminal and done_steps % max(1, steps_per_epoch // 10) == 0:
-                        # no live bar in a log file: a line every tenth of an epoch instead
-                        rate = done_steps * config.global_batch_size / (time.perf_counter() - start)
-                        bars.console.print(f"epoch {epoch + 1}/{config.epochs}: {done_steps}/{steps_per_epoch} "
-                                           f"steps, loss {total:.3f}, {rate:.0f} samples/s",
-                                           markup=False, highlight=False, soft_wrap=True)
-            if ctx.world_size > 1:
-                dist.all_reduce(totals)
-                totals /= ctx.world_size
-            seconds = time.perf_counter() - start
-            means = (totals / steps_per_epoch).tolist()
+            means, lr, seconds = _train_epoch(loop, epoch)
             dev = {}
             if dev_set is not None and ctx.rank == 0:
                 dev = evaluate_dev(model, dev_subset(dev_set, config.dev_requests), seed, config.eval_batch_size,
                                    ctx.device)
             record = EpochRecord(epoch + 1, means[0], means[1], means[2], lr, seconds,
-                                 steps_per_epoch * config.global_batch_size / seconds, dev)
+                                 loop.steps_per_epoch * config.global_batch_size / seconds, dev)
             history.append(record)
-            score = selection_score(dev, config.select_by, record.loss)
             if ctx.rank == 0:
-                if score < state["best_score"] or state["best_epoch"] == 0:
-                    state["best_score"], state["best_epoch"] = score, epoch + 1
-                done = {"step": step, "epoch": epoch + 1, "completed": epoch + 1 == config.epochs,
-                        "history": [dataclasses.asdict(r) for r in history], "best_epoch": state["best_epoch"],
-                        "best_score": state["best_score"]}
-                if state["best_epoch"] == epoch + 1:
-                    save_checkpoint(best_path, make_checkpoint(model, None, kind, identity, done))
-                save_checkpoint(last_path, make_checkpoint(model, optimizer, kind, identity, done))
-                log.info("epoch %d/%d loss %.3f nll %.3f dev %s", epoch + 1, config.epochs, record.loss, record.nll,
-                         {k: round(v, 3) for k, v in dev.items()})
-                if bars:
-                    shown = ("cnll_in", "min_ade_in", "cnll_shifted", "min_ade_shifted", "r_auc_cnll_all")
-                    figures = ", ".join(f"{k} {dev[k]:.3f}" for k in shown if k in dev)
-                    bars.console.print(f"epoch {epoch + 1}/{config.epochs}: loss {record.loss:.3f}, nll {record.nll:.3f}, "
-                                       f"{record.samples_per_s:.0f} samples/s" + (f"; dev {figures}" if figures else ""),
-                                       markup=False, highlight=False, soft_wrap=True)
+                _save_epoch(loop, state, history, identity, paths)
             if ctx.world_size > 1:
                 dist.barrier()
             if on_epoch_end is not None:
@@ -388,8 +233,143 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         best = torch.tensor([state["best_epoch"]])
         dist.broadcast(best, src=0)
         state["best_epoch"] = int(best.item())
-    return TrainResult(last_path, best_path, state["best_epoch"], history, sum(r.seconds for r in history),
+    return TrainResult(paths[0], paths[1], state["best_epoch"], history, sum(r.seconds for r in history),
                        resumed_epochs)
+
+
+@dataclass
+class _Loop:
+    """What the steps of :func:`train` share, and the optimisation state that one epoch hands the next."""
+
+    model: nn.Module
+    net: nn.Module  # the model, or its DistributedDataParallel wrapper
+    loader: DataLoader
+    sampler: RankSampler
+    steps_per_epoch: int
+    config: TrainConfig
+    ctx: DistributedContext
+    seed: int
+    autocast: Any  # bf16 autocast on CUDA, else a null context
+    step: int  # optimiser steps taken, over all epochs
+    kind: str | None  # "adamw" or "sgd": the optimiser in use; None before the first step
+    optimizer: torch.optim.Optimizer | None = None
+    bars: Any = None  # rich progress bars, on rank 0 with progress=True
+
+
+def _loader(train_set: Any, config: TrainConfig, ctx: DistributedContext, seed: int) -> tuple[RankSampler, DataLoader]:
+    """This rank's sampler and loader of ``global_batch_size / W`` requests per step."""
+    if config.global_batch_size % ctx.world_size:
+        raise BenchmarkError(f"global_batch_size {config.global_batch_size} does not split over {ctx.world_size} ranks")
+    per_rank = config.global_batch_size // ctx.world_size
+    sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle)
+    loader = DataLoader(train_set, batch_size=per_rank, sampler=sampler, drop_last=True, collate_fn=collate,
+                        num_workers=config.num_workers, pin_memory=ctx.device.type == "cuda")
+    if len(loader) == 0:
+        raise BenchmarkError(f"the training split has {len(train_set)} requests, fewer than one global batch "
+                             f"of {config.global_batch_size}")
+    return sampler, loader
+
+
+def _parallel(model: nn.Module, ctx: DistributedContext) -> nn.Module:
+    """The module the steps run: ``model`` alone, or wrapped for W > 1 ranks (BatchNorm synchronised on CUDA)."""
+    if ctx.world_size == 1:
+        return model
+    net = nn.SyncBatchNorm.convert_sync_batchnorm(model) if ctx.device.type == "cuda" else model
+    return DistributedDataParallel(net, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None)
+
+
+def _autocast(config: TrainConfig, ctx: DistributedContext) -> Any:
+    return (torch.autocast("cuda", dtype=torch.bfloat16) if config.bf16 and ctx.device.type == "cuda"
+            else contextlib.nullcontext())
+
+
+def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float]:
+    """One pass over this rank's share of epoch ``epoch`` (0-based).
+
+    Returns:
+        ``(means, lr, seconds)``: the mean loss, NLL and uncertainty RMSE of the epoch's steps (averaged
+        over the ranks), the learning rate of its last step, and its wall time.
+    """
+    bars = loop.bars
+    loop.sampler.set_epoch(epoch)
+    loop.net.train()
+    task = bars.add_task(f"epoch {epoch + 1}/{loop.config.epochs}", total=loop.steps_per_epoch, loss=math.nan) \
+        if bars else None
+    totals = torch.zeros(3, dtype=torch.float64)
+    lr = math.nan
+    start = time.perf_counter()
+    for done_steps, batch in enumerate(loop.loader, start=1):
+        values, lr = _step(loop, batch, epoch)
+        totals += values
+        if bars:
+            _show_step(loop, task, epoch, done_steps, values[0].item(), start)
+    if loop.ctx.world_size > 1:
+        dist.all_reduce(totals)
+        totals /= loop.ctx.world_size
+    seconds = time.perf_counter() - start
+    return (totals / loop.steps_per_epoch).tolist(), lr, seconds
+
+
+def _step(loop: _Loop, batch: dict[str, Any], epoch: int) -> tuple[torch.Tensor, float]:
+    """One optimiser step on ``batch``; returns the (3,) float64 loss, NLL and uncertainty RMSE, and the lr."""
+    config, device = loop.config, loop.ctx.device
+    kind_now, lr = config.learning_rate(loop.step, loop.steps_per_epoch)
+    if kind_now != loop.kind or loop.optimizer is None:
+        loop.kind, loop.optimizer = kind_now, _optimizer(kind_now, loop.net, config)
+    for group in loop.optimizer.param_groups:
+        group["lr"] = lr
+    if config.augment.enabled:
+        batch = augment_batch(batch, config.augment, (loop.seed, 1 + epoch))
+    inputs = model_inputs(batch, device, loop.model.noise_shape, (loop.seed, 1 + epoch))
+    with loop.autocast:
+        out = loop.net(*inputs)
+    loss = motion_loss(out.trajectories, out.logits, out.uncertainty,
+                       torch.as_tensor(batch["ground_truth"]).to(device),
+                       torch.as_tensor(batch["has_ground_truth"]), config.uncertainty_weight)
+    loop.optimizer.zero_grad(set_to_none=True)
+    loss.total.backward()
+    if config.grad_clip_norm is not None:
+        nn.utils.clip_grad_norm_(loop.net.parameters(), config.grad_clip_norm)
+    loop.optimizer.step()
+    loop.step += 1
+    values = torch.tensor([loss.total.item(), loss.nll.item(), loss.uncertainty_rmse.item()], dtype=torch.float64)
+    return values, lr
+
+
+def _show_step(loop: _Loop, task: Any, epoch: int, done_steps: int, loss: float, start: float) -> None:
+    """Advances the epoch's bar; without a live bar (a log file), a line every tenth of an epoch instead."""
+    bars, steps = loop.bars, loop.steps_per_epoch
+    bars.update(task, advance=1, loss=loss)
+    if not bars.console.is_terminal and done_steps % max(1, steps // 10) == 0:
+        rate = done_steps * loop.config.global_batch_size / (time.perf_counter() - start)
+        bars.console.print(f"epoch {epoch + 1}/{loop.config.epochs}: {done_steps}/{steps} "
+                           f"steps, loss {loss:.3f}, {rate:.0f} samples/s",
+                           markup=False, highlight=False, soft_wrap=True)
+
+
+def _save_epoch(loop: _Loop, state: dict[str, Any], history: list[EpochRecord], identity: dict[str, Any],
+                paths: tuple[Path, Path]) -> None:
+    """Rank 0 after an epoch (the last of ``history``): the best epoch so far, ``best.pt`` when it is this
+    one, ``last.pt``, and the epoch's log line."""
+    config, record = loop.config, history[-1]
+    score = selection_score(record.dev, config.select_by, record.loss)
+    if score < state["best_score"] or state["best_epoch"] == 0:
+        state["best_score"], state["best_epoch"] = score, record.epoch
+    done = {"step": loop.step, "epoch": record.epoch, "completed": record.epoch == config.epochs,
+            "history": [dataclasses.asdict(r) for r in history], "best_epoch": state["best_epoch"],
+            "best_score": state["best_score"]}
+    last_path, best_path = paths
+    if state["best_epoch"] == record.epoch:
+        save_checkpoint(best_path, make_checkpoint(loop.model, None, loop.kind, identity, done))
+    save_checkpoint(last_path, make_checkpoint(loop.model, loop.optimizer, loop.kind, identity, done))
+    log.info("epoch %d/%d loss %.3f nll %.3f dev %s", record.epoch, config.epochs, record.loss, record.nll,
+             {k: round(v, 3) for k, v in record.dev.items()})
+    if loop.bars:
+        shown = ("cnll_in", "min_ade_in", "cnll_shifted", "min_ade_shifted", "r_auc_cnll_all")
+        figures = ", ".join(f"{k} {record.dev[k]:.3f}" for k in shown if k in record.dev)
+        loop.bars.console.print(f"epoch {record.epoch}/{config.epochs}: loss {record.loss:.3f}, nll {record.nll:.3f}, "
+                                f"{record.samples_per_s:.0f} samples/s" + (f"; dev {figures}" if figures else ""),
+                                markup=False, highlight=False, soft_wrap=True)
 
 
 def selection_score(dev: dict[str, float], select_by: str, train_loss: float) -> float:

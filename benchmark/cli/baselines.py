@@ -103,7 +103,7 @@ def train_baseline(
     _check_device(device)
     _require_torch("train-baseline")
     from baselines.run import train_baseline as train
-    from baselines.train import shutdown_distributed
+    from baselines.distributed import shutdown_distributed
 
     trained = train(name, preset, data_dir=data, epochs=epochs, device=device, seed=seed, runs_dir=runs_dir,
                     progress=True)

@@ -28,7 +28,8 @@ def job():
 
 
 def main(out_dir: str) -> None:
-    from baselines.train import init_distributed, shutdown_distributed, train
+    from baselines.distributed import init_distributed, shutdown_distributed
+    from baselines.train import train
 
     torch.set_num_threads(1)
     ctx = init_distributed("cpu")
