@@ -97,23 +97,59 @@ def ground_truth_from_arrays(raw: RawArrays | Mapping[str, Any]) -> GroundTruth:
         raw = RawArrays("<arrays>", dict(raw))
     src, a = raw.source, raw.arrays
     found = ProblemList(raw.problems)
+    good = _dtypes(a, src, found)
+    for name in ("scene_id", "track_id", "trajectory", "is_ood"):
+        if name not in a and name not in raw.unusable:
+            found.array("missing_array", f"{name} is missing from ground truth {src}")
+
+    n = next((a[x].shape[0] for x in ("track_id", "scene_id", "trajectory") if x in good and a[x].ndim >= 1), None)
+    _shapes(a, good, n, src, found)
+    if n == 0:
+        found.array("empty", f"ground truth {src} has no requests")
+    if {"scene_id", "track_id"} <= good:
+        scene, track = a["scene_id"], a["track_id"]
+        key = lambda i: (str(scene[i]), int(track[i]))  # noqa: E731
+        check_keys(scene, track, key, found)
+    else:
+        key = lambda i: ("?", int(i))  # noqa: E731
+    if "trajectory" in good:
+        _positions(a["trajectory"], key, found)
+    metadata = _metadata(a["metadata"], src, found) if "metadata" in good else {}
+    if found.problems:
+        raise InvalidInputError(src, found.problems)
+    return GroundTruth(
+        scene_id=_frozen(a["scene_id"]),
+        track_id=_frozen(a["track_id"].astype(np.int64, copy=False)),
+        trajectory=_frozen(a["trajectory"].astype(np.float64, copy=False)),
+        is_ood=_frozen(a["is_ood"]),
+        tags={name[len(TAG_PREFIX) :]: _frozen(a[name]) for name in sorted(a) if name.startswith(TAG_PREFIX)},
+        metadata=metadata,
+        source=src,
+    )
+
+
+_DTYPE_KINDS = {"scene_id": "U", "track_id": "iu", "trajectory": "f", "is_ood": "b", "metadata": "U"}
+_DTYPE_TEXT = {
+    "scene_id": "a unicode string dtype",
+    "track_id": "an integer dtype (int64)",
+    "trajectory": "dtype float32 or float64",
+    "is_ood": "dtype bool",
+    "metadata": "a 0-d unicode array holding JSON",
+}
+
+
+def _dtypes(a: Mapping[str, Any], src: str, found: ProblemList) -> set[str]:
+    """The names of the known arrays whose dtype is right; a problem for every other array."""
     good = set()
     for name, value in a.items():
         if name.startswith(TAG_PREFIX) and len(name) > len(TAG_PREFIX):
             kind_ok = isinstance(value, np.ndarray) and value.dtype.kind in "Ub"
             what = "a unicode dtype (scene tags) or bool (trajectory tags)"
         elif name in _ARRAYS:
-            expected = {"scene_id": "U", "track_id": "iu", "trajectory": "f", "is_ood": "b", "metadata": "U"}[name]
-            kind_ok = isinstance(value, np.ndarray) and value.dtype.kind in expected
+            kind_ok = isinstance(value, np.ndarray) and value.dtype.kind in _DTYPE_KINDS[name]
             if name == "trajectory" and kind_ok and value.dtype not in (np.float32, np.float64):
                 kind_ok = False
-            what = {
-                "scene_id": "a unicode string dtype",
-                "track_id": "an integer dtype (int64)",
-                "trajectory": "dtype float32 or float64",
-                "is_ood": "dtype bool",
-                "metadata": "a 0-d unicode array holding JSON",
-            }[name]
+            what = _DTYPE_TEXT[name]
         else:
             found.add(GROUND_TRUTH_LAYOUT.unknown(name, src))
             continue
@@ -122,11 +158,11 @@ def ground_truth_from_arrays(raw: RawArrays | Mapping[str, Any]) -> GroundTruth:
         else:
             got = getattr(value, "dtype", type(value).__name__)
             found.array("dtype", f"{name} must have {what}; got {got} in {src}")
-    for name in ("scene_id", "track_id", "trajectory", "is_ood"):
-        if name not in a and name not in raw.unusable:
-            found.array("missing_array", f"{name} is missing from ground truth {src}")
+    return good
 
-    n = next((a[x].shape[0] for x in ("track_id", "scene_id", "trajectory") if x in good and a[x].ndim >= 1), None)
+
+def _shapes(a: Mapping[str, Any], good: set[str], n: int | None, src: str, found: ProblemList) -> None:
+    """Checks every shape against N (the trajectory's against (N, 25, 2)); drops wrong ones from ``good``."""
     if "trajectory" in good:
         shape = a["trajectory"].shape
         if len(shape) != 3 or shape[0] != n or shape[2] != 2:
@@ -140,45 +176,31 @@ def ground_truth_from_arrays(raw: RawArrays | Mapping[str, Any]) -> GroundTruth:
         if a[name].shape != (n,):
             found.array("shape", f"{name} must have shape (N,) = ({n},); got {a[name].shape} in {src}")
             good.discard(name)
-    if n == 0:
-        found.array("empty", f"ground truth {src} has no requests")
-    if {"scene_id", "track_id"} <= good:
-        scene, track = a["scene_id"], a["track_id"]
-        key = lambda i: (str(scene[i]), int(track[i]))  # noqa: E731
-        check_keys(scene, track, key, found)
-    else:
-        key = lambda i: ("?", int(i))  # noqa: E731
-    if "trajectory" in good:
-        trajectory = a["trajectory"]
-        bad = (~np.isfinite(trajectory)).sum(axis=(1, 2), dtype=np.int64)
-        for i in np.flatnonzero(bad):
-            found.add(Problem("nonfinite", f"trajectory must be finite; got {int(bad[i])} NaN/inf value(s)", key(i)))
-        with np.errstate(invalid="ignore"):
-            far = np.abs(trajectory).max(axis=(1, 2), initial=0.0) > MAX_ABS_COORDINATE_M
-        for i in np.flatnonzero(far & (bad == 0)):
-            largest = float(np.abs(trajectory[i]).max())
-            message = f"trajectory must be within {MAX_ABS_COORDINATE_M:g} m of the agent; got {largest:g}"
-            found.add(Problem("range", message, key(i)))
-    metadata: dict[str, Any] = {}
-    if "metadata" in good:
-        try:
-            metadata = json.loads(str(a["metadata"][()])) if a["metadata"].ndim == 0 else None
-        except (json.JSONDecodeError, RecursionError):
-            metadata = None
-        if not isinstance(metadata, dict):
-            found.array("metadata", f"metadata must be a 0-d unicode array holding a JSON object in {src}")
-            metadata = {}
-    if found.problems:
-        raise InvalidInputError(src, found.problems)
-    return GroundTruth(
-        scene_id=_frozen(a["scene_id"]),
-        track_id=_frozen(a["track_id"].astype(np.int64, copy=False)),
-        trajectory=_frozen(a["trajectory"].astype(np.float64, copy=False)),
-        is_ood=_frozen(a["is_ood"]),
-        tags={name[len(TAG_PREFIX) :]: _frozen(a[name]) for name in sorted(a) if name.startswith(TAG_PREFIX)},
-        metadata=metadata,
-        source=src,
-    )
+
+
+def _positions(trajectory: np.ndarray, key, found: ProblemList) -> None:
+    """A problem for every request whose (T, 2) positions are not finite or lie beyond ``MAX_ABS_COORDINATE_M``."""
+    bad = (~np.isfinite(trajectory)).sum(axis=(1, 2), dtype=np.int64)
+    for i in np.flatnonzero(bad):
+        found.add(Problem("nonfinite", f"trajectory must be finite; got {int(bad[i])} NaN/inf value(s)", key(i)))
+    with np.errstate(invalid="ignore"):
+        far = np.abs(trajectory).max(axis=(1, 2), initial=0.0) > MAX_ABS_COORDINATE_M
+    for i in np.flatnonzero(far & (bad == 0)):
+        largest = float(np.abs(trajectory[i]).max())
+        message = f"trajectory must be within {MAX_ABS_COORDINATE_M:g} m of the agent; got {largest:g}"
+        found.add(Problem("range", message, key(i)))
+
+
+def _metadata(value: np.ndarray, src: str, found: ProblemList) -> dict[str, Any]:
+    """The JSON object of a 0-d unicode ``metadata`` array; ``{}`` and a problem when it is not one."""
+    try:
+        metadata = json.loads(str(value[()])) if value.ndim == 0 else None
+    except (json.JSONDecodeError, RecursionError):
+        metadata = None
+    if not isinstance(metadata, dict):
+        found.array("metadata", f"metadata must be a 0-d unicode array holding a JSON object in {src}")
+        metadata = {}
+    return metadata
 
 
 def ground_truth_arrays(gt: GroundTruth) -> dict[str, np.ndarray]:
