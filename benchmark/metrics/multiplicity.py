@@ -172,58 +172,89 @@ def counts_layout(
     lanes = max(1, min(_BLOCK_CELLS // (rows * batch_size(n)), -(-n // rows)))
     span = rows * lanes
     blocks = max(1, -(-n // span))
-
-    def grid(values: np.ndarray, fill: float | int) -> np.ndarray:  # input order -> (blocks, rows, lanes)
-        padded = np.concatenate([values[order], np.full(blocks * span - n, fill, dtype=values.dtype)])
-        return np.ascontiguousarray(padded.reshape(blocks, lanes, rows).transpose(0, 2, 1))
-
-    weights = [as_finite_vector(e, f"errors[{k}]", n) for k, e in enumerate(errors)]
-    n_errors = len(weights)
-    shifted = np.zeros(n, dtype=bool)
-    if is_ood is not None:
-        shifted = np.asarray(is_ood, dtype=bool).reshape(-1)
-        if shifted.shape[0] != n:
-            raise MetricInputError(f"is_ood must have length N = {n}; got {shifted.shape[0]}")
-        weights.append(shifted.astype(np.float64))
+    weights, shifted = _weight_arrays(errors, is_ood, n)
+    n_errors = len(weights) - (is_ood is not None)
     before_runs = last_runs = np.zeros(0, dtype=np.intp)
     if f_errors is not None:
-        accepted = (as_finite_vector(f_errors, "f_errors", n) <= f_threshold)[order]
-        edges = np.diff(np.concatenate([[0], accepted.astype(np.int8), [0]]))
-        before_runs, last_runs = np.flatnonzero(edges == 1) - 1, np.flatnonzero(edges == -1) - 1
+        before_runs, last_runs = _accepted_runs(as_finite_vector(f_errors, "f_errors", n) <= f_threshold, order)
     tied, tie_group = tie_positions(u[order])
     positions = np.unique(np.concatenate([tied, before_runs[before_runs >= 0], last_runs]))
     local = positions % span
-
-    def probe(at: np.ndarray) -> np.ndarray:  # position -> probe; position -1 -> the extra probe P_{-1} = 0
-        return np.where(at >= 0, np.searchsorted(positions, at), positions.shape[0])
-
-    ties = None
-    if tied.size:
-        first = np.flatnonzero(np.diff(np.concatenate([[-1], tie_group])) != 0)
-        last = np.append(first[1:], tied.size) - 1
-        tied_errors = np.array([e[order][tied] for e in weights[:n_errors]])
-        ties = Ties(
-            probe=probe(tied), entry=index[order][tied], group=tie_group, group_first=first,
-            end=probe(tied[last]), errors=tied_errors.reshape(n_errors, tied.size),
-            shifted=shifted[order][tied].astype(np.int64),
-        )
+    ties = _ties(positions, tied, tie_group, order, index, weights[:n_errors], shifted) if tied.size else None
+    grid = _Grid(order, blocks, rows, lanes)
     return CountsLayout(
         n=n,
         table_size=int(table_size),
         order=order,
         rows=rows,
         lanes=lanes,
-        cell_entry=grid(index, int(table_size)),
+        cell_entry=grid.cells(index, int(table_size)),
         n_errors=n_errors,
-        cell_weights=np.array([grid(w, 0.0) for w in weights]).reshape(len(weights), blocks, span),
+        cell_weights=np.array([grid.cells(w, 0.0) for w in weights]).reshape(len(weights), blocks, span),
         entry_weights=np.array([np.bincount(index, weights=w, minlength=table_size) for w in weights]).reshape(
             len(weights), int(table_size)),
         probe_cells=(local % rows) * lanes + local // rows,
         probe_bounds=np.searchsorted(positions, np.arange(blocks + 1) * span),
-        accepted_runs=np.stack([probe(before_runs), probe(last_runs)]) if f_errors is not None else None,
+        accepted_runs=np.stack([_probe(positions, before_runs), _probe(positions, last_runs)])
+        if f_errors is not None else None,
         beta2=int(round(beta2)),
         ties=ties,
         harmonic=NTimesHarmonic((1 + int(round(beta2))) * n + 2) if f_errors is not None else None,
+    )
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """Input order -> the (blocks, rows, lanes) cells of the layout (module docstring, "Layout")."""
+
+    order: np.ndarray
+    blocks: int
+    rows: int
+    lanes: int
+
+    def cells(self, values: np.ndarray, fill: float | int) -> np.ndarray:
+        """(blocks, rows, lanes) ``values`` in position order, ``fill`` in the padding after position N - 1."""
+        n, span = self.order.shape[0], self.rows * self.lanes
+        padded = np.concatenate([values[self.order], np.full(self.blocks * span - n, fill, dtype=values.dtype)])
+        return np.ascontiguousarray(padded.reshape(self.blocks, self.lanes, self.rows).transpose(0, 2, 1))
+
+
+def _weight_arrays(errors: Sequence[np.ndarray], is_ood: np.ndarray | None, n: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """The cell weights (the error arrays, then 1.0 for a shifted request when ``is_ood`` is given) and
+    the (N,) bool shifted flags (all False without ``is_ood``)."""
+    weights = [as_finite_vector(e, f"errors[{k}]", n) for k, e in enumerate(errors)]
+    shifted = np.zeros(n, dtype=bool)
+    if is_ood is not None:
+        shifted = np.asarray(is_ood, dtype=bool).reshape(-1)
+        if shifted.shape[0] != n:
+            raise MetricInputError(f"is_ood must have length N = {n}; got {shifted.shape[0]}")
+        weights.append(shifted.astype(np.float64))
+    return weights, shifted
+
+
+def _accepted_runs(acceptable: np.ndarray, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The maximal runs s .. e of consecutive acceptable positions: (s - 1) and e of each, as positions."""
+    accepted = acceptable[order]
+    edges = np.diff(np.concatenate([[0], accepted.astype(np.int8), [0]]))
+    return np.flatnonzero(edges == 1) - 1, np.flatnonzero(edges == -1) - 1
+
+
+def _probe(positions: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Position -> its probe (index into the sorted ``positions`` whose P is read); position -1 -> the
+    extra probe standing for P_{-1} = 0."""
+    return np.where(at >= 0, np.searchsorted(positions, at), positions.shape[0])
+
+
+def _ties(positions: np.ndarray, tied: np.ndarray, tie_group: np.ndarray, order: np.ndarray, index: np.ndarray,
+          errors: list[np.ndarray], shifted: np.ndarray) -> Ties:
+    """The tie groups of U at the ``tied`` positions (runs ``tie_group``), with what their corrections need."""
+    first = np.flatnonzero(np.diff(np.concatenate([[-1], tie_group])) != 0)
+    last = np.append(first[1:], tied.size) - 1
+    tied_errors = np.array([e[order][tied] for e in errors])
+    return Ties(
+        probe=_probe(positions, tied), entry=index[order][tied], group=tie_group, group_first=first,
+        end=_probe(positions, tied[last]), errors=tied_errors.reshape(len(errors), tied.size),
+        shifted=shifted[order][tied].astype(np.int64),
     )
 
 
