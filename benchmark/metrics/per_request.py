@@ -237,42 +237,16 @@ def _score_chunk(
     invalid = None if mask is None else np.ascontiguousarray(invalid_rows.T)  # (K, c)
     dist = bufs.dist[: k * t * c].reshape(k, t, c)
     _squared_distances(dist, p, g, invalid_rows, bufs)
-
     pm = bufs.per_mode[: (2 * n_steps + 1) * k * c].reshape(2 * n_steps + 1, k, c)
     ade, fde, sq_sum = pm[:n_steps], pm[n_steps : 2 * n_steps], pm[2 * n_steps]
-    np.copyto(sq_sum, dist[:, 0])
-    for j in range(1, t):
-        np.add(sq_sum, dist[:, j], out=sq_sum)  # sum_t d^2, left to right like every sum here
-    np.sqrt(dist, out=dist)  # now d, metres: the same rounding as np.linalg.norm
-    total = dist[:, 0].copy()  # sum of d over the first j + 1 steps
-    si = 0
-    for j in range(t):
-        if j:
-            total += dist[:, j]
-        if j + 1 == steps[si]:
-            np.divide(total, j + 1, out=ade[si])
-            np.copyto(fde[si], dist[:, j])
-            si += 1
+    _mode_errors(dist, steps, ade, fde, sq_sum)
 
     wt = np.array(w.T, dtype=np.float64)  # (K, c)
     if invalid is not None:
         wt[invalid] = 0.0  # padded modes then add exactly 0 to every sum below
-        n_valid = k - invalid.sum(axis=0)
-        min_ade_steps = np.where(invalid, np.inf, ade).min(axis=1)
-        fde_for_min = np.where(invalid, np.inf, fde)
-        min_fde_steps = fde_for_min.min(axis=1)
-        weight_for_max = np.where(invalid, -np.inf, wt)
-        fde_for_min = fde_for_min[-1]
-    else:
-        n_valid = k
-        min_ade_steps = ade.min(axis=1)
-        min_fde_steps = fde.min(axis=1)
-        weight_for_max = wt
-        fde_for_min = fde[-1]
+    n_valid, min_ade_steps, min_fde_steps, top1, best_fde = _chosen_modes(ade, fde, wt, invalid)
     ade_t, fde_t = ade[-1], fde[-1]  # whole horizon, (K, c)
     cols = np.arange(c)
-    top1 = _first_extreme(weight_for_max, largest=True)  # the first index on a tie
-    best_fde = _first_extreme(fde_for_min, largest=False)
     min_fde = min_fde_steps[-1]
 
     log_w = np.log(wt, out=np.full_like(wt, -np.inf), where=wt > 0)
@@ -297,6 +271,49 @@ def _score_chunk(
         values[f"min_ade_{h}s"] = min_ade_steps[steps.index(step)]
         values[f"min_fde_{h}s"] = min_fde_steps[steps.index(step)]
     return values
+
+
+def _mode_errors(dist: np.ndarray, steps: list[int], ade: np.ndarray, fde: np.ndarray, sq_sum: np.ndarray) -> None:
+    """Per mode, from (K, T, c) squared distances ``dist``: ``sq_sum`` (K, c) = sum_t d^2, and ADE and
+    FDE (each (len(steps), K, c)) over the first ``steps[s]`` steps. ``dist`` is left holding d, metres."""
+    t = dist.shape[1]
+    np.copyto(sq_sum, dist[:, 0])
+    for j in range(1, t):
+        np.add(sq_sum, dist[:, j], out=sq_sum)  # sum_t d^2, left to right like every sum here
+    np.sqrt(dist, out=dist)  # now d, metres: the same rounding as np.linalg.norm
+    total = dist[:, 0].copy()  # sum of d over the first j + 1 steps
+    si = 0
+    for j in range(t):
+        if j:
+            total += dist[:, j]
+        if j + 1 == steps[si]:
+            np.divide(total, j + 1, out=ade[si])
+            np.copyto(fde[si], dist[:, j])
+            si += 1
+
+
+def _chosen_modes(
+    ade: np.ndarray, fde: np.ndarray, wt: np.ndarray, invalid: np.ndarray | None
+) -> tuple[np.ndarray | int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What picks among the valid modes: their count, min ADE and min FDE at every step count
+    ((len(steps), c) each), the top-weight mode and the mode of least final FDE ((c,) each, the first on
+    a tie). ``invalid`` (K, c) marks padded modes, whose weights ``wt`` are already 0."""
+    if invalid is not None:
+        n_valid = wt.shape[0] - invalid.sum(axis=0)
+        min_ade_steps = np.where(invalid, np.inf, ade).min(axis=1)
+        fde_for_min = np.where(invalid, np.inf, fde)
+        min_fde_steps = fde_for_min.min(axis=1)
+        weight_for_max = np.where(invalid, -np.inf, wt)
+        fde_for_min = fde_for_min[-1]
+    else:
+        n_valid = wt.shape[0]
+        min_ade_steps = ade.min(axis=1)
+        min_fde_steps = fde.min(axis=1)
+        weight_for_max = wt
+        fde_for_min = fde[-1]
+    top1 = _first_extreme(weight_for_max, largest=True)  # the first index on a tie
+    best_fde = _first_extreme(fde_for_min, largest=False)
+    return n_valid, min_ade_steps, min_fde_steps, top1, best_fde
 
 
 def _logsumexp_over_modes(a: np.ndarray) -> np.ndarray:
