@@ -24,7 +24,7 @@ import numpy as np
 
 from benchmark.metrics._checks import MetricInputError, as_finite_vector
 from benchmark.metrics.fbeta import f_beta_retention
-from benchmark.metrics.multiplicity import counts_layout
+from benchmark.metrics.multiplicity import CountsLayout, counts_layout
 from benchmark.metrics.ood import ood_roc_auc
 from benchmark.metrics.ranking import sort_uncertainty
 from benchmark.metrics.resampling import replicates, scene_codes
@@ -165,17 +165,14 @@ def scene_bootstrap(
     f_items = {name: as_finite_vector(v, f"f_auc_errors[{name!r}]", n) for name, v in (f_auc_errors or {}).items()}
     if not mean_items and not rauc_items and not f_items and is_ood is None:
         raise MetricInputError("nothing to bootstrap: pass means and/or r_auc_errors")
-    layouts = []
+    u, layouts = None, []
     if rauc_items or f_items or is_ood is not None:
         if uncertainty is None:
             what = "r_auc_errors" if rauc_items else "f_auc_errors" if f_items else "is_ood"
             raise MetricInputError(f"{what} needs the uncertainty it is ranked by")
         u = as_finite_vector(uncertainty, "uncertainty", n)
-        f_arrays = list(f_items.values()) or [None]
-        layouts = [counts_layout(u, codes, n_scenes, errors=list(rauc_items.values()), is_ood=is_ood,
-                                 f_errors=f_arrays[0], f_threshold=f_threshold, f_beta=f_beta)]
-        layouts += [counts_layout(u, codes, n_scenes, f_errors=f, f_threshold=f_threshold, f_beta=f_beta)
-                    for f in f_arrays[1:]]  # one F-beta array per layout
+        layouts = _layouts(u, codes, n_scenes, list(rauc_items.values()), list(f_items.values()), is_ood,
+                           f_threshold, f_beta)
     mean_reps, scores = replicates(codes, n_scenes, rng, n_resamples, list(mean_items.values()), layouts, workers)
     mean_out = {
         name: _estimate(float(np.mean(v)), mean_reps[i], confidence) for i, (name, v) in enumerate(mean_items.items())
@@ -203,6 +200,19 @@ def scene_bootstrap(
         f_auc=MappingProxyType(f_out),
         ood_roc_auc=ood_out,
     )
+
+
+def _layouts(u: np.ndarray, codes: np.ndarray, n_scenes: int, r_auc_errors: list[np.ndarray],
+             f_errors: list[np.ndarray], is_ood: np.ndarray | None, f_threshold: float,
+             f_beta: float) -> list[CountsLayout]:
+    """The multiplicity layouts of the statistics under U: the first holds every R-AUC array, the OOD
+    ROC-AUC and the first F-beta array; each further F-beta array has a layout of its own."""
+    f_arrays = f_errors or [None]
+    layouts = [counts_layout(u, codes, n_scenes, errors=r_auc_errors, is_ood=is_ood, f_errors=f_arrays[0],
+                             f_threshold=f_threshold, f_beta=f_beta)]
+    layouts += [counts_layout(u, codes, n_scenes, f_errors=f, f_threshold=f_threshold, f_beta=f_beta)
+                for f in f_arrays[1:]]
+    return layouts
 
 
 def paired_bootstrap(
