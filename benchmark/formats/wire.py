@@ -173,23 +173,7 @@ def scan_fields(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray, max_field
         key, key_size = read_varints(buf, pos, end)
         number = (key >> np.uint64(3)).astype(np.int64)
         wire_type = (key & np.uint64(7)).astype(np.int64)
-        start = pos + key_size
-        value = np.zeros(active.size, dtype=np.uint64)
-        stop = np.full(active.size, -1, dtype=np.int64)
-        is_var = wire_type == VARINT
-        if is_var.any():
-            value[is_var], size = read_varints(buf, start[is_var], end[is_var])
-            stop[is_var] = start[is_var] + size
-        stop[wire_type == I64] = start[wire_type == I64] + 8
-        stop[wire_type == I32] = start[wire_type == I32] + 4
-        is_len = wire_type == LEN
-        if is_len.any():
-            length, size = read_varints(buf, start[is_len], end[is_len])
-            payload = start[is_len] + size
-            room = (end[is_len] - payload).astype(np.uint64)
-            # a length beyond the room left is reported below; clamp it so the sum cannot overflow
-            start[is_len] = payload
-            stop[is_len] = payload + np.minimum(length, room + np.uint64(1)).astype(np.int64)
+        value, start, stop = _values(buf, wire_type, pos + key_size, end)
         bad = (stop < 0) | (stop > end) | (number == 0)
         if bad.any():
             j = int(np.argmax(bad))
@@ -209,6 +193,33 @@ def scan_fields(buf: np.ndarray, starts: np.ndarray, ends: np.ndarray, max_field
     columns = [np.concatenate(c) for c in zip(*rounds)]
     order = np.argsort(columns[0], kind="stable")  # rounds are in position order within a message
     return Fields(*(c[order] for c in columns))
+
+
+def _values(buf: np.ndarray, wire_type: np.ndarray, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The values of fields whose keys end at ``start`` (their messages end at ``end``).
+
+    Returns:
+        ``(value, start, stop)``: the uint64 value of varints (0 for the others), where each value (for
+        length-delimited fields, the payload) starts, and one past its end; ``stop`` is -1 for an
+        unsupported wire type and lies beyond ``end`` for a value that runs past its message.
+    """
+    value = np.zeros(start.size, dtype=np.uint64)
+    stop = np.full(start.size, -1, dtype=np.int64)
+    is_var = wire_type == VARINT
+    if is_var.any():
+        value[is_var], size = read_varints(buf, start[is_var], end[is_var])
+        stop[is_var] = start[is_var] + size
+    stop[wire_type == I64] = start[wire_type == I64] + 8
+    stop[wire_type == I32] = start[wire_type == I32] + 4
+    is_len = wire_type == LEN
+    if is_len.any():
+        length, size = read_varints(buf, start[is_len], end[is_len])
+        payload = start[is_len] + size
+        room = (end[is_len] - payload).astype(np.uint64)
+        # a length beyond the room left is reported by the caller; clamp it so the sum cannot overflow
+        start[is_len] = payload
+        stop[is_len] = payload + np.minimum(length, room + np.uint64(1)).astype(np.int64)
+    return value, start, stop
 
 
 def top_level_spans(
@@ -238,21 +249,6 @@ def top_level_spans(
     pos = 0
     fields = 0
     limit = -1 if max_fields is None else max_fields
-
-    def varint(at: int) -> tuple[int, int]:
-        result = shift = 0
-        while True:
-            if at >= size:
-                raise WireError(f"truncated varint at byte {at}")
-            byte = data[at]
-            result |= (byte & 0x7F) << shift
-            at += 1
-            if byte < 0x80:
-                return result, at
-            shift += 7
-            if shift >= 7 * _MAX_VARINT_BYTES:
-                raise WireError(f"varint longer than 10 bytes before byte {at}")
-
     while pos < size:
         if fields == limit:
             raise LimitError(f"more than {max_fields} requests (top-level fields)", "max_requests")
@@ -261,7 +257,7 @@ def top_level_spans(
         key = data[pos]
         pos += 1
         if key >= 0x80:
-            key, pos = varint(key_at)
+            key, pos = _varint_at(data, key_at)
         wire_type = key & 7
         if key >> 3 == 0:
             raise WireError(f"field number 0 at byte {key_at}")
@@ -272,7 +268,7 @@ def top_level_spans(
             if length < 0x80:
                 pos += 1
             else:
-                length, pos = varint(pos)
+                length, pos = _varint_at(data, pos)
             stop = pos + length
             if stop > size:
                 raise WireError(
@@ -283,7 +279,7 @@ def top_level_spans(
                 ends.append(stop)
             pos = stop
         elif wire_type == VARINT:
-            _, pos = varint(pos)
+            _, pos = _varint_at(data, pos)
         elif wire_type in (I64, I32):
             pos += 8 if wire_type == I64 else 4
             if pos > size:
@@ -291,3 +287,20 @@ def top_level_spans(
         else:
             raise WireError(f"unsupported wire type {wire_type} at byte {key_at}")
     return np.asarray(starts, dtype=np.int64), np.asarray(ends, dtype=np.int64)
+
+
+def _varint_at(data: bytes | memoryview, at: int) -> tuple[int, int]:
+    """The varint starting at byte ``at`` of ``data`` and the offset after it, in plain Python."""
+    size = len(data)
+    result = shift = 0
+    while True:
+        if at >= size:
+            raise WireError(f"truncated varint at byte {at}")
+        byte = data[at]
+        result |= (byte & 0x7F) << shift
+        at += 1
+        if byte < 0x80:
+            return result, at
+        shift += 7
+        if shift >= 7 * _MAX_VARINT_BYTES:
+            raise WireError(f"varint longer than 10 bytes before byte {at}")
