@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -171,60 +172,61 @@ def scene_to_arrays(scene: shifts_pb2.Scene) -> SceneArrays:
     ego_steps = list(scene.past_ego_track) + list(scene.future_ego_track)
     ego = _tracks(((s, 0, t) for s, t in enumerate(ego_steps)), False, sid, single=True)
 
-    graph = scene.path_graph
-    lane_points: list[tuple[float, float]] = []
-    lane_lengths, max_velocity, gives_way, sections = [], [], [], []
-    for lane in graph.lanes:
-        lane_points.extend((p.x, p.y) for p in lane.centers)
-        lane_lengths.append(len(lane.centers))
-        max_velocity.append(lane.max_velocity)
-        gives_way.append(lane.gives_way_to_some_lane)
-        ids = lane.traffic_light_section_ids
-        sections.append((ids.left_section_id, ids.main_section_id, ids.right_section_id))
-
-    cw_points: list[tuple[float, float]] = []
-    cw_lengths, rule_counts, movement, rule_section_rows, rule_section_lengths = [], [], [], [], []
-    for crosswalk in graph.crosswalks:
-        cw_points.extend((p.x, p.y) for p in crosswalk.geometry.points)
-        cw_lengths.append(len(crosswalk.geometry.points))
-        rule_counts.append(len(crosswalk.control_rules))
-        for rule in crosswalk.control_rules:
-            movement.append(rule.movement_type)
-            rule_section_rows.extend((s.id, s.state) for s in rule.sections)
-            rule_section_lengths.append(len(rule.sections))
-
-    road_points: list[tuple[float, float]] = []
-    road_lengths = []
-    for polygon in graph.road_polygons:
-        road_points.extend((p.x, p.y) for p in polygon.geometry.points)
-        road_lengths.append(len(polygon.geometry.points))
-
-    light_rows: list[tuple[int, int]] = []
-    light_lengths = []
-    for step in scene.traffic_lights:
-        light_rows.extend((s.id, s.state) for s in step.sections)
-        light_lengths.append(len(step.sections))
-
     return SceneArrays(
         scene_id=sid,
         vehicles=vehicles,
         pedestrians=pedestrians,
         ego=ego,
         n_future=n_future,
-        lanes=Ragged.from_rows(lane_points, lane_lengths, 2),
-        lane_max_velocity=np.array(max_velocity, dtype=np.float32),
-        lane_gives_way=np.array(gives_way, dtype=bool),
-        lane_sections=np.array(sections, dtype=np.int64).reshape(-1, 3),
-        crosswalks=Ragged.from_rows(cw_points, cw_lengths, 2),
-        crosswalk_rules=Ragged(np.arange(len(movement), dtype=np.int64), _offsets(rule_counts)),
-        rule_movement=np.array(movement, dtype=np.int64),
-        rule_sections=Ragged.from_rows(rule_section_rows, rule_section_lengths, 2, np.int64),
-        roads=Ragged.from_rows(road_points, road_lengths, 2),
-        lights=Ragged.from_rows(light_rows, light_lengths, 2, np.int64),
+        **_lane_arrays(scene.path_graph),
+        **_crosswalk_arrays(scene.path_graph),
+        roads=_point_lists([polygon.geometry.points for polygon in scene.path_graph.road_polygons]),
+        lights=_section_states([step.sections for step in scene.traffic_lights]),
         scene_tags=scene_tags_dict(scene.scene_tags, sid),
         request_track_ids=np.array([r.track_id for r in scene.prediction_requests], dtype=np.int64),
         request_tags=request_tags(scene.prediction_requests, sid),
     )
+
+
+def _point_lists(lists) -> Ragged:
+    """(x, y) rows of several repeated ``Vector3`` fields, one ragged row per field."""
+    points: list[tuple[float, float]] = []
+    for vectors in lists:
+        points.extend((p.x, p.y) for p in vectors)
+    return Ragged.from_rows(points, [len(vectors) for vectors in lists], 2)
+
+
+def _section_states(lists) -> Ragged:
+    """(id, state) int64 rows of several repeated ``TrafficLightSection`` fields, one ragged row per field."""
+    rows: list[tuple[int, int]] = []
+    for sections in lists:
+        rows.extend((s.id, s.state) for s in sections)
+    return Ragged.from_rows(rows, [len(sections) for sections in lists], 2, np.int64)
+
+
+def _lane_arrays(graph: shifts_pb2.PathGraph) -> dict[str, Any]:
+    """The lane fields of :class:`SceneArrays` from a ``PathGraph``."""
+    sections = [(ids.left_section_id, ids.main_section_id, ids.right_section_id)
+                for ids in (lane.traffic_light_section_ids for lane in graph.lanes)]
+    return {
+        "lanes": _point_lists([lane.centers for lane in graph.lanes]),
+        "lane_max_velocity": np.array([lane.max_velocity for lane in graph.lanes], dtype=np.float32),
+        "lane_gives_way": np.array([lane.gives_way_to_some_lane for lane in graph.lanes], dtype=bool),
+        "lane_sections": np.array(sections, dtype=np.int64).reshape(-1, 3),
+    }
+
+
+def _crosswalk_arrays(graph: shifts_pb2.PathGraph) -> dict[str, Any]:
+    """The crosswalk fields of :class:`SceneArrays` from a ``PathGraph``: outlines, and their control rules
+    (movement type and sections) in crosswalk order."""
+    rules = [rule for crosswalk in graph.crosswalks for rule in crosswalk.control_rules]
+    rule_counts = [len(crosswalk.control_rules) for crosswalk in graph.crosswalks]
+    return {
+        "crosswalks": _point_lists([crosswalk.geometry.points for crosswalk in graph.crosswalks]),
+        "crosswalk_rules": Ragged(np.arange(len(rules), dtype=np.int64), _offsets(rule_counts)),
+        "rule_movement": np.array([rule.movement_type for rule in rules], dtype=np.int64),
+        "rule_sections": _section_states([rule.sections for rule in rules]),
+    }
 
 
 def check_steps(scene: shifts_pb2.Scene, sid: str) -> None:
