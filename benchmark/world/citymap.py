@@ -112,39 +112,84 @@ def read_city_map(net: Path, origin: tuple[float, float]) -> CityMap:
     """
     root = ET.parse(net).getroot()
     off = np.asarray(origin, dtype=np.float64)
-    lane_ids: list[str] = []
-    centers: list[np.ndarray] = []
-    speeds: list[float] = []
-    widths: list[float] = []
-    crossings: dict[str, tuple[np.ndarray, float]] = {}
-    junction_shapes: list[np.ndarray] = []
-    junction_xy: list[tuple[float, float]] = []
+    lanes = _read_lanes(root, off)
+    junction_shapes, junction_xy = _read_junctions(root, off)
+    gives_way, section, section_ids, crossing_section = _lane_controls(root, lanes)
+    centers, crossings = lanes.centers, lanes.crossings
+    cross_polys = [buffer_polyline(p, w / 2.0) for p, w in crossings.values()]
+    cross_sec = np.array([crossing_section.get(k, 0) for k in crossings], dtype=np.int64)
+    raster, raster_origin = _rasterise(centers, lanes.widths, junction_shapes)
+    return CityMap(
+        lane_centers=centers,
+        lane_speed=np.asarray(lanes.speeds, dtype=np.float64),
+        lane_gives_way=gives_way,
+        lane_section=section,
+        lane_box=_boxes(centers),
+        crosswalks=cross_polys,
+        crosswalk_section=cross_sec,
+        crosswalk_box=_boxes(cross_polys),
+        sections=[k for k, _ in sorted(section_ids.items(), key=lambda kv: kv[1])],
+        raster=raster,
+        raster_origin=raster_origin,
+        junctions=np.asarray(junction_xy, dtype=np.float64).reshape(-1, 2),
+    )
+
+
+@dataclass
+class _Lanes:
+    """The car lanes of a network (normal and internal), and its pedestrian crossings by edge id."""
+
+    ids: list[str] = field(default_factory=list)
+    centers: list[np.ndarray] = field(default_factory=list)
+    speeds: list[float] = field(default_factory=list)
+    widths: list[float] = field(default_factory=list)
+    crossings: dict[str, tuple[np.ndarray, float]] = field(default_factory=dict)  # centre line, width
+
+
+def _read_lanes(root: ET.Element, off: np.ndarray) -> _Lanes:
+    lanes = _Lanes()
     for edge in root.iter("edge"):
         function = edge.get("function", "normal")
         for lane in edge.iter("lane"):
             pts = _points(lane.get("shape", "")) + off
             if function == "crossing":
-                crossings[edge.get("id", "")] = (pts, float(lane.get("width", "3.0")))
+                lanes.crossings[edge.get("id", "")] = (pts, float(lane.get("width", "3.0")))
             elif function in ("normal", "internal") and _allows_cars(lane) and len(pts) >= 2:
-                lane_ids.append(lane.get("id", ""))
-                centers.append(pts)
-                speeds.append(float(lane.get("speed", "13.89")))
-                widths.append(float(lane.get("width", "3.2")))
+                lanes.ids.append(lane.get("id", ""))
+                lanes.centers.append(pts)
+                lanes.speeds.append(float(lane.get("speed", "13.89")))
+                lanes.widths.append(float(lane.get("width", "3.2")))
+    return lanes
+
+
+def _read_junctions(root: ET.Element, off: np.ndarray) -> tuple[list[np.ndarray], list[tuple[float, float]]]:
+    """The outlines of the junctions (for the road raster) and the centres of those that are not dead ends."""
+    shapes: list[np.ndarray] = []
+    centres: list[tuple[float, float]] = []
     for junction in root.iter("junction"):
         if junction.get("type") == "internal":
             continue
         shape = junction.get("shape")
         if shape and len(shape.split()) >= 3:
-            junction_shapes.append(_points(shape) + off)
+            shapes.append(_points(shape) + off)
         if junction.get("type") not in ("dead_end",):
-            junction_xy.append((float(junction.get("x", "0")) + off[0], float(junction.get("y", "0")) + off[1]))
-    programs: dict[str, list[str]] = {}
-    for tl in root.iter("tlLogic"):
-        programs[tl.get("id", "")] = [p.get("state", "") for p in tl.iter("phase")]
+            centres.append((float(junction.get("x", "0")) + off[0], float(junction.get("y", "0")) + off[1]))
+    return shapes, centres
 
-    index = {lid: i for i, lid in enumerate(lane_ids)}
-    gives_way = np.zeros(len(lane_ids), dtype=bool)
-    section = np.zeros(len(lane_ids), dtype=np.int64)
+
+def _lane_controls(root: ET.Element, lanes: _Lanes) -> tuple[np.ndarray, np.ndarray, dict, dict[str, int]]:
+    """Who gives way and which light controls what, from the network's connections.
+
+    Returns:
+        ``(gives_way, section, section_ids, crossing_section)``: per lane whether it yields (a minor
+        link, or a minor green ``g`` in any phase of its light) and its section (0: none); the section
+        number of each ``(light, link index)``, numbered from 1 in order of first use; and the section
+        of each crossing edge.
+    """
+    programs = {tl.get("id", ""): [p.get("state", "") for p in tl.iter("phase")] for tl in root.iter("tlLogic")}
+    index = {lid: i for i, lid in enumerate(lanes.ids)}
+    gives_way = np.zeros(len(lanes.ids), dtype=bool)
+    section = np.zeros(len(lanes.ids), dtype=np.int64)
     section_ids: dict[tuple[str, int], int] = {}
     crossing_section: dict[str, int] = {}
 
@@ -154,7 +199,7 @@ def read_city_map(net: Path, origin: tuple[float, float]) -> CityMap:
     connections = list(root.iter("connection"))
     for c in connections:
         tl, via, src, dst = c.get("tl"), c.get("via"), c.get("from", ""), c.get("to", "")
-        if tl is not None and dst in crossings:
+        if tl is not None and dst in lanes.crossings:
             crossing_section[dst] = section_of(tl, int(c.get("linkIndex", "0")))
         if via is None or via not in index or src.startswith(":"):
             continue
@@ -170,24 +215,7 @@ def read_city_map(net: Path, origin: tuple[float, float]) -> CityMap:
         first = f"{src}_{c.get('fromLane', '0')}"
         if src.startswith(":") and via in index and first in index:
             gives_way[index[via]] |= gives_way[index[first]]
-
-    cross_polys = [buffer_polyline(p, w / 2.0) for p, w in crossings.values()]
-    cross_sec = np.array([crossing_section.get(k, 0) for k in crossings], dtype=np.int64)
-    raster, raster_origin = _rasterise(centers, widths, junction_shapes)
-    return CityMap(
-        lane_centers=centers,
-        lane_speed=np.asarray(speeds, dtype=np.float64),
-        lane_gives_way=gives_way,
-        lane_section=section,
-        lane_box=_boxes(centers),
-        crosswalks=cross_polys,
-        crosswalk_section=cross_sec,
-        crosswalk_box=_boxes(cross_polys),
-        sections=[k for k, _ in sorted(section_ids.items(), key=lambda kv: kv[1])],
-        raster=raster,
-        raster_origin=raster_origin,
-        junctions=np.asarray(junction_xy, dtype=np.float64).reshape(-1, 2),
-    )
+    return gives_way, section, section_ids, crossing_section
 
 
 def _boxes(polys: list[np.ndarray]) -> np.ndarray:
