@@ -147,14 +147,35 @@ def transform_plain(folder: Path, district: District, style: CityStyle, rng: np.
     def turn(p: np.ndarray) -> np.ndarray:
         return (p - centre) @ rot.T + centre
 
-    neighbours: dict[str, set[str]] = {k: set() for k in xy}
     edge_els = list(edges.getroot().iter("edge"))
+    new_xy = {k: turn(p) for k, p in xy.items()}
+    _move_nodes(node_els, new_xy, turn, _neighbours(xy, edge_els), keep_shapes, district, style, rng)
+    _move_edges(edge_els, xy, new_xy, turn, keep_shapes, district, rng)
+    nodes.write(nod_file, encoding="UTF-8", xml_declaration=True)
+    edges.write(edg_file, encoding="UTF-8", xml_declaration=True)
+    if con_file.exists():
+        cons = ET.parse(con_file)
+        for c in cons.getroot().iter("crossing"):
+            c.attrib.pop("outlineShape", None)
+            c.attrib.pop("shape", None)
+        cons.write(con_file, encoding="UTF-8", xml_declaration=True)
+
+
+def _neighbours(xy: dict[str, np.ndarray], edge_els: list[ET.Element]) -> dict[str, set[str]]:
+    """Node id -> the nodes an edge joins it to (either direction)."""
+    neighbours: dict[str, set[str]] = {k: set() for k in xy}
     for e in edge_els:
         f, t = e.get("from", ""), e.get("to", "")
         if f in neighbours and t in neighbours:
             neighbours[f].add(t)
             neighbours[t].add(f)
-    new_xy = {k: turn(p) for k, p in xy.items()}
+    return neighbours
+
+
+def _move_nodes(node_els: list[ET.Element], new_xy: dict[str, np.ndarray], turn, neighbours: dict[str, set[str]],
+                keep_shapes: bool, district: District, style: CityStyle, rng: np.random.Generator) -> None:
+    """Writes the rotated positions and shapes of the nodes; re-controls every junction of three or more
+    streets (the district's control with probability ``control_purity``, else one drawn from the city's)."""
     for n in node_els:
         p = new_xy[n.get("id", "")]
         n.set("x", f"{p[0]:.2f}")
@@ -167,6 +188,11 @@ def transform_plain(folder: Path, district: District, style: CityStyle, rng: np.
             n.set("type", control)
             n.attrib.pop("tl", None)
             n.attrib.pop("tlType", None)
+
+
+def _move_edges(edge_els: list[ET.Element], xy: dict[str, np.ndarray], new_xy: dict[str, np.ndarray], turn,
+                keep_shapes: bool, district: District, rng: np.random.Generator) -> None:
+    """Writes the rotated (and, in an organic district, bent) shape of every edge that needs one."""
     bulges: dict[tuple[str, str], float] = {}
     if district.curve > 0:
         for key in sorted({tuple(sorted((e.get("from", ""), e.get("to", "")))) for e in edge_els}):
@@ -184,14 +210,6 @@ def transform_plain(folder: Path, district: District, style: CityStyle, rng: np.
             shape = _bend(shape, lo, hi, bulges[key])
         if e.get("shape") or key in bulges:
             e.set("shape", _fmt(shape))
-    nodes.write(nod_file, encoding="UTF-8", xml_declaration=True)
-    edges.write(edg_file, encoding="UTF-8", xml_declaration=True)
-    if con_file.exists():
-        cons = ET.parse(con_file)
-        for c in cons.getroot().iter("crossing"):
-            c.attrib.pop("outlineShape", None)
-            c.attrib.pop("shape", None)
-        cons.write(con_file, encoding="UTF-8", xml_declaration=True)
 
 
 def _ring_points(cx: float, cy: float, r: float, a0: float, a1: float, n: int = 8) -> str:

@@ -164,22 +164,10 @@ def cut_run(
         in_win = (bad_step >= s0) & (bad_step < s0 + WINDOW)
         bad = {int(c): str(k) for (c, _), k in zip(rec.bad_events[in_win], rec.bad_kinds[in_win])}
         is_bad = np.array([int(c) in bad for c in win["codes"]])
-        x, y = win["x"], win["y"]
-        present = ~np.isnan(x)
-        full = present.all(axis=1)
-        moved = np.hypot(x[:, -1] - x[:, 0], y[:, -1] - y[:, 0])
-        cand = np.nonzero(full & (np.nan_to_num(moved) >= cfg.ego_min_move_m) & ~is_bad)[0]
-        if len(cand) == 0:
+        egos = _pick_egos(win, is_bad, cfg, rng)
+        if not egos:
             rejected["no_ego"] += 1
             continue
-        cand = cand[rng.permutation(len(cand))]
-        cand = cand[np.argsort(~win["internal"][cand].any(axis=1), kind="stable")]
-        egos: list[int] = []
-        for e in cand:
-            if all(np.hypot(x[e, T0] - x[o, T0], y[e, T0] - y[o, T0]) >= cfg.ego_spacing_m for o in egos):
-                egos.append(int(e))
-                if len(egos) == cfg.max_egos_per_window:
-                    break
         states = _vehicle_states(win, rec.vehicles.kinds)
         states["x"] = states["x"] + origin[0]
         states["y"] = states["y"] + origin[1]
@@ -193,6 +181,27 @@ def cut_run(
             else:
                 scenes.append(result)
     return scenes, rejected
+
+
+def _pick_egos(win: dict[str, np.ndarray], is_bad: np.ndarray, cfg: CutConfig, rng: np.random.Generator) -> list[int]:
+    """Rows of the window's egos: present at all 50 steps, moving ``ego_min_move_m``, without a jump or
+    collision, in random order with those through a junction first, ``ego_spacing_m`` apart at the
+    prediction time, at most ``max_egos_per_window``. Empty when no vehicle qualifies."""
+    x, y = win["x"], win["y"]
+    full = (~np.isnan(x)).all(axis=1)
+    moved = np.hypot(x[:, -1] - x[:, 0], y[:, -1] - y[:, 0])
+    cand = np.nonzero(full & (np.nan_to_num(moved) >= cfg.ego_min_move_m) & ~is_bad)[0]
+    if len(cand) == 0:
+        return []
+    cand = cand[rng.permutation(len(cand))]
+    cand = cand[np.argsort(~win["internal"][cand].any(axis=1), kind="stable")]
+    egos: list[int] = []
+    for e in cand:
+        if all(np.hypot(x[e, T0] - x[o, T0], y[e, T0] - y[o, T0]) >= cfg.ego_spacing_m for o in egos):
+            egos.append(int(e))
+            if len(egos) == cfg.max_egos_per_window:
+                break
+    return egos
 
 
 def _scene(
@@ -219,28 +228,13 @@ def _scene(
     """
     x, y = states["x"], states["y"]
     dist = np.hypot(x - x[e], y - y[e])
-    # the ego's sensors saw them in the past: vehicles that only show up in the future are left out
-    near = np.where(np.isnan(dist[:, :PAST]), np.inf, dist[:, :PAST]).min(axis=1) <= cfg.agent_radius_m
-    near[e] = False
-    agents = np.nonzero(near)[0]
-    if is_bad[agents].any():
-        return "collision" if any(bad[int(win["codes"][a])] == "collision" for a in agents[is_bad[agents]]) else "teleport"
-    px, py = x[agents], y[agents]
-    spread = np.hypot(px - np.nanmean(px, axis=1, keepdims=True), py - np.nanmean(py, axis=1, keepdims=True))
-    still = np.where(np.isnan(spread), 0.0, spread).max(axis=1) < 0.5
-    if len(agents) >= 3 and still.mean() >= cfg.gridlock_share:
-        return "gridlock"
+    agents = _agents(dist, states, win["codes"], e, is_bad, bad, cfg)
+    if isinstance(agents, str):
+        return agents
     cond = draw_conditions(w, rng)
     obs = _noisy(states, agents, cond, rng)
-    seen = ~np.isnan(px) & (rng.random(px.shape) >= cond.dropout)
-    valid = seen[:, T0] & seen[:, PAST:].all(axis=1) & (dist[agents, T0] <= cfg.agent_radius_m)
-    req = np.nonzero(valid)[0]
-    # tags describe what the vehicle really did: true positions in its true frame
-    true_pts = np.stack([px[req], py[req]], axis=-1)
-    frame = to_agent_frame(true_pts, true_pts[:, T0], states["yaw"][agents[req], T0])
-    tags = trajectory_tags(frame[:, PAST:], frame[:, :PAST])
-    keep = ~tags[:, pb.kStationary] | (rng.random(len(req)) < cfg.keep_stationary)
-    req, tags, frame = req[keep], tags[keep], frame[keep]
+    seen = ~np.isnan(x[agents]) & (rng.random(x[agents].shape) >= cond.dropout)
+    req, tags, frame = _requests(states, agents, seen, dist[agents, T0], cfg, rng)
     if len(req) == 0:
         return "no_requests"
     if np.linalg.norm(frame[:, PAST:], axis=2).max() < 2.0:
@@ -259,9 +253,47 @@ def _scene(
         r = scene.prediction_requests.add()
         r.track_id = int(track_ids[i])
         r.trajectory_tags.extend(row)
-    center = np.array([x[e, T0], y[e, T0]])
-    graph, used = path_graph(city_map, center, cfg.map_half_size_m)
+    graph, used = path_graph(city_map, np.array([x[e, T0], y[e, T0]]), cfg.map_half_size_m)
     scene.path_graph.CopyFrom(graph)
+    _add_lights(scene, rec, city_map, used, s0)
+    tags_dict = _set_scene_tags(scene.scene_tags, cond, track)
+    return CutScene(scene.id, scene.SerializeToString(), tags_dict, len(req), tuple(int(c) for c in tags.sum(axis=0)))
+
+
+def _agents(dist: np.ndarray, states: dict[str, np.ndarray], codes: np.ndarray, e: int, is_bad: np.ndarray,
+            bad: dict[int, str], cfg: CutConfig) -> np.ndarray | str:
+    """Rows of the vehicles the ego saw within the radius at some past step (``dist``: (V, 50) to the ego),
+    or the reason the scene is rejected: one of them jumped or collided, or almost all stand still."""
+    # the ego's sensors saw them in the past: vehicles that only show up in the future are left out
+    near = np.where(np.isnan(dist[:, :PAST]), np.inf, dist[:, :PAST]).min(axis=1) <= cfg.agent_radius_m
+    near[e] = False
+    agents = np.nonzero(near)[0]
+    if is_bad[agents].any():
+        return "collision" if any(bad[int(codes[a])] == "collision" for a in agents[is_bad[agents]]) else "teleport"
+    px, py = states["x"][agents], states["y"][agents]
+    spread = np.hypot(px - np.nanmean(px, axis=1, keepdims=True), py - np.nanmean(py, axis=1, keepdims=True))
+    still = np.where(np.isnan(spread), 0.0, spread).max(axis=1) < 0.5
+    if len(agents) >= 3 and still.mean() >= cfg.gridlock_share:
+        return "gridlock"
+    return agents
+
+
+def _requests(states: dict[str, np.ndarray], agents: np.ndarray, seen: np.ndarray, dist_now: np.ndarray,
+              cfg: CutConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The agents (indices into ``agents``) that become requests, their trajectory tags and their true
+    (50, 2) tracks in their own frame; stationary ones are kept with probability ``keep_stationary``."""
+    valid = seen[:, T0] & seen[:, PAST:].all(axis=1) & (dist_now <= cfg.agent_radius_m)
+    req = np.nonzero(valid)[0]
+    # tags describe what the vehicle really did: true positions in its true frame
+    true_pts = np.stack([states["x"][agents][req], states["y"][agents][req]], axis=-1)
+    frame = to_agent_frame(true_pts, true_pts[:, T0], states["yaw"][agents[req], T0])
+    tags = trajectory_tags(frame[:, PAST:], frame[:, :PAST])
+    keep = ~tags[:, pb.kStationary] | (rng.random(len(req)) < cfg.keep_stationary)
+    return req[keep], tags[keep], frame[keep]
+
+
+def _add_lights(scene: pb.Scene, rec: Recording, city_map: CityMap, used: list[int], s0: int) -> None:
+    """The states of the map's ``used`` light sections at the 25 past steps of the window from ``s0``."""
     states_of = {tls: rec.tls_states_between(tls, s0, s0 + PAST) for tls in {city_map.sections[i - 1][0] for i in used}}
     for j in range(PAST):
         lights = scene.traffic_lights.add()
@@ -271,12 +303,14 @@ def _scene(
             sec = lights.sections.add()
             sec.id = sid
             sec.state = light_state(state[link]) if state is not None and link < len(state) else pb.STATE_UNKNOWN
-    tags_dict = {"day_time": cond.day_time, "season": cond.season, "track": track,
-                 "sun_phase": cond.sun_phase, "precipitation": cond.precipitation}
-    st = scene.scene_tags
+
+
+def _set_scene_tags(st: pb.SceneTags, cond: Conditions, track: str) -> dict[str, str]:
+    """Writes the scene's tags; returns them by name."""
     st.day_time, st.season, st.track = pb.DayTimeTag.Value(cond.day_time), pb.SeasonTag.Value(cond.season), pb.Track.Value(track)
     st.sun_phase, st.precipitation = pb.SunPhaseTag.Value(cond.sun_phase), pb.Precipitation.Value(cond.precipitation)
-    return CutScene(scene.id, scene.SerializeToString(), tags_dict, len(req), tuple(int(c) for c in tags.sum(axis=0)))
+    return {"day_time": cond.day_time, "season": cond.season, "track": track,
+            "sun_phase": cond.sun_phase, "precipitation": cond.precipitation}
 
 
 def _add_pedestrians(
