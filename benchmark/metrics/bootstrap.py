@@ -24,7 +24,7 @@ import numpy as np
 
 from benchmark.metrics._checks import MetricInputError, as_finite_vector
 from benchmark.metrics.fbeta import f_beta_retention
-from benchmark.metrics.multiplicity import CountsLayout, counts_layout
+from benchmark.metrics.multiplicity import CountScores, CountsLayout, counts_layout
 from benchmark.metrics.ood import ood_roc_auc
 from benchmark.metrics.ranking import sort_uncertainty
 from benchmark.metrics.resampling import replicates, scene_codes
@@ -177,6 +177,32 @@ def scene_bootstrap(
     mean_out = {
         name: _estimate(float(np.mean(v)), mean_reps[i], confidence) for i, (name, v) in enumerate(mean_items.items())
     }
+    rauc_out, f_out, ood_out = _ranked_estimates(u, rauc_items, f_items, is_ood, scores, f_threshold, f_beta,
+                                                 confidence)
+    return SceneBootstrapResult(
+        means=MappingProxyType(mean_out),
+        r_auc=MappingProxyType(rauc_out),
+        n_resamples=int(n_resamples),
+        confidence=float(confidence),
+        n_scenes=n_scenes,
+        seed=recorded_seed,
+        f_auc=MappingProxyType(f_out),
+        ood_roc_auc=ood_out,
+    )
+
+
+def _ranked_estimates(
+    u: np.ndarray | None,
+    rauc_items: dict[str, np.ndarray],
+    f_items: dict[str, np.ndarray],
+    is_ood: np.ndarray | None,
+    scores: list[CountScores],
+    f_threshold: float,
+    f_beta: float,
+    confidence: float,
+) -> tuple[dict[str, BootstrapEstimate], dict[str, BootstrapEstimate], BootstrapEstimate | None]:
+    """The observed R-AUCs, F-beta AUCs and OOD ROC-AUC under U with their replicates from ``scores`` (one
+    per layout of :func:`_layouts`): ``(r_auc, f_auc, ood_roc_auc)`` as in :class:`SceneBootstrapResult`."""
     order = sort_uncertainty(u) if rauc_items or is_ood is not None else None
     rauc_out = {
         name: _estimate(r_auc(e, order=order), scores[0].r_auc[i], confidence)
@@ -190,16 +216,7 @@ def scene_bootstrap(
     ood_out = None
     if is_ood is not None:
         ood_out = _defined_estimate(ood_roc_auc(u, is_ood, order=order), scores[0].roc_auc, confidence)
-    return SceneBootstrapResult(
-        means=MappingProxyType(mean_out),
-        r_auc=MappingProxyType(rauc_out),
-        n_resamples=int(n_resamples),
-        confidence=float(confidence),
-        n_scenes=n_scenes,
-        seed=recorded_seed,
-        f_auc=MappingProxyType(f_out),
-        ood_roc_auc=ood_out,
-    )
+    return rauc_out, f_out, ood_out
 
 
 def _layouts(u: np.ndarray, codes: np.ndarray, n_scenes: int, r_auc_errors: list[np.ndarray],
