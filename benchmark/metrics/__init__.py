@@ -1,8 +1,8 @@
 """Pure NumPy metrics: displacement, likelihood, retention, OOD detection, scene bootstrap. No I/O.
 
-Conventions follow the official Shifts scorer exactly as written down in ``spec/METRICS.md``; everything
-beyond it (miss rate, Brier-minFDE, per-horizon errors, tie-grouped F-beta, bootstrap intervals) is an
-extension and is named as one where it is defined.
+Conventions follow the official Shifts scorer exactly; ``docs/metrics.md`` states each one with its source
+in the Shifts devkit or paper. Everything beyond it (miss rate, Brier-minFDE, per-horizon errors,
+tie-grouped F-beta, bootstrap intervals) is an extension and is named as one there and where it is defined.
 
 Typical use::
 
@@ -53,7 +53,7 @@ from benchmark.metrics.retention import (
     r_auc_weighted,
     retention_curve,
 )
-from benchmark.metrics.multiplicity import CountScores, CountsLayout, counts_layout, r_auc_of_counts, score_counts
+from benchmark.metrics.multiplicity import CountScores, CountsLayout, counts_layout, score_counts
 
 __all__ = [
     "EXTENSION_METRICS",
@@ -92,7 +92,6 @@ __all__ = [
     "CountScores",
     "CountsLayout",
     "counts_layout",
-    "r_auc_of_counts",
     "score_counts",
     "retention_curve",
     "scene_bootstrap",
