@@ -34,6 +34,7 @@ from benchmark.io import atomic_write_text, exclusive_lock
 from benchmark.provenance import provenance
 from benchmark.world.ladder import LADDER_DIR, LADDER_FILE, LADDER_SCHEMA_VERSION, LEVELS, ladder_plan
 from benchmark.world.presets import DATA_VERSION, SPLITS, Preset, preset as get_preset
+from benchmark.world.progress import ProgressFn, rich_progress
 from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_district, read_district, read_index
 from benchmark.world.sumo_tools import sumo_version
 
@@ -43,8 +44,6 @@ STAGING = ".staging"
 LOCK_FILE = ".generate.lock"
 MANIFEST = "manifest.json"
 DEFAULT_SEED = 0
-
-ProgressFn = Callable[[str, int, int], None]  # (stage, done, total)
 
 
 class GenerationInterrupted(BenchmarkError):
@@ -397,7 +396,5 @@ def ensure_benchmark(
                 " with its shift ladder" if ladder else "", out)
     if not progress:
         return generate(preset, out, workers=workers, ladder=ladder)
-    from benchmark.world.progress import rich_progress
-
     with rich_progress() as report:
         return generate(preset, out, workers=workers, progress=report, ladder=ladder)

@@ -1,14 +1,14 @@
-"""Rich progress bars for generation, on stderr so that stdout stays clean for results."""
+"""Progress of a generation: the callback's type, and rich bars on stderr (stdout stays clean for results)."""
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from benchmark.world.generate import ProgressFn
+ProgressFn = Callable[[str, int, int], None]  # (stage, done, total)
 
 _LABELS = {"districts": "building districts", "runs": "simulating runs", "assemble": "assembling splits"}
 
