@@ -3,7 +3,9 @@
 Modules (importing this package imports none of them, nor torch):
 
 - :mod:`baselines.registry`: ``BASELINES``, ``get_baseline(name) -> BaselineSpec`` (config class,
-  presets, factory), ``Prediction`` (trajectories (B, K, 25, 2), weights (B, K), uncertainty (B,)).
+  presets, factory).
+- :mod:`baselines.prediction`: ``Prediction`` (trajectories (B, K, 25, 2), weights (B, K), uncertainty (B,))
+  and the ``Predictor`` protocol that makes one per batch.
 - :mod:`baselines.constant_velocity`, :mod:`baselines.cnn`, :mod:`baselines.vit_transformer`: the models.
 - :mod:`baselines.losses`: the mixture cNLL and the uncertainty RMSE; :mod:`baselines.rip`: ensembles.
 - :mod:`baselines.train`: ``TrainConfig`` and ``train`` (resumable, DDP under torchrun);

@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines.registry import BaselineSpec, Prediction
+from baselines.prediction import Prediction
+from baselines.registry import BaselineSpec
 from baselines.kinematics import HORIZON_STEPS, STEP_S, unicycle_positions
 from benchmark.errors import BenchmarkError
 

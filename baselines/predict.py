@@ -1,4 +1,4 @@
-"""Inference: trained members -> :class:`~baselines.registry.Prediction`, and a whole split -> a submission.
+"""Inference: trained members -> :class:`~baselines.prediction.Prediction`, and a whole split -> a submission.
 
 A learned baseline's member is a ``torch.nn.Module`` with
 
@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from baselines.batch import model_inputs
-from baselines.registry import Prediction, Predictor
+from baselines.prediction import Prediction, Predictor
 from baselines.rip import EnsembleConfig, rip_combine
 from benchmark.data.torch_dataset import collate
 from benchmark.errors import BenchmarkError

@@ -12,33 +12,11 @@ import difflib
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
-import numpy as np
-
+from baselines.prediction import Predictor
 from benchmark.errors import BenchmarkError
 from benchmark.registry import Registry
-
-
-@dataclass(frozen=True, eq=False)
-class Prediction:
-    """Predictions for a batch of B requests, in the agent frame.
-
-    Attributes:
-        trajectories: (B, K, T, 2) float32, metres; T = 25 steps at 5 Hz.
-        weights: (B, K) float32, non-negative, summing to 1 per request.
-        uncertainty: (B,) float32, one scalar per request; higher means less certain.
-    """
-
-    trajectories: np.ndarray
-    weights: np.ndarray
-    uncertainty: np.ndarray
-
-
-class Predictor(Protocol):
-    """Anything that turns a collated batch of the request item contract into a :class:`Prediction`."""
-
-    def predict(self, batch: Mapping[str, Any]) -> Prediction: ...
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,8 @@ from typing import Any
 import torch
 
 from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, score_split, summary_metrics
-from baselines.registry import BaselineSpec, Predictor, config_from_dict, config_to_dict, get_baseline
+from baselines.prediction import Predictor
+from baselines.registry import BaselineSpec, config_from_dict, config_to_dict, get_baseline
 from baselines.checkpoint import load_checkpoint
 from baselines.train import EpochRecord, init_distributed, shutdown_distributed, train
 from benchmark.errors import BenchmarkError
