@@ -1,7 +1,8 @@
 """Shifts vehicle motion prediction benchmark: the evaluation library (no torch, no simulator).
 
-``benchmark.evaluate(submission, ground_truth, ...)`` scores a validated submission (see
-:mod:`benchmark.evaluate`); it is imported on first use, so ``import benchmark`` stays light.
+``from benchmark.evaluate import evaluate`` gives the function that scores a validated submission
+(:func:`benchmark.evaluate.evaluate`); ``benchmark.evaluate``, the module, is imported on first use, so
+``import benchmark`` stays light.
 """
 
 from __future__ import annotations
@@ -16,5 +17,5 @@ __version__ = package_version()
 
 def __getattr__(name: str) -> Any:
     if name == "evaluate":
-        return importlib.import_module("benchmark.evaluate")  # a module that can be called as evaluate()
+        return importlib.import_module("benchmark.evaluate")
     raise AttributeError(f"module 'benchmark' has no attribute {name!r}")

@@ -38,8 +38,6 @@ The typed records and their JSON form are defined in :mod:`benchmark.results` an
 from __future__ import annotations
 
 import os
-import sys
-import types
 from collections.abc import Mapping
 from typing import Any
 
@@ -309,12 +307,3 @@ def _breakdown(tags: Mapping[str, np.ndarray], values, uncertainty) -> pd.DataFr
             rows.append(row)
     return pd.DataFrame(rows).set_index(["tag", "value"])
 
-
-class _CallableModule(types.ModuleType):
-    """Lets ``benchmark.evaluate(...)`` call :func:`evaluate` although the name is also this module's."""
-
-    def __call__(self, *args: Any, **kwargs: Any) -> EvaluationResult:
-        return evaluate(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

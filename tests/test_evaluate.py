@@ -217,18 +217,18 @@ def test_per_request_file(tmp_path, suffix):
     assert back.cnll.to_numpy() == pytest.approx(result.per_request.cnll.to_numpy(), rel=1e-12)
 
 
-def test_callable_from_the_package_top_without_torch():
+def test_evaluate_from_python_without_torch():
     import subprocess
     import sys
 
     code = (
         "import sys, benchmark\n"
+        "from benchmark.evaluate import evaluate\n"
         "from benchmark.formats import validate_submission, ground_truth_from_arrays\n"
         "from benchmark.formats.synthetic import synthetic_arrays\n"
         "s, g = synthetic_arrays(24, 2)\n"
-        "r = benchmark.evaluate(validate_submission(s).raise_if_invalid(), ground_truth_from_arrays(g), n_resamples=5)\n"
-        "import benchmark.evaluate as module\n"
-        "print(r.subsets['full'].n, module.evaluate is not None, 'torch' in sys.modules)\n"
+        "r = evaluate(validate_submission(s).raise_if_invalid(), ground_truth_from_arrays(g), n_resamples=5)\n"
+        "print(r.subsets['full'].n, benchmark.evaluate.evaluate is evaluate, 'torch' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["24", "True", "False"]
