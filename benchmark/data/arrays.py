@@ -16,13 +16,12 @@ import numpy as np
 
 from benchmark.data.errors import SceneError
 from benchmark.formats import shifts_pb2
+from benchmark.formats.tags import SCENE_TAG_FIELDS, TRAJECTORY_TAGS  # noqa: F401  (the data room's names for them)
 
 PAST_STEPS = 25
 FUTURE_STEPS = 25
 NUM_STEPS = PAST_STEPS + FUTURE_STEPS
 NOW = PAST_STEPS - 1  # grid index of the prediction time (past index -1)
-TRAJECTORY_TAGS: tuple[str, ...] = tuple(shifts_pb2.TrajectoryTag.keys())  # column order = enum value
-SCENE_TAG_FIELDS: tuple[str, ...] = tuple(f.name for f in shifts_pb2.SceneTags.DESCRIPTOR.fields)
 
 
 @dataclass(frozen=True, eq=False)
