@@ -49,6 +49,7 @@ from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.formats import GroundTruth, Submission, load_ground_truth, load_submission
 from benchmark.formats.keys import ProblemList, match_keys
 from benchmark.formats.validate import constant_uncertainty
+from benchmark.json_values import json_number
 from benchmark.provenance import provenance
 from benchmark.results import (
     CORE_METRICS,
@@ -59,7 +60,7 @@ from benchmark.results import (
     MetricSummary,
     SubsetResult,
     check_output_path,
-    json_number,
+    subset_masks,
 )
 
 __all__ = [
@@ -153,12 +154,12 @@ def evaluate(
     )
     values = {name: v if identity else v[sub_row] for name, v in values.items()}  # ground-truth order
     uncertainty = submission.uncertainty[sub_row].astype(np.float64)
-    scenes = pd.factorize(ground_truth.scene_id)[0]
+    scenes, _ = metrics.scene_codes(ground_truth.scene_id)  # sorted order of the ids, as every resample codes them
     is_ood = np.asarray(ground_truth.is_ood, dtype=bool)
 
-    masks = {"full": np.ones(is_ood.size, dtype=bool), "in_distribution": ~is_ood, "shifted": is_ood}
     subsets = {
-        name: _subset(name, mask, values, uncertainty, scenes, is_ood, config) for name, mask in masks.items()
+        name: _subset(name, mask, values, uncertainty, scenes, is_ood, config)
+        for name, mask in subset_masks(is_ood).items()
     }
     per_request = pd.DataFrame(
         {"is_ood": is_ood, "uncertainty": uncertainty, **values}
@@ -222,7 +223,7 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
         return SubsetResult(name, 0, 0, empty, None)
     u = uncertainty[mask]
     sub_values = {m: v[mask] for m, v in values.items()}
-    scene_index = pd.factorize(scenes[mask])[0]
+    scene_index, n_scenes = metrics.scene_codes(scenes[mask])
     order = metrics.sort_uncertainty(u)
     errors = {m: v for m, v in sub_values.items() if metrics.LOWER_IS_BETTER[m]}
     r_aucs = metrics.r_auc_many(errors, order=order)
@@ -255,7 +256,7 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
             f_auc_ci95=intervals.get((m, "f_auc")),
         )
     ood = json_number(metrics.ood_roc_auc(u, is_ood[mask], order=order)) if with_ood else None
-    return SubsetResult(name, n, int(scene_index.max()) + 1, summaries, ood, intervals.get(("", "ood_roc_auc")), boot)
+    return SubsetResult(name, n, n_scenes, summaries, ood, intervals.get(("", "ood_roc_auc")), boot)
 
 
 def _bootstrap(values, u, scene_index, is_ood, config) -> metrics.SceneBootstrapResult | None:

@@ -10,26 +10,34 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from benchmark import metrics
 from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_path, atomic_write_text
+from benchmark.json_values import json_number
 
 # the official metrics every result shows, in the leaderboard's order
 CORE_METRICS = (
     *("min_ade", "min_fde", "avg_ade", "avg_fde", "top1_ade", "top1_fde", "weighted_ade", "weighted_fde"),
     "cnll",
 )
+# every result is reported on these: all requests, the in-distribution ones, the shifted ones (is_ood)
 SUBSETS = ("full", "in_distribution", "shifted")
 DISPLACEMENT_METRICS = CORE_METRICS[:-1]
+
+
+def subset_masks(is_ood: np.ndarray) -> dict[str, np.ndarray]:
+    """(N,) bool mask of each of :data:`SUBSETS`, in that order, from the (N,) ``is_ood`` of the ground truth."""
+    is_ood = np.asarray(is_ood, dtype=bool)
+    return {"full": np.ones(is_ood.shape, dtype=bool), "in_distribution": ~is_ood, "shifted": is_ood}
 
 
 @dataclass(frozen=True)
@@ -91,7 +99,8 @@ class SubsetResult:
     """One subset: its size and the summary of every metric.
 
     ``bootstrap`` holds the scene-bootstrap replicates behind its intervals (not written to JSON); its
-    resamples draw the subset's scenes coded in order of first appearance.
+    resamples draw the subset's scenes coded as :func:`benchmark.metrics.scene_codes` codes them (sorted
+    scene ids), so they are those of every other statistic drawn with the same seed on these requests.
     """
 
     name: str
@@ -223,10 +232,3 @@ def check_output_path(path: str | os.PathLike[str], suffixes: tuple[str, ...]) -
         raise BenchmarkError(f"writing {os.fspath(path)} needs pyarrow (pip install 'shifts-bench[report]'); or use .csv")
     return suffix
 
-
-def json_number(value: Any) -> float | None:
-    """A float, or None when undefined (NaN, inf, None)."""
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None

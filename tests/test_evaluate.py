@@ -159,7 +159,7 @@ def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
     result = evaluate(sub, gt, f_auc_intervals=("min_ade",), ood_interval=True, f_threshold=2.0, **FAST)
     doc = result.to_json_dict()
     table = result.per_request
-    scenes = pd.factorize(table.index.get_level_values("scene_id"))[0]  # the evaluation's scene coding
+    scenes = table.index.get_level_values("scene_id").to_numpy()  # coded sorted, by evaluate and the intervals
     u = table["uncertainty"].to_numpy()
     f1 = f_auc_interval(table["min_ade"].to_numpy(), u, scenes, threshold=2.0, n_resamples=50, seed=0)
     ood = ood_roc_auc_interval(u, table["is_ood"].to_numpy(), scenes, n_resamples=50, seed=0)
@@ -169,6 +169,25 @@ def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
     assert doc["subsets"]["full"]["metrics"]["cnll"]["mean"] == plain["subsets"]["full"]["metrics"]["cnll"]["mean"]
     with pytest.raises(BenchmarkError, match="f_auc_intervals names 'cnll', which is not in f_metrics"):
         evaluate(sub, gt, f_auc_intervals=("cnll",), **FAST)
+
+
+def _numbers(doc, path=""):
+    """Every number of a JSON document by its path."""
+    if isinstance(doc, dict):
+        return {k: v for key, value in doc.items() for k, v in _numbers(value, f"{path}.{key}").items()}
+    return {path: doc} if isinstance(doc, float) else {}
+
+
+def test_intervals_do_not_depend_on_the_order_of_the_ground_truth_rows():
+    sub, gt = make(n=400, seed=6)  # scene_0 .. scene_33: rows not in sorted order of the scene ids
+    order = np.random.default_rng(2).permutation(gt.n)
+    shuffled = ground_truth_from_arrays({"scene_id": gt.scene_id[order], "track_id": gt.track_id[order],
+                                         "trajectory": gt.trajectory[order], "is_ood": gt.is_ood[order]})
+    options = {"f_auc_intervals": ("min_ade",), "ood_interval": True, **FAST}
+    a, b = evaluate(sub, gt, **options).to_json_dict(), evaluate(sub, shuffled, **options).to_json_dict()
+    numbers_a, numbers_b = _numbers(a["subsets"]), _numbers(b["subsets"])
+    assert any("ci95.low" in key for key in numbers_a) and numbers_a.keys() == numbers_b.keys()
+    assert numbers_b == pytest.approx(numbers_a, rel=1e-9)  # the same resamples: equal up to summation order
 
 
 def test_tag_breakdown():
