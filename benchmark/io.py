@@ -1,8 +1,10 @@
-"""Atomic file writes (a reader sees the old file or the complete new one, never a part) and folder locks."""
+"""Atomic file writes (a reader sees the old file or the complete new one, never a part), folder locks and
+file hashes."""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import tempfile
 from collections.abc import Callable, Iterator
@@ -80,3 +82,11 @@ def exclusive_lock(path: str | os.PathLike[str], on_wait: Callable[[str], None] 
         finally:
             fcntl.flock(f, fcntl.LOCK_UN)
 
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex sha256 of a file's bytes, read in 1 MiB chunks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while chunk := handle.read(1 << 20):
+            digest.update(chunk)
+    return digest.hexdigest()

@@ -31,10 +31,11 @@ import numpy as np
 
 from benchmark.errors import BenchmarkError, InvalidInputError, Problem
 from benchmark.formats import GroundTruth, UnreadableFileError, load_ground_truth, load_submission
+from benchmark.io import file_sha256
+from benchmark.json_values import json_safe
+from benchmark.leaderboard.collect import SUBMISSION_SUFFIXES, display_name
+from benchmark.leaderboard.columns import COLUMNS_BY_KEY, RANK_ORDER, Column, Estimate
 from benchmark.provenance import provenance
-from benchmark.report.cache import file_sha256
-from benchmark.report.collect import SUBMISSION_SUFFIXES, display_name, json_safe
-from benchmark.report.columns import COLUMNS_BY_KEY, Column, Estimate
 from benchmark.results import SubsetResult
 
 LADDER_SCHEMA_VERSION = 1
@@ -285,8 +286,8 @@ def _cells(subset: SubsetResult) -> dict[str, Estimate]:
             else _estimate(summaries[c.key].mean, summaries[c.key].ci95) for c in LADDER_COLUMNS}
 
 
-def _rank_key(score: LadderScore) -> tuple[float, float, float, str]:
-    values = (score.cells[k].value for k in ("r_auc_cnll", "cnll", "min_ade"))
+def _rank_key(score: LadderScore) -> tuple[float | str, ...]:
+    values = (score.cells[k].value for k in RANK_ORDER)
     return (*(v if math.isfinite(v) else math.inf for v in values), score.entry_id)  # undefined ranks last
 
 

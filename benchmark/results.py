@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import os
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,8 @@ CORE_METRICS = (
 # every result is reported on these: all requests, the in-distribution ones, the shifted ones (is_ood)
 SUBSETS = ("full", "in_distribution", "shifted")
 DISPLACEMENT_METRICS = CORE_METRICS[:-1]
+# what EvaluationResult.to_json_dict writes besides the provenance
+_DOCUMENT_KEYS = ("seed", "config", "submission", "ground_truth", "warnings", "subsets", "breakdown")
 
 
 def subset_masks(is_ood: np.ndarray) -> dict[str, np.ndarray]:
@@ -173,6 +176,46 @@ class EvaluationResult:
             doc["breakdown"] = _breakdown_json(self.breakdown)
         return doc
 
+    def without_replicates(self) -> EvaluationResult:
+        """This result without its subsets' bootstrap replicates, as :meth:`from_json_dict` gives it back."""
+        return replace(self, subsets={name: replace(s, bootstrap=None) for name, s in self.subsets.items()})
+
+    @classmethod
+    def from_json_dict(cls, doc: Mapping[str, Any], per_request: pd.DataFrame) -> EvaluationResult:
+        """The result whose :meth:`to_json_dict` is ``doc``, with its per-request table.
+
+        ``from_json_dict(r.to_json_dict(), r.per_request).to_json_dict() == r.to_json_dict()``. What the
+        document does not hold is not restored: the subsets' ``bootstrap`` replicates are None, the
+        breakdown's tag values come back as text, and an undefined interval end is NaN.
+
+        Args:
+            doc: a document written by :meth:`to_json_dict` of this schema version.
+            per_request: the :attr:`per_request` table, indexed by (scene_id, track_id).
+
+        Raises:
+            KeyError, TypeError, ValueError: ``doc`` is not such a document.
+        """
+        config = EvaluationConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["config"].items()})
+        subsets = {
+            name: SubsetResult(name, int(s["n"]), int(s["n_scenes"]),
+                               {m: _summary_from_json(v) for m, v in s["metrics"].items()}, s["ood_roc_auc"],
+                               _interval_from_json(s.get("ood_roc_auc_ci95")))
+            for name, s in doc["subsets"].items()
+        }
+        return cls(
+            subsets=subsets,
+            per_request=per_request,
+            breakdown=_breakdown_from_json(doc["breakdown"]) if "breakdown" in doc else None,
+            config=config,
+            provenance={k: v for k, v in doc.items() if k not in _DOCUMENT_KEYS},
+            submission_source=doc["submission"]["source"],
+            ground_truth_source=doc["ground_truth"]["source"],
+            submission_metadata=dict(doc["submission"]["metadata"]),
+            num_modes=int(doc["submission"]["num_modes"]),
+            warnings=tuple(doc["warnings"]),
+            metric_names=tuple(next(iter(subsets.values())).metrics) if subsets else (),
+        )
+
     def save_json(self, path: str | os.PathLike[str]) -> None:
         """Write :meth:`to_json_dict` atomically (strict JSON: no NaN)."""
         atomic_write_text(path, json.dumps(self.to_json_dict(), indent=2, allow_nan=False) + "\n")
@@ -211,6 +254,34 @@ def _interval_json(interval) -> dict[str, float | None] | None:
     if interval is None:
         return None
     return {"low": json_number(interval.low), "high": json_number(interval.high)}
+
+
+def _interval_from_json(doc: Mapping[str, float | None] | None) -> metrics.Interval | None:
+    if doc is None:
+        return None
+    return metrics.Interval(*(math.nan if doc[end] is None else float(doc[end]) for end in ("low", "high")))
+
+
+def _summary_from_json(doc: Mapping[str, Any]) -> MetricSummary:
+    return MetricSummary(
+        mean=doc["mean"], r_auc=doc["r_auc"], r_auc_random=doc["r_auc_random"], r_auc_optimal=doc["r_auc_optimal"],
+        prr=doc["prr"], ci95=_interval_from_json(doc["ci95"]), lower_is_better=bool(doc["lower_is_better"]),
+        r_auc_ci95=_interval_from_json(doc.get("r_auc_ci95")), f_auc=doc.get("f_auc"), f95=doc.get("f95"),
+        f_auc_ci95=_interval_from_json(doc.get("f_auc_ci95")),
+    )
+
+
+def _breakdown_from_json(doc: Mapping[str, Any]) -> pd.DataFrame:
+    rows = []
+    for tag, values in doc.items():
+        for value, cell in values.items():
+            row = {"tag": tag, "value": value, "n": int(cell["n"])}
+            for m in CORE_METRICS:
+                for statistic in ("mean", "r_auc"):
+                    number = cell["metrics"][m][statistic]
+                    row[f"{m}_{statistic}"] = math.nan if number is None else float(number)
+            rows.append(row)
+    return pd.DataFrame(rows).set_index(["tag", "value"])
 
 
 def _breakdown_json(table: pd.DataFrame) -> dict[str, Any]:

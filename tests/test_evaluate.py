@@ -150,7 +150,7 @@ class TestIntervals:
 
 
 def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
-    from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
+    from benchmark.leaderboard.intervals import f_auc_interval, ood_roc_auc_interval
 
     sub, gt = make(n=400, seed=3)
     plain = evaluate(sub, gt, **FAST).to_json_dict()
@@ -188,6 +188,22 @@ def test_intervals_do_not_depend_on_the_order_of_the_ground_truth_rows():
     numbers_a, numbers_b = _numbers(a["subsets"]), _numbers(b["subsets"])
     assert any("ci95.low" in key for key in numbers_a) and numbers_a.keys() == numbers_b.keys()
     assert numbers_b == pytest.approx(numbers_a, rel=1e-9)  # the same resamples: equal up to summation order
+
+
+@pytest.mark.parametrize("options", [{"n_resamples": 0}, {"f_auc_intervals": ("min_ade",), "ood_interval": True, **FAST}],
+                         ids=["no intervals", "every interval"])
+def test_json_document_reads_back_into_the_same_result(options):
+    from benchmark.evaluate import EvaluationResult
+
+    sub, gt = make(n=60, seed=7)
+    tags = {"tag_track": np.where(gt.is_ood, "AnnArbor", "Moscow"), "tag_kMoveLeft": np.arange(gt.n) % 3 == 0}
+    truth = ground_truth_from_arrays({"scene_id": gt.scene_id, "track_id": gt.track_id, "trajectory": gt.trajectory,
+                                      "is_ood": gt.is_ood, **tags})
+    result = evaluate(sub, truth, **options)
+    back = EvaluationResult.from_json_dict(json.loads(json.dumps(result.to_json_dict())), result.per_request)
+    assert back.to_json_dict() == result.to_json_dict()
+    assert back.subsets == result.subsets and back.config == result.config
+    assert back.metric_names == result.metric_names and back.breakdown is not None
 
 
 def test_tag_breakdown():

@@ -173,7 +173,7 @@ def _plain_table() -> Table:
 
 def _compact_table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
     """One row per headline metric (lower is better), one column per subset: value [95% interval]."""
-    from benchmark.report.columns import SUBSET_LABELS
+    from benchmark.report.display import SUBSET_LABELS
 
     table = _plain_table()
     table.add_column("metric", no_wrap=True)

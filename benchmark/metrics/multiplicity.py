@@ -25,7 +25,7 @@ copies at position j, ``P_j = c_0 + ... + c_j`` (the copies at least as uncertai
   number of its pairs with the shifted copy first.
 - F-beta AUC in the official order: with r copies retained, ``F_r = (1 + b^2) TP_r / (b^2 T + r)``
   (T acceptable copies in all, K = b^2 T) and the area is ``(sum_{r=1..M} F_r - F_M / 2) / (M + 1)``,
-  as :func:`benchmark.report.intervals.f_auc_interval` states. The c_j copies of j follow
+  as :func:`benchmark.leaderboard.intervals.f_auc_interval` states. The c_j copies of j follow
   ``R_j = M - P_j`` retained copies of which A_j acceptable; with ``x_j = K + R_j``, a_j = 1 for an
   acceptable request and H the harmonic numbers, their terms sum to
   ``sum_{k=1..c_j} (A_j + a_j k) / (x_j + k) = a_j c_j + (A_j - a_j x_j) (H(x_j + c_j) - H(x_j))``.

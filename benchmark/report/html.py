@@ -18,10 +18,12 @@ from importlib import resources
 from string import Template
 from typing import TYPE_CHECKING, Any
 
-from benchmark.report.columns import COLUMNS, COLUMNS_BY_KEY, SUBSET_LABELS, Estimate, fmt
+from benchmark.leaderboard.columns import COLUMNS, COLUMNS_BY_KEY, Estimate
+from benchmark.leaderboard.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
+from benchmark.report.display import SUBSET_LABELS, fmt
 from benchmark.report.plots import horizon_figure, retention_figure, shifted_share_figure
-from benchmark.report.text import clean_text, esc
-from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
+from benchmark.report.text import esc
+from benchmark.text import clean_text
 
 if TYPE_CHECKING:
     from benchmark.ladder import LadderResult

@@ -15,8 +15,9 @@ import pandas as pd
 
 from benchmark.errors import BenchmarkError
 from benchmark.ladder import LADDER_COLUMNS, LadderResult
-from benchmark.report.columns import COLUMNS_BY_KEY, Column
-from benchmark.report.text import clean_text, csv_text, esc
+from benchmark.leaderboard.columns import COLUMNS_BY_KEY, Column
+from benchmark.report.text import csv_text, esc
+from benchmark.text import clean_text
 
 
 def _column(key: str) -> Column:

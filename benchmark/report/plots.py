@@ -14,8 +14,9 @@ from collections.abc import Mapping, Sequence
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from benchmark.report.columns import SUBSET_LABELS
-from benchmark.report.shift import HorizonErrors, RetentionCurves, ShiftedShare
+from benchmark.leaderboard.shift import HorizonErrors, RetentionCurves, ShiftedShare
+from benchmark.report.display import SUBSET_LABELS
+
 _DPI = 100
 
 

@@ -22,10 +22,12 @@ from rich.table import Table
 from rich.text import Text
 
 from benchmark.io import atomic_write_text
-from benchmark.report.columns import COLUMNS, COMPACT_COLUMNS, SUBSET_LABELS, Estimate, fmt
+from benchmark.leaderboard.columns import COLUMNS, COMPACT_COLUMNS, Estimate
+from benchmark.leaderboard.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
+from benchmark.report.display import SUBSET_LABELS, fmt
 from benchmark.report.optional import require
-from benchmark.report.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
-from benchmark.report.text import clean_text, csv_text, markdown_text
+from benchmark.report.text import csv_text, markdown_text
+from benchmark.text import clean_text
 
 if TYPE_CHECKING:
     from benchmark.ladder import LadderResult

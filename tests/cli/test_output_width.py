@@ -15,7 +15,8 @@ import pytest
 
 from benchmark.cli import main
 from benchmark.formats.synthetic import synthetic_arrays
-from benchmark.report.columns import COLUMNS, COMPACT_COLUMNS, fmt
+from benchmark.leaderboard.columns import COLUMNS, COMPACT_COLUMNS
+from benchmark.report.display import fmt
 
 ROOT = Path(__file__).resolve().parents[2]
 LONG = "shifts-bench-long-entry-name"

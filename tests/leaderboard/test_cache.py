@@ -80,3 +80,24 @@ def test_cached_replicates_are_kept_and_an_entry_without_them_gives_the_same_boa
     assert len(counted) == 2
     assert sorted(e.replicates is None for e in second.entries) == [False, True]
     assert second.to_json_dict()["tables"] == first.to_json_dict()["tables"]
+
+
+def test_entry_of_another_cache_version_is_scored_again(benchmark_files, tmp_path, counted, monkeypatch):
+    import benchmark.leaderboard.cache as cache
+
+    gt_path, folder = benchmark_files({"a.npz": (0.2, {})})
+    version = cache.CACHE_VERSION
+    monkeypatch.setattr(cache, "CACHE_VERSION", version - 1)  # as an older harness wrote it
+    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
+    monkeypatch.setattr(cache, "CACHE_VERSION", version)
+    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
+    assert len(counted) == 2 and len(list((tmp_path / "cache").glob("*/result.json"))) == 2
+
+
+def test_cached_entry_reads_back_the_same_evaluation(benchmark_files, tmp_path):
+    gt_path, folder = benchmark_files({"a.npz": (0.2, {})})
+    first = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
+    second = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
+    fresh, cached = first.entries[0].result, second.entries[0].result
+    assert cached.to_json_dict() == fresh.to_json_dict()
+    assert cached.subsets == fresh.subsets and cached.config == fresh.config

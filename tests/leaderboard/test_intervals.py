@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from benchmark.metrics import f_beta_retention, iter_resample_counts, ood_roc_auc, scene_codes
-from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
+from benchmark.leaderboard.intervals import f_auc_interval, ood_roc_auc_interval
 
 
 def explicit_resamples(groups, n_resamples, seed):

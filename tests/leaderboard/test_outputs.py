@@ -14,7 +14,7 @@ from rich.console import Console
 import benchmark.report.writers as writers
 from benchmark.report.html import render_html
 from benchmark.leaderboard import LeaderboardConfig, leaderboard
-from benchmark.report.text import clean_text
+from benchmark.text import clean_text
 from benchmark.report.writers import render_csv, render_markdown, rich_tables, write_report
 
 SCRIPT = "<script>alert(1)</script>"

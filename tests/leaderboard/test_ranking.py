@@ -94,14 +94,14 @@ def test_collect_reports_missing_and_empty(tmp_path):
 
 
 def test_paired_tests_equal_the_direct_paired_bootstrap_of_each_pair(ranked):
-    from benchmark.leaderboard import _subset_mask
-    from benchmark.report.columns import paired_rank_test
+    from benchmark.leaderboard.cells import paired_rank_test
+    from benchmark.leaderboard.ranking import subset_mask
 
     for subset, table in ranked.tables.items():
         leader = ranked.entry(table.rows[0].entry_id)
         for row in table.rows[1:]:
             entry = ranked.entry(row.entry_id)
-            direct = paired_rank_test(leader, entry, _subset_mask(entry.per_request, subset), CONFIG)
+            direct = paired_rank_test(leader, entry, subset_mask(entry, subset), CONFIG)
             got = row.versus_leader
             assert (got.difference, got.low, got.high, got.p_value) == (
                 direct.difference, direct.low, direct.high, direct.p_value), (subset, row.entry_id)
@@ -111,10 +111,10 @@ def test_cells_read_from_the_evaluation_equal_cells_scored_again(ranked):
     from dataclasses import asdict, replace
 
     from benchmark.leaderboard import rank_entries
-    from benchmark.report.columns import estimate_cells
-    from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
+    from benchmark.leaderboard.cells import estimate_cells
+    from benchmark.leaderboard.intervals import f_auc_interval, ood_roc_auc_interval
 
-    assert all(e.replicates is not None for e in ranked.entries)  # scenes in sorted order: read, not scored
+    assert all(e.replicates is not None for e in ranked.entries)  # read, not scored
     scored = rank_entries([replace(e, replicates=None) for e in ranked.entries], CONFIG, workers=1)
     np.testing.assert_equal({s: asdict(t) for s, t in scored.items()},  # NaN equals NaN here
                             {s: asdict(t) for s, t in ranked.tables.items()})
@@ -128,12 +128,13 @@ def test_cells_read_from_the_evaluation_equal_cells_scored_again(ranked):
     assert (cells["ood_roc_auc"].low, cells["ood_roc_auc"].high) == (ood.low, ood.high)
 
 
-def test_scenes_out_of_sorted_order_are_scored_on_the_leaderboards_own_resamples(tmp_path):
-    from dataclasses import replace
+def test_scenes_out_of_sorted_order_read_from_the_evaluation_equal_the_direct_tests(tmp_path):
+    from dataclasses import asdict, replace
 
     from benchmark.formats import save_ground_truth
-    from benchmark.leaderboard import _subset_mask
-    from benchmark.report.columns import paired_rank_test
+    from benchmark.leaderboard import rank_entries
+    from benchmark.leaderboard.cells import paired_rank_test
+    from benchmark.leaderboard.ranking import subset_mask
 
     gt = make_ground_truth()
     order = np.argsort(-np.arange(gt.n) // 4, kind="stable")  # scenes in reverse order
@@ -144,10 +145,13 @@ def test_scenes_out_of_sorted_order_are_scored_on_the_leaderboards_own_resamples
         save_submission(noisy_submission(gt, noise, seed=30 + i), tmp_path / f"s{i}.npz")
     board = leaderboard([tmp_path / "s0.npz", tmp_path / "s1.npz"], ground_truth=tmp_path / "gt.npz", config=CONFIG,
                         cache_dir=None, workers=1)
+    # one scene coding: the evaluation's intervals and replicates are the leaderboard's, whatever the row order
+    scored = rank_entries([replace(e, replicates=None) for e in board.entries], CONFIG, workers=1)
+    np.testing.assert_equal({s: asdict(t) for s, t in scored.items()}, {s: asdict(t) for s, t in board.tables.items()})
     for subset, table in board.tables.items():
         leader, row = board.entry(table.rows[0].entry_id), table.rows[1]
         entry = board.entry(row.entry_id)
-        direct = paired_rank_test(leader, entry, _subset_mask(entry.per_request, subset), CONFIG)
+        direct = paired_rank_test(leader, entry, subset_mask(entry, subset), CONFIG)
         got = row.versus_leader
         assert (got.difference, got.low, got.high, got.p_value) == (
             direct.difference, direct.low, direct.high, direct.p_value), subset

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from benchmark.leaderboard import ScoredEntry
-from benchmark.report.shift import shifted_share, tag_tables
+from benchmark.leaderboard.shift import shifted_share, tag_tables
 
 
 def entry(uncertainty, is_ood, **columns) -> ScoredEntry:
@@ -17,7 +17,7 @@ def entry(uncertainty, is_ood, **columns) -> ScoredEntry:
     table = pd.DataFrame({"scene_id": [f"s{i // 2}" for i in range(n)], "track_id": np.arange(n),
                           "is_ood": np.asarray(is_ood, bool), "uncertainty": np.asarray(uncertainty, float),
                           "cnll": np.arange(n, dtype=float), "min_ade": np.ones(n), **columns})
-    return ScoredEntry("e.npz", "e", Path("e.npz"), "0" * 64, {}, {}, table)
+    return ScoredEntry("e.npz", "e", Path("e.npz"), "0" * 64, {}, None, table)  # these read the table only
 
 
 def test_constant_uncertainty_keeps_the_overall_share_whatever_the_order():

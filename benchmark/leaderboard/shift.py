@@ -10,22 +10,20 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from benchmark.formats.tags import TRAJECTORY_TAGS
+from benchmark.leaderboard.columns import COLUMNS
+from benchmark.leaderboard.config import LeaderboardConfig
+from benchmark.leaderboard.entries import ScoredEntry
+from benchmark.leaderboard.ranking import SubsetTable
 from benchmark.metrics import retention_curve
-from benchmark.report.columns import COLUMNS
+from benchmark.results import subset_masks
 
-if TYPE_CHECKING:  # the leaderboard module imports this one
-    from benchmark.leaderboard import LeaderboardConfig, ScoredEntry, SubsetTable
-
-SCENE_TAGS = ("track", "precipitation", "day_time")
-TRAJECTORY_TAGS = (
-    "kMoveLeft", "kMoveRight", "kMoveForward", "kMoveBack", "kAcceleration",
-    "kDeceleration", "kUniform", "kStopping", "kStarting", "kStationary",
-)
+SCENE_TAGS = ("track", "precipitation", "day_time")  # the scene tags (of formats.tags.SCENE_TAG_FIELDS) shown
 TAG_METRICS = ("cnll", "min_ade")  # the per-request means shown in every per-tag table
 _HORIZON_COLUMN = re.compile(r"^(min_ade|min_fde)_(\d+(?:\.\d+)?)s$")
 
@@ -241,8 +239,7 @@ def horizon_errors(entry: ScoredEntry, subset: str, mask: np.ndarray) -> tuple[H
 def shift_analysis(entries: Sequence[ScoredEntry], tables: Mapping[str, SubsetTable],
                    config: LeaderboardConfig) -> ShiftAnalysis:
     """The whole shift section for ranked ``entries``."""
-    is_ood = entries[0].per_request["is_ood"].to_numpy(bool)
-    masks = {"full": np.ones_like(is_ood), "in_distribution": ~is_ood, "shifted": is_ood}
+    masks = subset_masks(entries[0].per_request["is_ood"].to_numpy(bool))
     retention, horizons = [], []
     for entry in entries:
         for subset, mask in masks.items():

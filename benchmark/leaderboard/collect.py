@@ -1,38 +1,16 @@
-"""Finding submission files and naming entries; JSON-safe values for the leaderboard record."""
+"""Finding submission files and naming entries."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from benchmark.errors import BenchmarkError
-from benchmark.report.text import clean_text
+from benchmark.text import clean_text
 
 SUBMISSION_SUFFIXES = (".npz", ".pb")
 DEFAULT_SUBMISSIONS_DIR = Path("submissions")
-
-
-def json_safe(value: Any) -> Any:
-    """``value`` with numpy scalars and arrays as Python values, paths as text and NaN/inf as None."""
-    if isinstance(value, Mapping):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return None if not math.isfinite(float(value)) else float(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, Path):
-        return str(value)
-    return value
 
 
 def collect_submissions(paths: Sequence[str | Path] = ()) -> list[Path]:

@@ -1,9 +1,11 @@
 """A content-addressed cache of scored submissions.
 
 A submission is scored once per (submission bytes, ground-truth bytes, scoring config, harness
-version): the cache key is the sha256 of those four, so editing either file, changing the seed or the
-number of resamples, or upgrading the harness gives a new key and the entry is scored again. An
-entry is a folder ``<cache>/<key>/`` with ``result.json`` (the evaluation record),
+version): the cache key is the sha256 of those four and of the cache's own version
+(:data:`CACHE_VERSION`), so editing either file, changing the seed or the number of resamples,
+upgrading the harness or changing what an entry holds gives a new key and the entry is scored again
+(an entry of another version is never read). An entry is a folder ``<cache>/<key>/`` with
+``result.json`` (the evaluation, ``EvaluationResult.to_json_dict()``),
 ``per_request.npz`` (the per-request table, see :func:`table_arrays`) and, when the scoring kept them,
 ``replicates.npz`` (bootstrap replicates by subset); the record also keeps the submission's metadata so
 that a cached entry is shown without reading the submission again. All are written atomically and
@@ -26,21 +28,16 @@ import pandas as pd
 
 from benchmark.io import atomic_path, atomic_write_text
 from benchmark.provenance import SCHEMA_VERSION, package_version
+from benchmark.results import EvaluationResult
 
 log = logging.getLogger(__name__)
 
 DEFAULT_CACHE_DIR = Path(".bench-cache")
 TABLE_FILE = "per_request.npz"
-_CHUNK = 1 << 20
-
-
-def file_sha256(path: str | Path) -> str:
-    """Hex sha256 of a file's bytes, read in 1 MiB chunks."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        while chunk := handle.read(_CHUNK):
-            digest.update(chunk)
-    return digest.hexdigest()
+KEY_COLUMNS = ["scene_id", "track_id"]  # the per-request table's index, stored as its first columns
+# of an entry's layout and of how its numbers were computed; 2: scenes coded in sorted order in every
+# resample (the evaluation coded them in order of first appearance before)
+CACHE_VERSION = 2
 
 
 def cache_key(submission_sha256: str, ground_truth_sha256: str, config: Mapping[str, Any]) -> str:
@@ -58,6 +55,7 @@ def cache_key(submission_sha256: str, ground_truth_sha256: str, config: Mapping[
             "config": config,
             "package_version": package_version(),
             "schema_version": SCHEMA_VERSION,
+            "cache_version": CACHE_VERSION,
         },
         sort_keys=True,
     )
@@ -102,16 +100,15 @@ class CachedScore:
     """What the cache holds for one scoring.
 
     Attributes:
-        result: the evaluation record as written by ``EvaluationResult.to_json_dict()``.
+        result: the evaluation, its per-request table included (read back: without the bootstrap
+            replicates of its subsets, see :meth:`EvaluationResult.from_json_dict`).
         metadata: the submission's own metadata (JSON-able, untrusted text).
-        per_request: one row per request, keyed by ``(scene_id, track_id)`` columns.
         replicates: name -> float64 array kept with the entry (the leaderboard's R-AUC cNLL replicates by
             subset), or None.
     """
 
-    result: dict[str, Any]
+    result: EvaluationResult
     metadata: dict[str, Any]
-    per_request: pd.DataFrame
     replicates: Mapping[str, np.ndarray] | None = None
 
 
@@ -137,13 +134,13 @@ class ScoreCache:
         try:
             record = json.loads(result_path.read_text(encoding="utf-8"))
             with np.load(table_path, allow_pickle=False) as arrays:
-                per_request = table_from_arrays(arrays)
+                per_request = table_from_arrays(arrays).set_index(KEY_COLUMNS)
             replicates = None
             if (folder / "replicates.npz").is_file():
                 with np.load(folder / "replicates.npz", allow_pickle=False) as arrays:
                     replicates = {name: arrays[name] for name in arrays.files}
-            return CachedScore(result=record["result"], metadata=record["metadata"], per_request=per_request,
-                               replicates=replicates)
+            result = EvaluationResult.from_json_dict(record["result"], per_request)
+            return CachedScore(result=result, metadata=record["metadata"], replicates=replicates)
         except (OSError, ValueError, KeyError, TypeError) as error:  # a damaged entry is a miss
             log.warning("ignoring unreadable cache entry %s: %s", folder, error)
             return None
@@ -152,9 +149,9 @@ class ScoreCache:
         """Store ``score`` under ``key``, the table and replicates first and the record last."""
         folder = self._folder(key)
         with atomic_path(folder / TABLE_FILE) as tmp:
-            np.savez(tmp, **table_arrays(score.per_request))
+            np.savez(tmp, **table_arrays(score.result.per_request.reset_index()))
         if score.replicates:
             with atomic_path(folder / "replicates.npz") as tmp:
                 np.savez(tmp, **score.replicates)
-        record = {"result": score.result, "metadata": score.metadata}
+        record = {"result": score.result.to_json_dict(), "metadata": score.metadata}
         atomic_write_text(folder / "result.json", json.dumps(record, indent=1, sort_keys=True, default=str))

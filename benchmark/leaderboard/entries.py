@@ -2,26 +2,29 @@
 
 A file that cannot be scored (empty, unreadable, truncated, or failing the checker) is a
 :class:`RejectedEntry` listing every reason; it never stops the other files from being scored. The
-ranking itself is :mod:`benchmark.leaderboard`'s.
+ranking itself is :mod:`benchmark.leaderboard.ranking`'s.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from benchmark import evaluate as evaluation
 from benchmark.errors import BenchmarkError, InvalidInputError
-from benchmark.report.cache import CachedScore, ScoreCache, cache_key, file_sha256
-from benchmark.report.collect import display_name, entry_ids, json_safe
-from benchmark.report.parallel import parallel_map, resolved_workers
-
-if TYPE_CHECKING:  # the leaderboard module imports this one
-    from benchmark.leaderboard import LeaderboardConfig
+from benchmark.io import file_sha256
+from benchmark.json_values import json_safe
+from benchmark.leaderboard.cache import CachedScore, ScoreCache, cache_key
+from benchmark.leaderboard.collect import display_name, entry_ids
+from benchmark.leaderboard.columns import RANKED_METRIC
+from benchmark.leaderboard.config import LeaderboardConfig
+from benchmark.leaderboard.parallel import parallel_map, resolved_workers
+from benchmark.results import EvaluationResult
 
 MAX_REASONS = 20  # problems listed for one rejected submission before the rest are counted
 
@@ -37,7 +40,9 @@ class ScoredEntry:
         path: the submission file.
         sha256: hex sha256 of the submission file.
         metadata: the submission's own metadata, untrusted.
-        result: the evaluation record (``EvaluationResult.to_json_dict()``).
+        result: the submission's evaluation with the leaderboard's settings; its ``per_request`` is this
+            entry's table indexed by key, its subsets hold no bootstrap replicates (``replicates`` keeps
+            those the cells use).
         per_request: one row per request in ground-truth order, with ``scene_id``, ``track_id``,
             ``is_ood``, ``uncertainty``, every per-request metric and the tag columns.
         replicates: subset -> (n_resamples,) R-AUC cNLL on each of the evaluation's scene resamples, or
@@ -49,7 +54,7 @@ class ScoredEntry:
     path: Path
     sha256: str
     metadata: Mapping[str, Any]
-    result: Mapping[str, Any]
+    result: EvaluationResult
     per_request: pd.DataFrame
     replicates: Mapping[str, np.ndarray] | None = None
 
@@ -111,13 +116,13 @@ class GroundTruthInfo:
 
 
 
-def _normalise_per_request(table: pd.DataFrame) -> pd.DataFrame:
-    if not {"scene_id", "track_id"} <= set(table.columns):
-        table = table.reset_index()
+def _flat_table(result: EvaluationResult) -> pd.DataFrame:
+    """The evaluation's per-request table with its key as columns."""
+    table = result.per_request.reset_index()
     missing = {"scene_id", "track_id", "is_ood", "uncertainty", "cnll"} - set(table.columns)
     if missing:
         raise BenchmarkError(f"per-request table lacks columns {sorted(missing)}; has {list(table.columns)}")
-    return table.reset_index(drop=True)
+    return table
 
 
 def score_submission(path: Path, submission_sha256: str, ground_truth: Any, ground_truth_sha256: str,
@@ -135,20 +140,15 @@ def score_submission(path: Path, submission_sha256: str, ground_truth: Any, grou
     Raises:
         BenchmarkError: the file cannot be read or checked (an ``InvalidInputError`` lists every problem).
     """
-    from benchmark.evaluate import evaluate
-
     key = cache_key(submission_sha256, ground_truth_sha256, config.scoring_config())
     if cache is not None and (hit := cache.get(key)) is not None:
         return hit
     submission = _read_submission(path)
-    options = config.scoring_config()
-    result = evaluate(submission, ground_truth, n_resamples=options["n_resamples"], seed=options["seed"],
-                      r_auc_intervals=tuple(options["r_auc_intervals"]), f_metrics=tuple(options["f_metrics"]),
-                      f_auc_intervals=tuple(options["f_auc_intervals"]), ood_interval=options["ood_interval"])
-    replicates = {name: np.asarray(s.bootstrap.r_auc["cnll"].replicates) for name, s in result.subsets.items()
+    result = evaluation.evaluate(submission, ground_truth, **config.scoring_config())
+    replicates = {name: np.asarray(s.bootstrap.r_auc[RANKED_METRIC].replicates) for name, s in result.subsets.items()
                   if s.bootstrap is not None}
-    score = CachedScore(result=result.to_json_dict(), metadata=json_safe(dict(submission.metadata)),
-                        per_request=_normalise_per_request(result.per_request), replicates=replicates or None)
+    score = CachedScore(result=result.without_replicates(), metadata=json_safe(dict(submission.metadata)),
+                        replicates=replicates or None)
     if cache is not None:
         cache.put(key, score)
     return score
@@ -244,8 +244,10 @@ def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: 
         if isinstance(score, _Rejection):
             rejected.append(RejectedEntry(entry_id, path, sha, score.reasons))
             continue
-        per_request = gt_keys.merge(score.per_request, on=["scene_id", "track_id"], how="left", validate="1:1")
+        per_request = gt_keys.merge(_flat_table(score.result), on=["scene_id", "track_id"], how="left",
+                                    validate="1:1")
+        result = replace(score.result, per_request=per_request.set_index(["scene_id", "track_id"]))  # one table, not two
         entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
-                                   score.metadata, score.result, per_request, score.replicates))
+                                   score.metadata, result, per_request, score.replicates))
     info = GroundTruthInfo(str(gt_path), gt_sha, int(ground_truth.n), int(np.sum(ground_truth.is_ood)))
     return entries, rejected, info
