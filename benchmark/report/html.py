@@ -12,7 +12,6 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
-import math
 from collections.abc import Mapping
 from importlib import resources
 from string import Template
@@ -21,6 +20,8 @@ from typing import TYPE_CHECKING, Any
 from benchmark.leaderboard.columns import COLUMNS, COLUMNS_BY_KEY, Estimate
 from benchmark.leaderboard.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
 from benchmark.report.display import SUBSET_LABELS, fmt
+from benchmark.report.html_cells import estimate_cell, header, img, sort_value
+from benchmark.report.ladder import ladder_section
 from benchmark.report.plots import horizon_figure, retention_figure, shifted_share_figure
 from benchmark.report.text import esc
 from benchmark.text import clean_text
@@ -28,10 +29,6 @@ from benchmark.text import clean_text
 if TYPE_CHECKING:
     from benchmark.ladder import LadderResult
     from benchmark.leaderboard import Leaderboard, SubsetTable
-
-
-def _sort_value(value: float | None) -> str:
-    return "" if value is None or not math.isfinite(value) else repr(float(value))
 
 
 def _template(name: str) -> str:
@@ -42,48 +39,30 @@ def _digest(text: str) -> str:
     return "sha256-" + base64.b64encode(hashlib.sha256(text.encode("utf-8")).digest()).decode("ascii")
 
 
-def _img(png: bytes, alt: str) -> str:
-    return f'<img alt="{esc(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">'
-
-
-def _estimate_cell(estimate: Estimate) -> str:
-    interval = "" if not math.isfinite(estimate.low) else (
-        f'<span class="ci">[{fmt(estimate.low)}, {fmt(estimate.high)}]</span>')
-    return f'<td data-sort="{_sort_value(estimate.value)}">{fmt(estimate.value)}{interval}</td>'
-
-
-def _header(label: str, numeric: bool = True, direction: str | None = None, title: str = "") -> str:
-    arrow = {"lower": "lower is better", "higher": "higher is better"}.get(direction or "", "")
-    kind = "number" if numeric else "text"
-    css = "" if numeric else ' class="text"'
-    hint = f'<span class="dir">{esc(arrow)}</span>' if arrow else ""
-    return f'<th{css} data-type="{kind}" title="{esc(title or arrow)}">{esc(label)}{hint}</th>'
-
-
 def _ranked_table(board: Leaderboard, table: SubsetTable) -> str:
     names = {e.entry_id: e.name for e in board.entries}
     overall = {row.entry_id: row.rank for row in board.tables["full"].rows}
-    head = [_header("rank"), _header("overall rank"), _header("entry", numeric=False)]
-    head += [_header(COLUMNS[0].label, direction=COLUMNS[0].direction),
-             _header("gap to leader", direction="lower", title="R-AUC cNLL of the entry minus the leader's, "
+    head = [header("rank"), header("overall rank"), header("entry", numeric=False)]
+    head += [header(COLUMNS[0].label, direction=COLUMNS[0].direction),
+             header("gap to leader", direction="lower", title="R-AUC cNLL of the entry minus the leader's, "
                      "with its 95% paired scene-bootstrap interval"),
-             _header("p-value"), _header("significant", numeric=False)]
-    head += [_header(c.label, direction=c.direction) for c in COLUMNS[1:]]
+             header("p-value"), header("significant", numeric=False)]
+    head += [header(c.label, direction=c.direction) for c in COLUMNS[1:]]
     body = []
     for row in table.rows:
         cells = [f'<td data-sort="{row.rank}">{row.rank}</td>',
                  f'<td data-sort="{overall[row.entry_id]}">{overall[row.entry_id]}</td>',
                  f'<td class="text" data-sort="{esc(names[row.entry_id])}">{esc(names[row.entry_id])}</td>']
-        cells.append(_estimate_cell(row.cells[COLUMNS[0].key]))
+        cells.append(estimate_cell(row.cells[COLUMNS[0].key]))
         v = row.versus_leader
         if v is None:
             cells += ['<td data-sort="0">leader</td>', '<td data-sort="">&ndash;</td>',
                       '<td class="text" data-sort="">&ndash;</td>']
         else:
-            cells += [_estimate_cell(Estimate(v.difference, v.low, v.high)),
-                      f'<td data-sort="{_sort_value(v.p_value)}">{fmt(v.p_value)}</td>',
+            cells += [estimate_cell(Estimate(v.difference, v.low, v.high)),
+                      f'<td data-sort="{sort_value(v.p_value)}">{fmt(v.p_value)}</td>',
                       f'<td class="text {"yes" if v.significant else "no"}">{"yes" if v.significant else "no"}</td>']
-        cells += [_estimate_cell(row.cells[c.key]) for c in COLUMNS[1:]]
+        cells += [estimate_cell(row.cells[c.key]) for c in COLUMNS[1:]]
         body.append(f'<tr data-entry="{esc(row.entry_id)}">{"".join(cells)}</tr>')
     return (f'<h3>{esc(SUBSET_LABELS[table.subset])} <span class="note">({table.n_requests} requests, '
             f'{table.n_scenes} scenes)</span></h3>\n<div class="scroll"><table class="sortable" data-subset="{esc(table.subset)}">'
@@ -91,9 +70,9 @@ def _ranked_table(board: Leaderboard, table: SubsetTable) -> str:
 
 
 def _published_table() -> str:
-    head = _header("team / method", numeric=False) + "".join(_header(label, direction="lower")
+    head = header("team / method", numeric=False) + "".join(header(label, direction="lower")
                                                             for _, label in PUBLISHED_COLUMNS)
-    head += _header("source", numeric=False)
+    head += header("source", numeric=False)
     rows = []
     for r in PUBLISHED_RESULTS:
         values = "".join(f'<td data-sort="{getattr(r, k)}">{published_text(getattr(r, k))}</td>'
@@ -106,14 +85,14 @@ def _published_table() -> str:
 
 def _gap_table(board: Leaderboard) -> str:
     keys = [c.key for c in COLUMNS if c.subset_only is None]
-    head = _header("entry", numeric=False) + "".join(
-        _header(f"{COLUMNS_BY_KEY[k].label}: in / shifted / \u0394", direction=COLUMNS_BY_KEY[k].direction)
+    head = header("entry", numeric=False) + "".join(
+        header(f"{COLUMNS_BY_KEY[k].label}: in / shifted / \u0394", direction=COLUMNS_BY_KEY[k].direction)
         for k in keys)
     gaps = {(g.entry_id, g.column): g for g in board.shift.gaps}
     rows = []
     for entry in board.entries:
         cells = "".join(
-            f'<td data-sort="{_sort_value(gaps[entry.entry_id, k].difference)}">{fmt(gaps[entry.entry_id, k].in_distribution)}'
+            f'<td data-sort="{sort_value(gaps[entry.entry_id, k].difference)}">{fmt(gaps[entry.entry_id, k].in_distribution)}'
             f' / {fmt(gaps[entry.entry_id, k].shifted)}<span class="ci">\u0394 {fmt(gaps[entry.entry_id, k].difference)}'
             f'</span></td>' for k in keys)
         rows.append(f'<tr><td class="text">{esc(entry.name)}</td>{cells}</tr>')
@@ -125,12 +104,12 @@ def _tag_tables(board: Leaderboard) -> str:
     names = {e.entry_id: e.name for e in board.entries}
     parts = []
     for t in board.shift.tags:
-        head = _header(t.tag, numeric=False) + _header("requests") + _header("shifted")
-        head += "".join(_header(names[e.entry_id], direction="lower") for e in board.entries)
+        head = header(t.tag, numeric=False) + header("requests") + header("shifted")
+        head += "".join(header(names[e.entry_id], direction="lower") for e in board.entries)
         rows = []
         for i, value in enumerate(t.values):
             cells = "".join(
-                f'<td data-sort="{_sort_value(t.cells[e.entry_id][i])}">{fmt(t.cells[e.entry_id][i])}</td>'
+                f'<td data-sort="{sort_value(t.cells[e.entry_id][i])}">{fmt(t.cells[e.entry_id][i])}</td>'
                 if t.cells[e.entry_id][i] is not None else '<td class="hidden-cell" data-sort="">hidden</td>'
                 for e in board.entries)
             rows.append(f'<tr><td class="text">{esc(value)}</td><td>{t.counts[i]}</td>'
@@ -147,7 +126,7 @@ def _rejected_section(board: Leaderboard) -> str:
     """The rejected submissions, each with its reasons (untrusted: escaped); empty when none was rejected."""
     if not board.rejected:
         return ""
-    head = _header("entry", numeric=False) + _header("sha256", numeric=False) + _header("reasons", numeric=False)
+    head = header("entry", numeric=False) + header("sha256", numeric=False) + header("reasons", numeric=False)
     rows = "".join(
         f'<tr data-rejected="{esc(r.entry_id)}"><td class="text">{esc(clean_text(r.entry_id))}</td>'
         f'<td class="text"><code>{esc(r.sha256 or "unreadable")}</code></td><td class="text">'
@@ -176,10 +155,10 @@ def _entries(board: Leaderboard) -> str:
 
 
 def _figures(board: Leaderboard, labels: Mapping[str, str]) -> tuple[str, str]:
-    retention = "".join(_img(retention_figure(board.shift.retention, labels, s), f"cNLL retention, {s}")
+    retention = "".join(img(retention_figure(board.shift.retention, labels, s), f"cNLL retention, {s}")
                         for s in SUBSET_LABELS if any(c.subset == s for c in board.shift.retention))
-    share = _img(shifted_share_figure(board.shift.shifted_share, labels), "share of shifted requests retained")
-    horizons = (_img(horizon_figure(board.shift.horizons, labels), "minFDE by horizon")
+    share = img(shifted_share_figure(board.shift.shifted_share, labels), "share of shifted requests retained")
+    horizons = (img(horizon_figure(board.shift.horizons, labels), "minFDE by horizon")
                 if any(h.metric == "min_fde" for h in board.shift.horizons)
                 else '<p class="note">No per-horizon columns in the evaluation.</p>')
     return retention + share, horizons
@@ -193,12 +172,6 @@ def _footer(board: Leaderboard) -> str:
             f'{board.schema_version}. Ground truth <code>{esc(gt.path)}</code>, sha256 '
             f'<code data-gt-sha256="{esc(gt.sha256)}">{esc(gt.sha256)}</code>, {gt.n_requests} requests '
             f'({gt.n_shifted} shifted).</p><p>Configuration:</p><pre>{esc(config)}</pre></footer>')
-
-
-def _ladder_section(ladder: LadderResult) -> str:
-    from benchmark.report.ladder import ladder_section  # imported here: that module imports this one
-
-    return ladder_section(ladder)
 
 
 def render_html(board: Leaderboard, title: str = "Shifts motion prediction leaderboard",
@@ -228,7 +201,7 @@ def render_html(board: Leaderboard, title: str = "Shifts motion prediction leade
         "retained: a useful uncertainty rejects shifted requests first.</p>",
         curves,
         '<h2 id="horizons">Error by horizon</h2>', horizons,
-        *([] if ladder is None else [_ladder_section(ladder)]),
+        *([] if ladder is None else [ladder_section(ladder)]),
         '<h2 id="tags">By tag</h2>', _tag_tables(board),
         '<h2 id="entries">Entries</h2>', _entries(board),
         _footer(board),

@@ -16,6 +16,7 @@ import pandas as pd
 from benchmark.errors import BenchmarkError
 from benchmark.ladder import LADDER_COLUMNS, LadderResult
 from benchmark.leaderboard.columns import COLUMNS_BY_KEY, Column
+from benchmark.report.html_cells import estimate_cell, header, img
 from benchmark.report.text import csv_text, esc
 from benchmark.text import clean_text
 
@@ -107,10 +108,8 @@ def ladder_figure(result: LadderResult, key: str) -> bytes:
 
 
 def _levels_table(result: LadderResult) -> str:
-    from benchmark.report.html import _header  # the page's helpers draw in matplotlib
-
-    head = (_header("level") + _header("name", numeric=False) + _header("description", numeric=False)
-            + _header("requests") + _header("scenes"))
+    head = (header("level") + header("name", numeric=False) + header("description", numeric=False)
+            + header("requests") + header("scenes"))
     rows = "".join(
         f'<tr><td>{lv.level}</td><td class="text">{esc(clean_text(lv.name))}</td>'
         f'<td class="text">{esc(clean_text(lv.description, 1000))}</td><td>{t.n_requests}</td>'
@@ -121,14 +120,12 @@ def _levels_table(result: LadderResult) -> str:
 
 
 def _entry_level_table(result: LadderResult, key: str) -> str:
-    from benchmark.report.html import _estimate_cell, _header
-
     column = COLUMNS_BY_KEY[key]
-    head = _header("entry", numeric=False) + "".join(
-        _header(f"{lv.level}: {clean_text(lv.name)}", direction=column.direction) for lv in result.ladder.levels)
+    head = header("entry", numeric=False) + "".join(
+        header(f"{lv.level}: {clean_text(lv.name)}", direction=column.direction) for lv in result.ladder.levels)
     rows = []
     for e in result.entries:
-        cells = "".join(_estimate_cell(result.score(e.entry_id, lv.level).cells[key]) for lv in result.ladder.levels)
+        cells = "".join(estimate_cell(result.score(e.entry_id, lv.level).cells[key]) for lv in result.ladder.levels)
         rows.append(f'<tr data-entry="{esc(e.entry_id)}"><td class="text">{esc(e.name)}</td>{cells}</tr>')
     return (f'<div class="scroll"><table class="sortable" data-table="ladder" data-column="{esc(key)}"><thead><tr>'
             f'{head}</tr></thead><tbody>{"".join(rows)}</tbody></table></div>')
@@ -136,8 +133,6 @@ def _entry_level_table(result: LadderResult, key: str) -> str:
 
 def ladder_section(result: LadderResult) -> str:
     """The "Shift-severity ladder" section of the report page: levels, then a figure and a table per column."""
-    from benchmark.report.html import _img
-
     first = result.ladder.levels[0]
     parts = [
         '<h2 id="ladder">Shift-severity ladder</h2>',
@@ -150,6 +145,6 @@ def ladder_section(result: LadderResult) -> str:
     ]
     for column in LADDER_COLUMNS:
         parts += [f"<h3>{esc(column.label)}</h3>",
-                  _img(ladder_figure(result, column.key), f"{column.label} by shift severity"),
+                  img(ladder_figure(result, column.key), f"{column.label} by shift severity"),
                   _entry_level_table(result, column.key)]
     return "\n".join(parts)
