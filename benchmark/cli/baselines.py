@@ -14,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from benchmark.cli import app, list_app
+from benchmark.cli.common import app, list_app
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.report.optional import require
 

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from benchmark.cli import data_app
+from benchmark.cli.common import data_app
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError
 

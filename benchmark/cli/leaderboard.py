@@ -14,7 +14,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from benchmark.cli import EXIT_REJECTED, app, err_console, resolve_ground_truth
+from benchmark.cli.common import EXIT_REJECTED, app, err_console, resolve_ground_truth
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError
 
@@ -116,7 +116,7 @@ def _ladder(root: Path | None, submissions: Path | None, n_resamples: int, seed:
         given = "--ladder" if submissions is None else "--ladder-submissions"
         missing = "--ladder-submissions" if submissions is None else "--ladder"
         raise BenchmarkError(f"{given} needs {missing} too: the ladder's dataset root and its submissions folder")
-    from benchmark.cli import DEFAULT_WORKERS
+    from benchmark.cli.common import DEFAULT_WORKERS
     from benchmark.ladder import read_ladder, score_ladder
 
     return score_ladder(read_ladder(root), submissions, n_resamples=n_resamples, seed=seed, workers=DEFAULT_WORKERS)

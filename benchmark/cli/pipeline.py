@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from benchmark.cli import app
+from benchmark.cli.common import app
 from benchmark.cli.leaderboard import print_rejected
 from benchmark.cli.render import print_whole, stdout_console
 

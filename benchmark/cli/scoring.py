@@ -13,7 +13,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from benchmark.cli import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
+from benchmark.cli.common import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError, InvalidInputError
 
