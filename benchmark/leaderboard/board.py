@@ -22,7 +22,7 @@ from benchmark.errors import BenchmarkError
 from benchmark.json_values import json_safe
 from benchmark.leaderboard.cache import DEFAULT_CACHE_DIR, ScoreCache
 from benchmark.leaderboard.collect import collect_submissions
-from benchmark.leaderboard.columns import COLUMNS
+from benchmark.leaderboard.columns import COLUMNS, COLUMNS_BY_KEY, RANK_COLUMN
 from benchmark.leaderboard.config import LeaderboardConfig
 from benchmark.leaderboard.entries import (
     GroundTruthInfo,
@@ -72,13 +72,15 @@ class Leaderboard:
 
     def to_json_dict(self) -> dict[str, Any]:
         """A JSON-able dict of the whole record (NaN written as null)."""
+        ranked = COLUMNS_BY_KEY[RANK_COLUMN]
         return json_safe(
             {
                 "schema_version": self.schema_version,
                 **{k: v for k, v in self.provenance.items() if k != "schema_version"},
                 "config": {**asdict(self.config), "evaluate": self.config.scoring_config()},
                 "ground_truth": asdict(self.ground_truth),
-                "ranking": {"metric": "cnll", "statistic": "r_auc", "subset": "full", "lower_is_better": True},
+                "ranking": {"metric": ranked.metric, "statistic": ranked.statistic, "subset": "full",
+                            "lower_is_better": ranked.lower_is_better},
                 "columns": [asdict(c) for c in COLUMNS],
                 "entries": [
                     {

@@ -119,7 +119,7 @@ class GroundTruthInfo:
 def _flat_table(result: EvaluationResult) -> pd.DataFrame:
     """The evaluation's per-request table with its key as columns."""
     table = result.per_request.reset_index()
-    missing = {"scene_id", "track_id", "is_ood", "uncertainty", "cnll"} - set(table.columns)
+    missing = {"scene_id", "track_id", "is_ood", "uncertainty", RANKED_METRIC} - set(table.columns)
     if missing:
         raise BenchmarkError(f"per-request table lacks columns {sorted(missing)}; has {list(table.columns)}")
     return table
