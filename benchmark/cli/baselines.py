@@ -109,11 +109,15 @@ def train_baseline(
                     progress=True)
     if shutdown_distributed() != 0:
         return
+    from baselines.train import selection_score
+
     for m, history in enumerate(trained.history):
-        best = min(history, key=lambda r: r.dev.get("cnll_in", r.dev.get("cnll_all", r.loss)), default=None)
+        select_by = trained.config.train.select_by
+        # the rule train() chose best.pt by (the first epoch of the lowest score)
+        best = min(history, key=lambda r: selection_score(r.dev, select_by, r.loss), default=None)
         if best is not None:
             console.print(f"member {m}: {len(history)} epochs, best epoch {best.epoch} "
-                          f"(dev cNLL in-distribution {best.dev.get('cnll_in', float('nan')):.3f})")
+                          f"(dev {select_by} {selection_score(best.dev, select_by, best.loss):.3f})")
     console.print(f"checkpoints in {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
 
 
