@@ -19,9 +19,11 @@ from typing import Any
 import torch
 
 from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, score_split, summary_metrics
-from baselines.registry import BaselineSpec, Predictor, config_from_dict, config_to_dict, get_baseline
+from baselines.prediction import Predictor
+from baselines.registry import BaselineSpec, config_from_dict, config_to_dict, get_baseline
 from baselines.checkpoint import load_checkpoint
-from baselines.train import EpochRecord, init_distributed, shutdown_distributed, train
+from baselines.distributed import init_distributed, shutdown_distributed
+from baselines.train import EpochRecord, train
 from benchmark.errors import BenchmarkError
 from benchmark.evaluate import EvaluationResult
 from benchmark.formats import save_submission
@@ -175,11 +177,6 @@ class RunResult:
     dev_result: EvaluationResult | None
     eval_result: EvaluationResult | None
     submission_path: Path | None
-
-    @property
-    def dev_metrics(self) -> dict[str, float]:
-        """Flat dev figures (:func:`baselines.predict.summary_metrics`)."""
-        return summary_metrics(self.dev_result)
 
     @property
     def eval_metrics(self) -> dict[str, float]:

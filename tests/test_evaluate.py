@@ -150,7 +150,7 @@ class TestIntervals:
 
 
 def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
-    from benchmark.report.intervals import f_auc_interval, ood_roc_auc_interval
+    from benchmark.leaderboard.intervals import f_auc_interval, ood_roc_auc_interval
 
     sub, gt = make(n=400, seed=3)
     plain = evaluate(sub, gt, **FAST).to_json_dict()
@@ -159,7 +159,7 @@ def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
     result = evaluate(sub, gt, f_auc_intervals=("min_ade",), ood_interval=True, f_threshold=2.0, **FAST)
     doc = result.to_json_dict()
     table = result.per_request
-    scenes = pd.factorize(table.index.get_level_values("scene_id"))[0]  # the evaluation's scene coding
+    scenes = table.index.get_level_values("scene_id").to_numpy()  # coded sorted, by evaluate and the intervals
     u = table["uncertainty"].to_numpy()
     f1 = f_auc_interval(table["min_ade"].to_numpy(), u, scenes, threshold=2.0, n_resamples=50, seed=0)
     ood = ood_roc_auc_interval(u, table["is_ood"].to_numpy(), scenes, n_resamples=50, seed=0)
@@ -169,6 +169,41 @@ def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
     assert doc["subsets"]["full"]["metrics"]["cnll"]["mean"] == plain["subsets"]["full"]["metrics"]["cnll"]["mean"]
     with pytest.raises(BenchmarkError, match="f_auc_intervals names 'cnll', which is not in f_metrics"):
         evaluate(sub, gt, f_auc_intervals=("cnll",), **FAST)
+
+
+def _numbers(doc, path=""):
+    """Every number of a JSON document by its path."""
+    if isinstance(doc, dict):
+        return {k: v for key, value in doc.items() for k, v in _numbers(value, f"{path}.{key}").items()}
+    return {path: doc} if isinstance(doc, float) else {}
+
+
+def test_intervals_do_not_depend_on_the_order_of_the_ground_truth_rows():
+    sub, gt = make(n=400, seed=6)  # scene_0 .. scene_33: rows not in sorted order of the scene ids
+    order = np.random.default_rng(2).permutation(gt.n)
+    shuffled = ground_truth_from_arrays({"scene_id": gt.scene_id[order], "track_id": gt.track_id[order],
+                                         "trajectory": gt.trajectory[order], "is_ood": gt.is_ood[order]})
+    options = {"f_auc_intervals": ("min_ade",), "ood_interval": True, **FAST}
+    a, b = evaluate(sub, gt, **options).to_json_dict(), evaluate(sub, shuffled, **options).to_json_dict()
+    numbers_a, numbers_b = _numbers(a["subsets"]), _numbers(b["subsets"])
+    assert any("ci95.low" in key for key in numbers_a) and numbers_a.keys() == numbers_b.keys()
+    assert numbers_b == pytest.approx(numbers_a, rel=1e-9)  # the same resamples: equal up to summation order
+
+
+@pytest.mark.parametrize("options", [{"n_resamples": 0}, {"f_auc_intervals": ("min_ade",), "ood_interval": True, **FAST}],
+                         ids=["no intervals", "every interval"])
+def test_json_document_reads_back_into_the_same_result(options):
+    from benchmark.evaluate import EvaluationResult
+
+    sub, gt = make(n=60, seed=7)
+    tags = {"tag_track": np.where(gt.is_ood, "AnnArbor", "Moscow"), "tag_kMoveLeft": np.arange(gt.n) % 3 == 0}
+    truth = ground_truth_from_arrays({"scene_id": gt.scene_id, "track_id": gt.track_id, "trajectory": gt.trajectory,
+                                      "is_ood": gt.is_ood, **tags})
+    result = evaluate(sub, truth, **options)
+    back = EvaluationResult.from_json_dict(json.loads(json.dumps(result.to_json_dict())), result.per_request)
+    assert back.to_json_dict() == result.to_json_dict()
+    assert back.subsets == result.subsets and back.config == result.config
+    assert back.metric_names == result.metric_names and back.breakdown is not None
 
 
 def test_tag_breakdown():
@@ -217,18 +252,18 @@ def test_per_request_file(tmp_path, suffix):
     assert back.cnll.to_numpy() == pytest.approx(result.per_request.cnll.to_numpy(), rel=1e-12)
 
 
-def test_callable_from_the_package_top_without_torch():
+def test_evaluate_from_python_without_torch():
     import subprocess
     import sys
 
     code = (
         "import sys, benchmark\n"
+        "from benchmark.evaluate import evaluate\n"
         "from benchmark.formats import validate_submission, ground_truth_from_arrays\n"
         "from benchmark.formats.synthetic import synthetic_arrays\n"
         "s, g = synthetic_arrays(24, 2)\n"
-        "r = benchmark.evaluate(validate_submission(s).raise_if_invalid(), ground_truth_from_arrays(g), n_resamples=5)\n"
-        "import benchmark.evaluate as module\n"
-        "print(r.subsets['full'].n, module.evaluate is not None, 'torch' in sys.modules)\n"
+        "r = evaluate(validate_submission(s).raise_if_invalid(), ground_truth_from_arrays(g), n_resamples=5)\n"
+        "print(r.subsets['full'].n, benchmark.evaluate.evaluate is evaluate, 'torch' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["24", "True", "False"]

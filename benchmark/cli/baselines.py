@@ -14,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from benchmark.cli import app, list_app
+from benchmark.cli.common import app, list_app
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.report.optional import require
 
@@ -103,17 +103,21 @@ def train_baseline(
     _check_device(device)
     _require_torch("train-baseline")
     from baselines.run import train_baseline as train
-    from baselines.train import shutdown_distributed
+    from baselines.distributed import shutdown_distributed
 
     trained = train(name, preset, data_dir=data, epochs=epochs, device=device, seed=seed, runs_dir=runs_dir,
                     progress=True)
     if shutdown_distributed() != 0:
         return
+    from baselines.train import selection_score
+
     for m, history in enumerate(trained.history):
-        best = min(history, key=lambda r: r.dev.get("cnll_in", r.dev.get("cnll_all", r.loss)), default=None)
+        select_by = trained.config.train.select_by
+        # the rule train() chose best.pt by (the first epoch of the lowest score)
+        best = min(history, key=lambda r: selection_score(r.dev, select_by, r.loss), default=None)
         if best is not None:
             console.print(f"member {m}: {len(history)} epochs, best epoch {best.epoch} "
-                          f"(dev cNLL in-distribution {best.dev.get('cnll_in', float('nan')):.3f})")
+                          f"(dev {select_by} {selection_score(best.dev, select_by, best.loss):.3f})")
     console.print(f"checkpoints in {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
 
 

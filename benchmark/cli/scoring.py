@@ -13,7 +13,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from benchmark.cli import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
+from benchmark.cli.common import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError, InvalidInputError
 
@@ -173,7 +173,7 @@ def _plain_table() -> Table:
 
 def _compact_table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
     """One row per headline metric (lower is better), one column per subset: value [95% interval]."""
-    from benchmark.report.columns import SUBSET_LABELS
+    from benchmark.report.display import SUBSET_LABELS
 
     table = _plain_table()
     table.add_column("metric", no_wrap=True)
