@@ -1,4 +1,5 @@
-"""Sizes of the simulated benchmark: ``tiny`` for unit tests, ``small`` for CI, ``default`` for the leaderboard.
+"""Sizes of the simulated benchmark: ``tiny`` for unit tests, ``small`` for CI, ``default`` for the leaderboard,
+``large`` for the paper-size training recipes (generated on a cluster, :mod:`benchmark.world.cluster`).
 
 A preset decides how many districts Moscow has, how many simulation runs of each (split, city,
 weather) are made, on which district each runs and how long each records. The plan follows the
@@ -93,6 +94,13 @@ PRESETS: dict[str, Preset] = {
         ),
         Preset(
             name="default", moscow_districts=40, train_runs=40, in_distribution_runs=10, shifted_runs=3,
+            warmup_s=150.0, train_record_s=170.0, in_record_s=60.0, shifted_record_s=100.0,
+        ),
+        # the default x 25 in runs (so in requests, split by split) with the same run lengths, over five
+        # times the Moscow districts: ~1.3M train requests. Districts are drawn by index and runs seeded
+        # by name, so districts 0-39 and the first run on each are the default's own
+        Preset(
+            name="large", moscow_districts=200, train_runs=1000, in_distribution_runs=250, shifted_runs=75,
             warmup_s=150.0, train_record_s=170.0, in_record_s=60.0, shifted_record_s=100.0,
         ),
     )

@@ -114,7 +114,7 @@ def test_folder_of_another_seed_is_refused(tiny_root: Path):
 
 
 def test_unknown_preset():
-    with pytest.raises(BenchmarkError, match="unknown preset 'huge'; known: tiny, small, default"):
+    with pytest.raises(BenchmarkError, match="unknown preset 'huge'; known: tiny, small, default, large"):
         generate("huge", "/nonexistent")
 
 

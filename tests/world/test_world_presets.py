@@ -37,3 +37,33 @@ def test_default_root_honours_xdg(monkeypatch, tmp_path):
 def test_unknown_preset_name():
     with pytest.raises(BenchmarkError, match="unknown preset 'x'"):
         preset("x")
+
+
+def _counts(p):
+    """Runs and recorded seconds per (split, track, precipitation) of a preset's plan."""
+    out = {}
+    for split, track, w, _, _, record_s in p.plan():
+        runs, seconds = out.get((split, track, w), (0, 0.0))
+        out[(split, track, w)] = (runs + 1, seconds + record_s)
+    return out
+
+
+def test_large_is_the_default_25_times_over_in_every_split_city_and_weather():
+    default, large = _counts(preset("default")), _counts(preset("large"))
+    assert default.keys() == large.keys()
+    for key, (runs, seconds) in default.items():
+        assert large[key] == (25 * runs, 25 * seconds), key
+    big = preset("large")
+    assert (big.warmup_s, big.cut, big.shard_size) == (preset("default").warmup_s, preset("default").cut, 1000)
+    train = [r for r in plan_runs(big, 0) if r.split == "train"]
+    assert {r.district for r in train} == set(range(200))  # every district, five runs each
+    assert {sum(r.district == d for r in train) for d in range(200)} == {5}
+
+
+def test_large_holds_the_default_train_and_in_distribution_runs_and_no_default_evaluation_run_in_train():
+    default, large = plan_runs(preset("default"), 0), plan_runs(preset("large"), 0)
+    seeds = {r.key: r.seed for r in large}
+    moscow = [r for r in default if r.track == "Moscow"]
+    assert moscow and all(seeds.get(r.key) == r.seed for r in moscow)  # the same runs, so the same scenes
+    large_train = {r.seed for r in large if r.split == "train"}
+    assert not large_train & {r.seed for r in default if r.split != "train"}
