@@ -1,16 +1,21 @@
 """One unit of generation work each: preparing a district, and simulating one (district, weather, seed) run.
 
-Both are plain functions of picklable arguments so that worker processes can run them. Each writes its
-result into ``<name>.partial`` under the staging folder and commits it with one atomic rename, so a
-killed generation leaves either a complete result or a partial folder that is thrown away.
+Both are plain functions of picklable arguments so that worker processes (local, or a cluster's) can
+run them. Each writes its result into a partial folder of its own (``<name>.partial-<host>-<pid>``)
+under the staging folder and commits it with one atomic rename, so a killed generation leaves either a
+complete result or a partial folder that is thrown away. A cluster may run one task twice at once (a
+worker thought lost goes on running); both attempts write the same bytes, the first rename commits and
+the second attempt discards its copy.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import pickle
 import shutil
+import socket
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -73,10 +78,22 @@ class RunSpec:
         return f"{self.track}-{self.district:02d}"
 
 
+def _partial(final: Path) -> Path:
+    """A fresh partial folder beside ``final``, private to this process."""
+    partial = final.with_name(f"{final.name}.partial-{socket.gethostname()}-{os.getpid()}")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    return partial
+
+
 def _commit(partial: Path, final: Path) -> None:
-    if final.exists():
-        shutil.rmtree(final)
-    partial.rename(final)
+    """Rename ``partial`` to ``final``; when another attempt committed first, keep its (identical) copy."""
+    try:
+        partial.rename(final)
+    except OSError:
+        if not final.is_dir():
+            raise
+        shutil.rmtree(partial)
 
 
 def district_of(track: str, index: int, seed: int) -> District:
@@ -93,9 +110,7 @@ def prepare_district(track: str, index: int, seed: int, staging: Path) -> str:
     final = staging / "cities" / d.name
     if (final / CITY_MAP_FILE).exists():
         return d.name
-    partial = final.with_name(d.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    partial.mkdir(parents=True)
+    partial = _partial(final)
     net = build_network(d, city(track), derive_seed(seed, "net", d.name), partial)
     city_map = read_city_map(net, d.origin_m)
     atomic_write_bytes(partial / CITY_MAP_FILE, pickle.dumps(city_map, protocol=pickle.HIGHEST_PROTOCOL))
@@ -123,9 +138,8 @@ def execute_run(spec: RunSpec, preset: Preset, staging: Path) -> dict[str, objec
     final = staging / "runs" / spec.key
     if (final / RUN_FILE).exists():
         return json.loads((final / RUN_FILE).read_text(encoding="utf-8"))
-    partial = final.with_name(spec.key + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    (partial / "scenes").mkdir(parents=True)
+    partial = _partial(final)
+    (partial / "scenes").mkdir()
     work = partial / "sumo"
     work.mkdir()
     style, w = city(spec.track), weather(spec.precipitation)
