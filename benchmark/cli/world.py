@@ -15,28 +15,37 @@ from benchmark.cli.render import print_whole, stdout_console
 
 @data_app.command("generate")
 def generate_command(
-    preset: str = typer.Option("default", help="tiny (tests), small (CI) or default (leaderboard)."),
+    preset: str = typer.Option("default", help="tiny (tests), small (CI), default (leaderboard) or large (paper-size "
+                               "training; on a cluster)."),
     out: Optional[Path] = typer.Option(None, help="Output folder; default ~/.cache/shifts-bench/<preset>-v<version>."),
     seed: int = typer.Option(0, help="Global seed; the same seed gives byte-identical scenes."),
     workers: Optional[int] = typer.Option(None, help="Simulation processes; default the number of cores."),
     progress: bool = typer.Option(True, help="Show progress bars."),
     ladder: bool = typer.Option(False, help="Also write the shift-severity ladder under OUT/ladder (docs/world.md)."),
+    cluster: Optional[str] = typer.Option(
+        None, help="Run the simulations on a running Dask cluster: its scheduler's address (tcp://HOST:8786), a "
+        "scheduler file, or 'auto' for Dask's configured one (DASK_SCHEDULER_ADDRESS). OUT must be on storage every "
+        "worker sees at the same path. Same bytes as a local generation."),
 ) -> None:
     """Simulate the benchmark with SUMO (resumable: rerun after an interruption to continue).
 
-    Needs the sim extra of shifts-bench (a missing one is named with its pip command).
+    Needs the sim extra of shifts-bench, and the cluster extra for --cluster (a missing one is named with
+    its pip command).
     """
     from benchmark.report.optional import require
 
-    require("sim", purpose="bench data generate (the SUMO simulation)")
+    if cluster is None:
+        require("sim", purpose="bench data generate (the SUMO simulation)")
+    else:
+        require("sim", "cluster", purpose="bench data generate --cluster (SUMO on a Dask cluster)")
     from benchmark.world.generate import generate
     from benchmark.world.progress import rich_progress
 
     if progress:
         with rich_progress() as report:
-            root = generate(preset, out, seed=seed, workers=workers, progress=report, ladder=ladder)
+            root = generate(preset, out, seed=seed, workers=workers, progress=report, ladder=ladder, cluster=cluster)
     else:
-        root = generate(preset, out, seed=seed, workers=workers, ladder=ladder)
+        root = generate(preset, out, seed=seed, workers=workers, ladder=ladder, cluster=cluster)
     manifest = json.loads((root / "manifest.json").read_text(encoding="utf-8"))
     table = Table(title=f"{root} (preset {preset}, seed {seed})")
     for col in ("split", "scenes", "requests", "rejected windows"):

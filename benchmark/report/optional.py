@@ -1,9 +1,9 @@
 """Optional dependencies: which extra of ``shifts-bench`` brings each, and one clear error when one is missing.
 
 A plain ``pip install shifts-bench`` scores, validates, converts and ranks (``bench evaluate``,
-``bench leaderboard``). Drawing the HTML report, training the baselines, simulating the benchmark and
-rendering rasters need the extras of ``pyproject.toml``; :data:`EXTRAS` mirrors them (a test keeps the
-two in step). A command that needs one checks it first with :func:`require` and raises
+``bench leaderboard``). Drawing the HTML report, training the baselines, simulating the benchmark (on
+a cluster too) and rendering rasters need the extras of ``pyproject.toml``; :data:`EXTRAS` mirrors them
+(a test keeps the two in step). A command that needs one checks it first with :func:`require` and raises
 :class:`MissingDependencyError` naming what to install; :func:`missing_module_error` turns an
 ``import`` that failed deeper down into the same error.
 """
@@ -24,6 +24,7 @@ EXTRAS: dict[str, tuple[tuple[str, str], ...]] = {
             ("cv2", "opencv-python-headless"), ("pyarrow", "pyarrow")),
     "render": (("cv2", "opencv-python-headless"),),
     "report": (("matplotlib", "matplotlib"), ("pyarrow", "pyarrow")),
+    "cluster": (("dask", "dask"), ("distributed", "distributed")),
 }
 
 

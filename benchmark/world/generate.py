@@ -10,7 +10,8 @@ Generation is resumable: districts and runs are committed one by one into ``<roo
 renames; a rerun skips what is committed and redoes what was partial. The split folders are assembled
 from the committed runs in sorted scene-id order, so an interrupted and resumed generation gives the
 same bytes as an uninterrupted one (the manifest's timings aside). Each run is one SUMO process;
-runs are spread over ``workers`` processes started with ``spawn``.
+runs are spread over ``workers`` processes started with ``spawn``, or over the workers of a Dask
+cluster (``cluster``, :mod:`benchmark.world.cluster`) with the same tasks and the same bytes.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import shutil
 import time
 from collections import Counter
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from dataclasses import asdict
 from pathlib import Path
 
@@ -137,23 +138,32 @@ def _assemble_ladder(root: Path, p: Preset, specs: list[RunSpec]) -> dict[str, d
 
 
 def _run_all(tasks: list[tuple[Callable[..., object], tuple[object, ...]]], workers: int,
-             on_done: Callable[[object], None]) -> None:
+             on_done: Callable[[object], None], executor: Executor | None = None) -> None:
+    """Run ``tasks`` on ``executor`` (a cluster's), else in ``workers`` local processes."""
+    if executor is not None:
+        _drain(executor, tasks, on_done)
+        return
     if workers <= 1:
         for fn, args in tasks:
             on_done(fn(*args))
         return
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        pending = {pool.submit(fn, *args) for fn, args in tasks}
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    on_done(f.result())
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            raise
+        _drain(pool, tasks, on_done)
+
+
+def _drain(pool: Executor, tasks: list[tuple[Callable[..., object], tuple[object, ...]]],
+           on_done: Callable[[object], None]) -> None:
+    pending = {pool.submit(fn, *args) for fn, args in tasks}
+    try:
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                on_done(f.result())
+    except BaseException:
+        for f in pending:
+            f.cancel()
+        raise
 
 
 def generate(
@@ -164,11 +174,12 @@ def generate(
     progress: ProgressFn | None = None,
     stop_after_runs: int | None = None,
     ladder: bool = False,
+    cluster: str | None = None,
 ) -> Path:
     """Generate (or finish generating) the simulated benchmark.
 
     Args:
-        preset: a preset name (``tiny``, ``small``, ``default``) or instance.
+        preset: a preset name (``tiny``, ``small``, ``default``, ``large``) or instance.
         root: output folder; default :func:`default_root` of the preset.
         seed: global seed; the same seed gives byte-identical scene and tags files.
         workers: processes running simulations; default the number of CPU cores.
@@ -177,18 +188,27 @@ def generate(
             :class:`GenerationInterrupted` (to test resumption); ``None`` runs to the end.
         ladder: also write the shift-severity ladder (:mod:`benchmark.world.ladder`) under
             ``<root>/ladder``; a finished folder without one gets it added, its splits untouched.
+        cluster: run the simulations on the workers of this Dask scheduler (an address such as
+            ``tcp://host:8786``, a scheduler file, or ``"auto"`` for Dask's configured one) instead of
+            local processes; ``root`` must then be on storage every worker reaches at the same path.
+            The bytes are those of a local generation. Needs the ``cluster`` extra.
 
     Returns:
         The root folder.
 
     Raises:
-        BenchmarkError: when the folder holds another preset's or seed's data, or SUMO fails.
+        BenchmarkError: when the folder holds another preset's or seed's data, or SUMO fails; with
+            ``cluster``, when ``workers`` is given too, the scheduler cannot be reached, or a worker
+            cannot see the folder or runs other versions (:mod:`benchmark.world.cluster`).
 
     Two processes may ask for the same folder at once: the folder is locked while it is generated,
     the second waits (and says so in the log) and then returns the finished folder.
     """
     p = get_preset(preset) if isinstance(preset, str) else preset
     out = Path(root) if root is not None else default_root(p.name)
+    if cluster is not None and workers is not None:
+        raise BenchmarkError(f"workers={workers} and cluster={cluster!r} exclude each other: on a cluster its "
+                             "workers run the simulations")
     if _finished(out, p, seed, ladder):
         return out
 
@@ -199,7 +219,14 @@ def generate(
     with exclusive_lock(out / LOCK_FILE, on_wait=waiting):
         if _finished(out, p, seed, ladder):
             return out
-        return _generate(p, out, seed, workers, progress, stop_after_runs, ladder)
+        if cluster is None:
+            return _generate(p, out, seed, workers, progress, stop_after_runs, ladder)
+        from benchmark.world.cluster import connect
+
+        with connect(cluster, out / STAGING) as (executor, threads):
+            if not threads:
+                log.warning("no worker is connected to %s yet; the tasks wait for workers", cluster)
+            return _generate(p, out, seed, threads, progress, stop_after_runs, ladder, executor)
 
 
 def generate_split(
@@ -263,7 +290,7 @@ def _finished(out: Path, p: Preset, seed: int, ladder: bool) -> bool:
 
 
 def _generate(p: Preset, out: Path, seed: int, workers: int | None, progress: ProgressFn | None,
-              stop_after_runs: int | None, ladder: bool) -> Path:
+              stop_after_runs: int | None, ladder: bool, executor: Executor | None = None) -> Path:
     """The body of :func:`generate`, run under the folder's lock."""
     manifest = out / MANIFEST
     splits_done = manifest.exists()
@@ -285,7 +312,7 @@ def _generate(p: Preset, out: Path, seed: int, workers: int | None, progress: Pr
         done_districts[0] += 1
         report("districts", done_districts[0], len(districts))
 
-    _run_all([(prepare_district, (t, d, seed, staging)) for t, d in districts], workers, district_done)
+    _run_all([(prepare_district, (t, d, seed, staging)) for t, d in districts], workers, district_done, executor)
 
     todo = [s for s in specs if not (staging / "runs" / s.key / "run.json").exists()]
     if stop_after_runs is not None:
@@ -297,7 +324,7 @@ def _generate(p: Preset, out: Path, seed: int, workers: int | None, progress: Pr
         done_runs[0] += 1
         report("runs", done_runs[0], len(specs))
 
-    _run_all([(execute_run, (s, p, staging)) for s in todo], workers, run_done)
+    _run_all([(execute_run, (s, p, staging)) for s in todo], workers, run_done, executor)
     if done_runs[0] < len(specs):
         raise GenerationInterrupted(f"stopped after {done_runs[0]} of {len(specs)} runs; run again to resume")
 

@@ -23,7 +23,7 @@ from benchmark.report.optional import EXTRAS
 
 ROOT = Path(__file__).resolve().parents[2]
 OPTIONAL = ("matplotlib", "pyarrow", "fastparquet", "torch", "torchvision", "sumo", "sumolib", "libsumo", "cv2",
-            "selenium", "scipy")
+            "selenium", "scipy", "dask", "distributed")
 SITECUSTOMIZE = f"import sys\nfor name in {OPTIONAL!r}:\n    sys.modules[name] = None\n"
 
 
@@ -82,6 +82,8 @@ ADVISES = {  # command -> the extras it names
     "report": (["report", "subs", "-g", "gt.npz", "--n-resamples", "20", "--out", "rep"], "report"),
     "data render": (["data", "render", "data", "--scene", "e0", "--out", "x.png"], "render"),
     "data generate": (["data", "generate", "--preset", "tiny", "--out", "gen"], "sim"),
+    "data generate --cluster": (["data", "generate", "--preset", "tiny", "--out", "gen", "--cluster", "auto"],
+                                "sim,cluster"),
     "list baselines": (["list", "baselines"], "torch"),
     "run-baseline": (["run-baseline", "constant_velocity", "--data", "data", "--out", "cv.npz", "--runs-dir", "runs"],
                      "torch"),
