@@ -105,7 +105,8 @@ def resolve_config(spec: BaselineSpec, preset: str | None, epochs: int | None) -
 
 def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.PathLike[str] | None = None,
                    datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
-                   seed: int = 0, runs_dir: str | os.PathLike[str] = "runs", progress: bool = False) -> TrainedBaseline:
+                   seed: int = 0, runs_dir: str | os.PathLike[str] = "runs", progress: bool = False,
+                   loader_workers: int | None = None) -> TrainedBaseline:
     """Train every member of a baseline, or load them when a finished run with the same fingerprint exists.
 
     Under ``torchrun`` every rank must call this; all ranks return the trained members.
@@ -121,6 +122,8 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         seed: run seed.
         runs_dir: root of the run folders.
         progress: rich progress bars.
+        loader_workers: DataLoader workers per rank (default: the preset's ``num_workers``); not part
+            of the fingerprint, as the weights do not depend on it.
     """
     spec = get_baseline(name)
     preset = preset or spec.default_preset
@@ -138,7 +141,7 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         model = spec.factory(config, seed + m)
         result = train(model, config.train, splits["train"], splits["dev"],
                        out_dir=run_dir / f"member-{m}", seed=seed + m, run_info={**run_info, "member": m},
-                       device=ctx.device, resume=True, progress=progress)
+                       device=ctx.device, resume=True, progress=progress, num_workers=loader_workers)
         model.load_state_dict(load_checkpoint(result.best_path, ctx.device)["model"])
         members.append(model)
         histories.append(result.history)
@@ -191,7 +194,7 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
                  datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
                  out: str | os.PathLike[str] | None = None, pb: bool = False, seed: int = 0,
                  runs_dir: str | os.PathLike[str] = "runs", team: str = "shifts-bench",
-                 batch_size: int = 256, progress: bool = False) -> RunResult | None:
+                 batch_size: int = 256, progress: bool = False, loader_workers: int | None = None) -> RunResult | None:
     """Train or reuse a baseline, predict dev and eval, write the eval submission, score both.
 
     Args:
@@ -208,7 +211,7 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     if datasets is None and data_dir is None:
         data_dir = default_data_dir()
     trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
-                             seed=seed, runs_dir=runs_dir, progress=progress)
+                             seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers)
     if shutdown_distributed() != 0:  # training was the distributed part; rank 0 predicts alone
         return None
     splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster)

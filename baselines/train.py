@@ -70,7 +70,7 @@ class TrainConfig:
     grad_clip_norm: float | None = 1.0  # metre-scale errors give large first gradients; None disables
     uncertainty_weight: float = 1.0  # factor of the RMSE(U, cNLL) term
     bf16: bool = True  # bf16 autocast, on CUDA only; CPU always runs float32
-    num_workers: int = 0  # DataLoader workers per rank
+    num_workers: int = 0  # DataLoader workers per rank; train(num_workers=...) overrides it for one run
     grouped_shuffle: bool = True  # keep a scene's requests together: each scene is read once per epoch
     eval_batch_size: int = 256
     dev_requests: int | None = None  # dev requests scored per epoch (evenly spaced, fixed); None: all of them
@@ -252,7 +252,7 @@ def dev_subset(dev_set: Any, requests: int | None) -> Any:
 def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | None = None, *,
           out_dir: str | os.PathLike[str], seed: int = 0, run_info: dict[str, Any] | None = None,
           device: str | torch.device = "cpu", resume: bool = True, progress: bool = False,
-          on_epoch_end: Callable[[EpochRecord], None] | None = None) -> TrainResult:
+          on_epoch_end: Callable[[EpochRecord], None] | None = None, num_workers: int | None = None) -> TrainResult:
     """Train ``model`` in place, checkpointing every epoch into ``out_dir``.
 
     Args:
@@ -267,6 +267,9 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         device: this rank's device (``init_distributed().device`` under torchrun).
         resume: continue from ``out_dir/last.pt`` when it exists; a finished run is returned as is.
         progress: show rich progress bars (rank 0 only).
+        num_workers: DataLoader workers of this rank instead of ``config.num_workers``. Not part of
+            the run's identity: the batches, and so the weights, are the same with any number, and a run
+            resumes with another.
         on_epoch_end: called on every rank after each epoch's checkpoint is written.
 
     Raises:
@@ -281,7 +284,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
     per_rank = config.global_batch_size // ctx.world_size
     sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle)
     loader = DataLoader(train_set, batch_size=per_rank, sampler=sampler, drop_last=True, collate_fn=collate,
-                        num_workers=config.num_workers, pin_memory=ctx.device.type == "cuda")
+                        num_workers=config.num_workers if num_workers is None else num_workers,
+                        pin_memory=ctx.device.type == "cuda")
     steps_per_epoch = len(loader)
     if steps_per_epoch == 0:
         raise BenchmarkError(f"the training split has {len(train_set)} requests, fewer than one global batch "

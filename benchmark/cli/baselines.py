@@ -33,6 +33,9 @@ Seed = Annotated[int, typer.Option("--seed", help="Run seed; ensemble members us
 RunsDir = Annotated[Path, typer.Option("--runs-dir", help="Where training runs keep their checkpoints.")]
 Epochs = Annotated[int | None, typer.Option("--epochs", help="Total training epochs (keeps the schedule's shape).")]
 Pb = Annotated[bool, typer.Option("--pb", help="Also write the Shifts protobuf submission (same stem, .pb).")]
+LoaderWorkers = Annotated[int | None, typer.Option(
+    "--loader-workers", help="DataLoader workers per rank drawing the rasters (default: the preset's; a GPU "
+    "needs several, docs/training.md). The weights do not depend on it.")]
 
 
 @list_app.command("baselines")
@@ -66,6 +69,7 @@ def run_baseline(
     seed: Seed = 0,
     runs_dir: RunsDir = Path("runs"),
     team: Annotated[str, typer.Option("--team", help="Team name in the submission metadata.")] = "shifts-bench",
+    loader_workers: LoaderWorkers = None,
 ) -> None:
     """Train (or reuse a matching checkpoint), predict dev and eval, write the eval submission, score it."""
     console = _console()
@@ -75,7 +79,7 @@ def run_baseline(
 
     out = out or Path("submissions") / f"{name}.npz"
     result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out, pb=pb, seed=seed,
-                 runs_dir=runs_dir, team=team, progress=True)
+                 runs_dir=runs_dir, team=team, progress=True, loader_workers=loader_workers)
     if result is None:  # the other ranks of a torchrun job: rank 0 reports
         return
     trained = result.trained
@@ -97,6 +101,7 @@ def train_baseline(
     device: Device = "cpu",
     seed: Seed = 0,
     runs_dir: RunsDir = Path("runs"),
+    loader_workers: LoaderWorkers = None,
 ) -> None:
     """Train only; runs under `torchrun --nproc_per_node N -m benchmark train-baseline ...` (docs/training.md)."""
     console = _console()
@@ -106,7 +111,7 @@ def train_baseline(
     from baselines.train import shutdown_distributed
 
     trained = train(name, preset, data_dir=data, epochs=epochs, device=device, seed=seed, runs_dir=runs_dir,
-                    progress=True)
+                    progress=True, loader_workers=loader_workers)
     if shutdown_distributed() != 0:
         return
     for m, history in enumerate(trained.history):
