@@ -201,6 +201,7 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
         out: submission path (``.npz``); None writes nothing. ``pb`` also writes the Shifts protobuf
             form beside it (same stem, ``.pb``).
         team: the submission's ``team`` metadata.
+        loader_workers: DataLoader workers per rank in training, and of the dev and eval predictions.
         Others: as :func:`train_baseline`; ``datasets`` must then also hold ``"eval"``.
 
     Returns:
@@ -219,8 +220,9 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     metadata = {"team": team, "method": name, "preset": trained.preset, "seed": seed,
                 "training_seconds": round(trained.train_seconds, 3), "package_version": package_version(),
                 "description": trained.spec.description, "config": config_to_dict(trained.config)}
-    dev = predict_dataset(predictor, splits["dev"], batch_size=batch_size, metadata=metadata)
-    ev = predict_dataset(predictor, splits["eval"], batch_size=batch_size, metadata=metadata)
+    workers = loader_workers or 0
+    dev = predict_dataset(predictor, splits["dev"], batch_size=batch_size, num_workers=workers, metadata=metadata)
+    ev = predict_dataset(predictor, splits["eval"], batch_size=batch_size, num_workers=workers, metadata=metadata)
     path = None
     if out is not None:
         path = write_submission(ev, out, pb=pb)

@@ -233,12 +233,14 @@ def _optimizer(kind: str, model: nn.Module, config: TrainConfig) -> torch.optim.
                               {"params": rest, "weight_decay": 0.0}], lr=config.adamw_lr)
 
 
-def evaluate_dev(model: nn.Module, dev_set: Any, seed: int, batch_size: int, device: torch.device) -> dict[str, float]:
+def evaluate_dev(model: nn.Module, dev_set: Any, seed: int, batch_size: int, device: torch.device,
+                 num_workers: int = 0) -> dict[str, float]:
     """Dev metrics of one model through the harness scorer: cNLL, its R-AUC, minADE, minFDE per subset
-    (see :func:`baselines.predict.summary_metrics`)."""
+    (see :func:`baselines.predict.summary_metrics`); ``num_workers`` DataLoader workers draw the rasters."""
     from baselines.predict import ModelPredictor, predict_dataset, score_split, summary_metrics
 
-    split = predict_dataset(ModelPredictor([model], seed=seed, device=device), dev_set, batch_size=batch_size)
+    split = predict_dataset(ModelPredictor([model], seed=seed, device=device), dev_set, batch_size=batch_size,
+                            num_workers=num_workers)
     return summary_metrics(score_split(split))
 
 
@@ -267,9 +269,9 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         device: this rank's device (``init_distributed().device`` under torchrun).
         resume: continue from ``out_dir/last.pt`` when it exists; a finished run is returned as is.
         progress: show rich progress bars (rank 0 only).
-        num_workers: DataLoader workers of this rank instead of ``config.num_workers``. Not part of
-            the run's identity: the batches, and so the weights, are the same with any number, and a run
-            resumes with another.
+        num_workers: DataLoader workers of this rank (and of rank 0's dev evaluation) instead of
+            ``config.num_workers``. Not part of the run's identity: the batches, and so the weights, are
+            the same with any number, and a run resumes with another.
         on_epoch_end: called on every rank after each epoch's checkpoint is written.
 
     Raises:
@@ -283,9 +285,9 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         raise BenchmarkError(f"global_batch_size {config.global_batch_size} does not split over {ctx.world_size} ranks")
     per_rank = config.global_batch_size // ctx.world_size
     sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle)
+    workers = config.num_workers if num_workers is None else num_workers
     loader = DataLoader(train_set, batch_size=per_rank, sampler=sampler, drop_last=True, collate_fn=collate,
-                        num_workers=config.num_workers if num_workers is None else num_workers,
-                        pin_memory=ctx.device.type == "cuda")
+                        num_workers=workers, pin_memory=ctx.device.type == "cuda")
     steps_per_epoch = len(loader)
     if steps_per_epoch == 0:
         raise BenchmarkError(f"the training split has {len(train_set)} requests, fewer than one global batch "
@@ -362,7 +364,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
             dev = {}
             if dev_set is not None and ctx.rank == 0:
                 dev = evaluate_dev(model, dev_subset(dev_set, config.dev_requests), seed, config.eval_batch_size,
-                                   ctx.device)
+                                   ctx.device, workers)
             record = EpochRecord(epoch + 1, means[0], means[1], means[2], lr, seconds,
                                  steps_per_epoch * config.global_batch_size / seconds, dev)
             history.append(record)

@@ -211,11 +211,12 @@ def test_training_scores_only_the_dev_subset(tmp_path, monkeypatch):
 
 def test_loader_workers_change_neither_the_weights_nor_the_run(tmp_path):
     spec, config = _setup("cnn", adamw_epochs=1)
-    data = split(32, "train")
+    data, dev = split(32, "train"), split(8, "dev")
     alone = spec.factory(config, 0)
-    train(alone, config.train, data, out_dir=tmp_path / "alone", seed=0)
+    first = train(alone, config.train, data, dev, out_dir=tmp_path / "alone", seed=0)
     workers = spec.factory(config, 0)
-    train(workers, config.train, data, out_dir=tmp_path / "workers", seed=0, num_workers=2)
+    second = train(workers, config.train, data, dev, out_dir=tmp_path / "workers", seed=0, num_workers=2)
     torch.testing.assert_close(alone.state_dict(), workers.state_dict(), rtol=0, atol=0)
+    assert first.history[0].dev == second.history[0].dev and first.history[0].dev  # dev scored by workers too
     again = spec.factory(config, 0)  # the finished run is found, not refused as another run's
-    assert train(again, config.train, data, out_dir=tmp_path / "alone", seed=0, num_workers=1).resumed_epochs == 1
+    assert train(again, config.train, data, dev, out_dir=tmp_path / "alone", seed=0, num_workers=1).resumed_epochs == 1
