@@ -10,7 +10,8 @@ do not depend on how many workers or machines ran the tasks.
 Two things must hold on every worker, and each task checks both before it starts (an error names the
 worker's host): the output folder is on storage the worker reaches at the same path (its view of
 ``.staging/plan.json`` is the client's), and it runs the same versions of SUMO, numpy, protobuf,
-Python and this package on the same architecture (otherwise the scenes could differ in their bytes).
+Python and this package (the same sources of ``benchmark/``) on the same architecture (otherwise the
+scenes could differ in their bytes).
 
 Dask is an optional extra (``pip install 'shifts-bench[cluster]'``); this module imports it only
 inside :func:`connect`.
@@ -39,12 +40,23 @@ def _versions() -> dict[str, str | None]:
     import google.protobuf
     import numpy
 
-    from benchmark.provenance import git_commit, package_version
+    from benchmark.provenance import package_version
     from benchmark.world.sumo_tools import sumo_version
 
-    return {"shifts-bench": package_version(), "git commit": git_commit(), "sumo": sumo_version(),
+    return {"shifts-bench": package_version(), "benchmark code": _code_digest(), "sumo": sumo_version(),
             "numpy": numpy.__version__, "protobuf": google.protobuf.__version__,
             "python": platform.python_version(), "machine": platform.machine()}
+
+
+def _code_digest() -> str:
+    """sha256 (12 hex digits) of the sources of the ``benchmark`` package this process imports from:
+    equal code whether installed or in a checkout, committed or not."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(f"{path.relative_to(root).as_posix()}\n".encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
 
 
 def worker_facts(staging: Path) -> dict[str, str | None]:
@@ -60,8 +72,6 @@ def worker_facts(staging: Path) -> dict[str, str | None]:
 def check_facts(expected: dict[str, str | None], found: dict[str, str | None], staging: Path, host: str) -> None:
     """Raise when a worker's :func:`worker_facts` differ from the client's.
 
-    The git commit is compared only when both sides run from a checkout (an installed package has none).
-
     Raises:
         BenchmarkError: naming the host and every difference.
     """
@@ -70,8 +80,7 @@ def check_facts(expected: dict[str, str | None], found: dict[str, str | None], s
         raise BenchmarkError(
             f"worker on {host} {seen} {staging / PLAN_FILE}: the output folder must be on storage every "
             "worker reaches at the same path as the client (a shared file system)")
-    differ = [f"{k} {found.get(k)} (client {v})" for k, v in expected.items()
-              if k != "plan" and found.get(k) != v and not (k == "git commit" and None in (v, found.get(k)))]
+    differ = [f"{k} {found.get(k)} (client {v})" for k, v in expected.items() if k != "plan" and found.get(k) != v]
     if differ:
         raise BenchmarkError(
             f"worker on {host} runs {', '.join(differ)}: every worker needs the client's versions for "

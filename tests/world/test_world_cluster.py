@@ -53,14 +53,15 @@ def test_a_worker_that_cannot_see_the_folder_is_refused(tmp_path: Path):
 
 
 def test_a_worker_with_other_versions_is_refused_naming_each_difference(tmp_path: Path):
-    client = {"sumo": "1.28.0", "numpy": "2.4.6", "git commit": "abc", "plan": "p"}
-    worker = {**client, "sumo": "1.27.1", "numpy": "2.3.0", "git commit": None}  # an installed copy: no commit
+    client = {"sumo": "1.28.0", "numpy": "2.4.6", "benchmark code": "abc", "plan": "p"}
+    worker = {**client, "sumo": "1.27.1", "numpy": "2.3.0"}
     with pytest.raises(BenchmarkError, match=r"worker on node7 runs sumo 1.27.1 \(client 1.28.0\), numpy 2.3.0 "
                                              r"\(client 2.4.6\): every worker needs the client's versions"):
         check_facts(client, worker, tmp_path, "node7")
-    check_facts(client, {**client, "git commit": None}, tmp_path, "node7")
-    with pytest.raises(BenchmarkError, match="git commit def"):
-        check_facts(client, {**client, "git commit": "def"}, tmp_path, "node7")
+    with pytest.raises(BenchmarkError, match=r"runs benchmark code def \(client abc\)"):
+        check_facts(client, {**client, "benchmark code": "def"}, tmp_path, "node7")
+    check_facts(client, dict(client), tmp_path, "node7")
+    assert worker_facts(tmp_path)["benchmark code"] == worker_facts(tmp_path / "x")["benchmark code"] != ""
 
 
 def test_an_unreachable_scheduler_is_named(tmp_path: Path):
