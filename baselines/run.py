@@ -107,7 +107,8 @@ def resolve_config(spec: BaselineSpec, preset: str | None, epochs: int | None) -
 
 def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.PathLike[str] | None = None,
                    datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
-                   seed: int = 0, runs_dir: str | os.PathLike[str] = "runs", progress: bool = False) -> TrainedBaseline:
+                   seed: int = 0, runs_dir: str | os.PathLike[str] = "runs", progress: bool = False,
+                   loader_workers: int | None = None) -> TrainedBaseline:
     """Train every member of a baseline, or load them when a finished run with the same fingerprint exists.
 
     Under ``torchrun`` every rank must call this; all ranks return the trained members.
@@ -123,6 +124,8 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         seed: run seed.
         runs_dir: root of the run folders.
         progress: rich progress bars.
+        loader_workers: DataLoader workers per rank (default: the preset's ``num_workers``); not part
+            of the fingerprint, as the weights do not depend on it.
     """
     spec = get_baseline(name)
     preset = preset or spec.default_preset
@@ -140,7 +143,7 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         model = spec.factory(config, seed + m)
         result = train(model, config.train, splits["train"], splits["dev"],
                        out_dir=run_dir / f"member-{m}", seed=seed + m, run_info={**run_info, "member": m},
-                       device=ctx.device, resume=True, progress=progress)
+                       device=ctx.device, resume=True, progress=progress, num_workers=loader_workers)
         model.load_state_dict(load_checkpoint(result.best_path, ctx.device)["model"])
         members.append(model)
         histories.append(result.history)
@@ -188,13 +191,14 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
                  datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
                  out: str | os.PathLike[str] | None = None, pb: bool = False, seed: int = 0,
                  runs_dir: str | os.PathLike[str] = "runs", team: str = "shifts-bench",
-                 batch_size: int = 256, progress: bool = False) -> RunResult | None:
+                 batch_size: int = 256, progress: bool = False, loader_workers: int | None = None) -> RunResult | None:
     """Train or reuse a baseline, predict dev and eval, write the eval submission, score both.
 
     Args:
         out: submission path (``.npz``); None writes nothing. ``pb`` also writes the Shifts protobuf
             form beside it (same stem, ``.pb``).
         team: the submission's ``team`` metadata.
+        loader_workers: DataLoader workers per rank in training, and of the dev and eval predictions.
         Others: as :func:`train_baseline`; ``datasets`` must then also hold ``"eval"``.
 
     Returns:
@@ -205,7 +209,7 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     if datasets is None and data_dir is None:
         data_dir = default_data_dir()
     trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
-                             seed=seed, runs_dir=runs_dir, progress=progress)
+                             seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers)
     if shutdown_distributed() != 0:  # training was the distributed part; rank 0 predicts alone
         return None
     splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster)
@@ -213,8 +217,9 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     metadata = {"team": team, "method": name, "preset": trained.preset, "seed": seed,
                 "training_seconds": round(trained.train_seconds, 3), "package_version": package_version(),
                 "description": trained.spec.description, "config": config_to_dict(trained.config)}
-    dev = predict_dataset(predictor, splits["dev"], batch_size=batch_size, metadata=metadata)
-    ev = predict_dataset(predictor, splits["eval"], batch_size=batch_size, metadata=metadata)
+    workers = loader_workers or 0
+    dev = predict_dataset(predictor, splits["dev"], batch_size=batch_size, num_workers=workers, metadata=metadata)
+    ev = predict_dataset(predictor, splits["eval"], batch_size=batch_size, num_workers=workers, metadata=metadata)
     path = None
     if out is not None:
         path = write_submission(ev, out, pb=pb)

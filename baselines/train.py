@@ -70,7 +70,7 @@ class TrainConfig:
     grad_clip_norm: float | None = 1.0  # metre-scale errors give large first gradients; None disables
     uncertainty_weight: float = 1.0  # factor of the RMSE(U, cNLL) term
     bf16: bool = True  # bf16 autocast, on CUDA only; CPU always runs float32
-    num_workers: int = 0  # DataLoader workers per rank
+    num_workers: int = 0  # DataLoader workers per rank; train(num_workers=...) overrides it for one run
     grouped_shuffle: bool = True  # keep a scene's requests together: each scene is read once per epoch
     eval_batch_size: int = 256
     dev_requests: int | None = None  # dev requests scored per epoch (evenly spaced, fixed); None: all of them
@@ -152,12 +152,14 @@ def _optimizer(kind: str, model: nn.Module, config: TrainConfig) -> torch.optim.
                               {"params": rest, "weight_decay": 0.0}], lr=config.adamw_lr)
 
 
-def evaluate_dev(model: nn.Module, dev_set: Any, seed: int, batch_size: int, device: torch.device) -> dict[str, float]:
+def evaluate_dev(model: nn.Module, dev_set: Any, seed: int, batch_size: int, device: torch.device,
+                 num_workers: int = 0) -> dict[str, float]:
     """Dev metrics of one model through the harness scorer: cNLL, its R-AUC, minADE, minFDE per subset
-    (see :func:`baselines.predict.summary_metrics`)."""
+    (see :func:`baselines.predict.summary_metrics`); ``num_workers`` DataLoader workers draw the rasters."""
     from baselines.predict import ModelPredictor, predict_dataset, score_split, summary_metrics
 
-    split = predict_dataset(ModelPredictor([model], seed=seed, device=device), dev_set, batch_size=batch_size)
+    split = predict_dataset(ModelPredictor([model], seed=seed, device=device), dev_set, batch_size=batch_size,
+                            num_workers=num_workers)
     return summary_metrics(score_split(split))
 
 
@@ -171,7 +173,7 @@ def dev_subset(dev_set: Any, requests: int | None) -> Any:
 def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | None = None, *,
           out_dir: str | os.PathLike[str], seed: int = 0, run_info: dict[str, Any] | None = None,
           device: str | torch.device = "cpu", resume: bool = True, progress: bool = False,
-          on_epoch_end: Callable[[EpochRecord], None] | None = None) -> TrainResult:
+          on_epoch_end: Callable[[EpochRecord], None] | None = None, num_workers: int | None = None) -> TrainResult:
     """Train ``model`` in place, checkpointing every epoch into ``out_dir``.
 
     Args:
@@ -186,6 +188,9 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         device: this rank's device (``init_distributed().device`` under torchrun).
         resume: continue from ``out_dir/last.pt`` when it exists; a finished run is returned as is.
         progress: show rich progress bars (rank 0 only).
+        num_workers: DataLoader workers of this rank (and of rank 0's dev evaluation) instead of
+            ``config.num_workers``. Not part of the run's identity: the batches, and so the weights, are
+            the same with any number, and a run resumes with another.
         on_epoch_end: called on every rank after each epoch's checkpoint is written.
 
     Raises:
@@ -195,7 +200,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
     ctx = context(device)
     out_dir = Path(out_dir)
     paths = (out_dir / "last.pt", out_dir / "best.pt")
-    sampler, loader = _loader(train_set, config, ctx, seed)
+    workers = config.num_workers if num_workers is None else num_workers
+    sampler, loader = _loader(train_set, config, ctx, seed, workers)
     identity = {"model_config": config_to_dict(model.config), "train_config": config_to_dict(config), "seed": seed,
                 "run": run_info or {}}
 
@@ -219,7 +225,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
             dev = {}
             if dev_set is not None and ctx.rank == 0:
                 dev = evaluate_dev(model, dev_subset(dev_set, config.dev_requests), seed, config.eval_batch_size,
-                                   ctx.device)
+                                   ctx.device, workers)
             record = EpochRecord(epoch + 1, means[0], means[1], means[2], lr, seconds,
                                  loop.steps_per_epoch * config.global_batch_size / seconds, dev)
             history.append(record)
@@ -256,14 +262,15 @@ class _Loop:
     bars: Any = None  # rich progress bars, on rank 0 with progress=True
 
 
-def _loader(train_set: Any, config: TrainConfig, ctx: DistributedContext, seed: int) -> tuple[RankSampler, DataLoader]:
-    """This rank's sampler and loader of ``global_batch_size / W`` requests per step."""
+def _loader(train_set: Any, config: TrainConfig, ctx: DistributedContext, seed: int,
+            workers: int) -> tuple[RankSampler, DataLoader]:
+    """This rank's sampler and loader of ``global_batch_size / W`` requests per step, ``workers`` processes."""
     if config.global_batch_size % ctx.world_size:
         raise BenchmarkError(f"global_batch_size {config.global_batch_size} does not split over {ctx.world_size} ranks")
     per_rank = config.global_batch_size // ctx.world_size
     sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle)
     loader = DataLoader(train_set, batch_size=per_rank, sampler=sampler, drop_last=True, collate_fn=collate,
-                        num_workers=config.num_workers, pin_memory=ctx.device.type == "cuda")
+                        num_workers=workers, pin_memory=ctx.device.type == "cuda")
     if len(loader) == 0:
         raise BenchmarkError(f"the training split has {len(train_set)} requests, fewer than one global batch "
                              f"of {config.global_batch_size}")
