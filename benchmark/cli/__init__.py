@@ -28,12 +28,12 @@ from benchmark.errors import BenchmarkError
 
 def _register_commands() -> None:
     # imported for their side effect of adding commands; none imports torch or SUMO at module level
-    from benchmark.cli import baselines, data, leaderboard, pipeline, scoring, world  # noqa: F401
+    from benchmark.cli import baselines, challenge, data, leaderboard, pipeline, scoring, world  # noqa: F401
 
 
 def main() -> None:
     """Entry point of the ``bench`` console script."""
-    from benchmark.report.optional import missing_module_error
+    from benchmark.optional import missing_module_error
 
     _register_commands()
     try:

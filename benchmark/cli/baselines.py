@@ -16,7 +16,7 @@ from rich.table import Table
 
 from benchmark.cli.common import app, list_app
 from benchmark.cli.render import print_whole, stdout_console
-from benchmark.report.optional import require
+from benchmark.optional import require
 
 
 def _console() -> Console:

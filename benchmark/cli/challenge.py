@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from benchmark.cli import app
+from benchmark.cli.common import app
 from benchmark.cli.render import print_whole, stdout_console
 
 challenge_app = typer.Typer(help="Run a challenge: publish scenes without futures or anything naming their shift, "

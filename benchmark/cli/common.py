@@ -39,7 +39,7 @@ def resolve_ground_truth(path: Path | None) -> Path:
     """
     if path is not None:
         return path
-    from benchmark.report.optional import require
+    from benchmark.optional import require
 
     # the simulated benchmark's code draws its maps with OpenCV; SUMO is needed on first use only
     require("sim", purpose="scoring without --ground-truth (against the embedded default benchmark)", modules=("cv2",))

@@ -79,7 +79,7 @@ def render(
 
     Needs the render extra of shifts-bench (a missing one is named with its pip command).
     """
-    from benchmark.report.optional import require
+    from benchmark.optional import require
 
     require("render", purpose="bench data render (OpenCV draws the raster)")
     import numpy as np

@@ -140,7 +140,7 @@ def report_command(
     Submissions that cannot be scored are listed on the page, not ranked. The page's figures need
     matplotlib, in the report extra of shifts-bench.
     """
-    from benchmark.report.optional import require
+    from benchmark.optional import require
     from benchmark.report.writers import write_report
 
     require("report", purpose="bench report (the page's figures)", modules=("matplotlib",))  # before any scoring

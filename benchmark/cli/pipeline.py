@@ -35,7 +35,7 @@ def reproduce_command(
     """
     if device not in ("cpu", "cuda"):
         raise typer.BadParameter(f"--device must be cpu or cuda; got {device!r}")
-    from benchmark.report.optional import require
+    from benchmark.optional import require
 
     require("torch", "sim", "report", purpose="bench reproduce (training, simulation and the report)")
     from baselines.reproduce import reproduce

@@ -32,7 +32,7 @@ def generate_command(
     Needs the sim extra of shifts-bench, and the cluster extra for --cluster (a missing one is named with
     its pip command).
     """
-    from benchmark.report.optional import require
+    from benchmark.optional import require
 
     if cluster is None:
         require("sim", purpose="bench data generate (the SUMO simulation)")

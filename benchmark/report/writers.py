@@ -25,7 +25,7 @@ from benchmark.io import atomic_write_text
 from benchmark.leaderboard.columns import COLUMNS, COMPACT_COLUMNS, Estimate
 from benchmark.leaderboard.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
 from benchmark.report.display import SUBSET_LABELS, fmt
-from benchmark.report.optional import require
+from benchmark.optional import require
 from benchmark.report.text import csv_text, markdown_text
 from benchmark.text import clean_text
 

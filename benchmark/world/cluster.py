@@ -132,7 +132,7 @@ def connect(address: str, staging: Path, timeout_s: float = 30.0) -> Iterator[tu
         MissingDependencyError: when the cluster extra is not installed.
         BenchmarkError: when the scheduler cannot be reached, or ``"auto"`` finds none configured.
     """
-    from benchmark.report.optional import require
+    from benchmark.optional import require
 
     require("cluster", purpose="generation on a cluster (--cluster)")
     import dask

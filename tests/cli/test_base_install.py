@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from benchmark.formats.synthetic import synthetic_arrays
-from benchmark.report.optional import EXTRAS
+from benchmark.optional import EXTRAS
 
 ROOT = Path(__file__).resolve().parents[2]
 OPTIONAL = ("matplotlib", "pyarrow", "fastparquet", "torch", "torchvision", "sumo", "sumolib", "libsumo", "cv2",
