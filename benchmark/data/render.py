@@ -8,7 +8,9 @@ polygons. Vehicles (the ego last) and pedestrians are filled boxes rotated by th
 over earlier ones; lanes are 1-pixel polylines; road polygons are one even-odd fill.
 
 A point maps to ``pixel = round_half_even(p / resolution + size / 2 - 0.5)`` and lands at
-``[channel, row = y, col = x]``. The official renderer asks OpenCV for ``LINE_AA``; OpenCV draws
+``[channel, row = y, col = x]``; points, velocities and accelerations go through the official float32
+arithmetic (:mod:`benchmark.data.float32_frame`), so boxes near a pixel edge and vector values are
+those of the official rasters bit for bit. The official renderer asks OpenCV for ``LINE_AA``; OpenCV draws
 anti-aliased only into 8-bit images and falls back to 8-connected drawing for the float32 maps, so
 the official rasters have hard edges. This module passes the same flags with integer vertices and
 reproduces them pixel for pixel; it only batches the work differently: one transform of all scene
@@ -29,10 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from benchmark.data import float32_frame
 from benchmark.data.arrays import NOW, PAST_STEPS, SceneArrays
 from benchmark.data.lights import crosswalk_availability, lane_availability
 from benchmark.data.lines import line8_pixels
-from benchmark.data.requests import AgentState, Request, rotate_to_agent
+from benchmark.data.requests import AgentState, Request
 
 VEHICLE_CHANNELS = ("vehicle_occupancy", "vehicle_velocity_x", "vehicle_velocity_y",
                     "vehicle_acceleration_x", "vehicle_acceleration_y", "vehicle_yaw")
@@ -157,7 +160,8 @@ class SceneRenderer:
         parts = [f["corners"].reshape(-1, 2) for f in self._vehicles + self._pedestrians]
         parts += [arrays.crosswalks.values, arrays.lanes.values, arrays.roads.values]
         sizes = [p.shape[0] for p in parts]
-        self._points = np.concatenate(parts, axis=0) if parts else np.zeros((0, 2))
+        points = np.concatenate(parts, axis=0) if parts else np.zeros((0, 2))
+        self._points = points.astype(np.float32)  # as the official renderer reads them
         starts = np.concatenate([[0], np.cumsum(sizes)])
         n_dyn = len(self._vehicles) + len(self._pedestrians)
         self._box_slices = [slice(starts[i], starts[i + 1]) for i in range(n_dyn)]
@@ -172,7 +176,7 @@ class SceneRenderer:
         self._segment_lane = np.repeat(np.arange(self._lanes.shape[0]), counts)
         # a circle around each segment, to skip far segments before rasterising (exact: the circle
         # test only drops segments that cannot reach the image)
-        a, b = self._points[self._segments], self._points[self._segments + 1]
+        a, b = points[self._segments], points[self._segments + 1]
         self._segment_mid = (a + b) / 2
         half_diagonal_m = config.resolution_m * (np.hypot(config.height_px, config.width_px) / 2 + 2)
         self._segment_reach = np.hypot(*(b - a).T) / 2 + half_diagonal_m
@@ -194,14 +198,12 @@ class SceneRenderer:
         return {"corners": _boxes(pos, yaw, dim), "values": values}
 
     def to_pixels(self, points: np.ndarray, state: AgentState) -> np.ndarray:
-        """Global points (n, 2) -> (n, 2) int32 pixel coordinates (x = column, y = row)."""
+        """Global points (n, 2) -> (n, 2) int32 pixel coordinates (x = column, y = row), rounded from
+        float32 as the official renderer does (:mod:`benchmark.data.float32_frame`)."""
         cfg = self.config
-        c, s = np.cos(state.heading), np.sin(state.heading)
-        d = points - state.position
-        px = np.empty_like(d)
-        px[:, 0] = (c * d[:, 0] + s * d[:, 1]) / cfg.resolution_m + (cfg.width_px / 2 - 0.5)
-        px[:, 1] = (-s * d[:, 0] + c * d[:, 1]) / cfg.resolution_m + (cfg.height_px / 2 - 0.5)
-        return np.rint(px).astype(np.int32)  # rint rounds half to even
+        frame = float32_frame.frame_matrix(state.position, state.heading)
+        matrix = float32_frame.raster_matrix(frame, cfg.resolution_m, cfg.width_px, cfg.height_px)
+        return float32_frame.to_pixels(matrix, np.asarray(points, dtype=np.float32))
 
     def _in_view(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Bounding boxes (n, 2) min/max in pixels that may touch the image (a pixel of margin)."""
@@ -226,6 +228,7 @@ class SceneRenderer:
         else:
             out[...] = 0.0
         aa = cv2.LINE_AA
+        agent_frame = float32_frame.frame_matrix(state.position, state.heading)
         px = self.to_pixels(self._points, state)
         label = np.zeros((cfg.height_px, cfg.width_px), dtype=np.int32)
         n_frames = cfg.num_frames
@@ -242,9 +245,9 @@ class SceneRenderer:
                 continue
             # one value row per box (agent-frame velocity and acceleration), then gathered per pixel
             table = frame["values"].copy()  # (n, 6) or (n, 3)
-            table[:, 1:3] = rotate_to_agent(table[:, 1:3], state.heading)
+            table[:, 1:3] = float32_frame.to_agent_vectors(agent_frame, table[:, 1:3])
             if k < n_frames:
-                table[:, 3:5] = rotate_to_agent(table[:, 3:5], state.heading)
+                table[:, 3:5] = float32_frame.to_agent_vectors(agent_frame, table[:, 3:5])
                 j = len(VEHICLE_CHANNELS) * k
             else:
                 j = ped0 + len(PEDESTRIAN_CHANNELS) * (k - n_frames)

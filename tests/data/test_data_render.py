@@ -1,10 +1,11 @@
 import math
+from fractions import Fraction
 
 import cv2
 import numpy as np
 import pytest
 
-from benchmark.data import RasterConfig, SceneRenderer, channel_names, latest_state, scene_to_arrays
+from benchmark.data import RasterConfig, SceneRenderer, channel_names, float32_frame, latest_state, scene_to_arrays
 from benchmark.data.lights import lane_availability
 from benchmark.data.requests import valid_request_mask
 from benchmark.data.synthetic import random_scene
@@ -45,19 +46,51 @@ def _reference_lane_availability(lane, states):
     return 0.0
 
 
+def _f32(value):
+    """The float32 nearest to the exact rational ``value`` (ties to the even one), as a Python float.
+
+    Rounding through the nearest float64 is right except when that float64 is exactly halfway between
+    two float32 values and the rational is not: then the rational's side decides.
+    """
+    exact = Fraction(value)
+    wide = float(exact)
+    near = float(np.float32(wide))
+    if wide == near or Fraction(wide) == exact:
+        return near
+    other = float(np.nextafter(np.float32(near), np.float32(math.copysign(math.inf, wide - near))))
+    if wide != (near + other) / 2:
+        return near
+    return max(near, other) if exact > Fraction(wide) else min(near, other)
+
+
+def _official_product(row, x, y):
+    """One row (m0, m1, m3) of the official float32 product with (x, y, 0, 1), accumulated in order with
+    fused multiply-adds: fl(fl(m1 y + fl(m0 x)) + m3), each rounding exact here (fractions)."""
+    m0, m1, m3 = (Fraction(v) for v in row)
+    x, y = Fraction(_f32(x)), Fraction(_f32(y))
+    return _f32(Fraction(_f32(m1 * y + Fraction(_f32(m0 * x)))) + m3)
+
+
 def _reference_raster(scene, track_id, size=128, res=1.0, history=0):
-    """The raster from its definition: per channel, per object, walking the protobuf scene."""
+    """The raster from its definition: per channel, per object, walking the protobuf scene.
+
+    Coordinates follow the official float32 arithmetic (Shifts ``utils/transform.py``): the frame
+    matrix rounded once to float32, the raster matrix its float32 product with the scale and the shift,
+    points and vectors through one float32 product each, pixels ``round(fl(p - 0.5))``.
+    """
     state = latest_state(scene_to_arrays(scene), track_id)
     (px0, py0), h = state.position, state.heading
+    c, s = math.cos(h), math.sin(h)
+    frame = [[_f32(c), _f32(s), _f32(-(c * px0 + s * py0))], [_f32(-s), _f32(c), _f32(s * px0 - c * py0)]]
+    k = Fraction(_f32(1 / res))
+    raster = [[_f32(k * Fraction(m)) for m in row[:2]] + [_f32(Fraction(_f32(k * Fraction(row[2]))) + Fraction(size, 2))]
+              for row in frame]
 
     def pix(x, y):
-        dx, dy = x - px0, y - py0
-        u = (math.cos(h) * dx + math.sin(h) * dy) / res + size / 2 - 0.5
-        v = (-math.sin(h) * dx + math.cos(h) * dy) / res + size / 2 - 0.5
-        return [int(np.round(u)), int(np.round(v))]
+        return [round(_f32(Fraction(_official_product(row, x, y)) - Fraction(1, 2))) for row in raster]
 
     def rot(x, y):
-        return math.cos(h) * x + math.sin(h) * y, -math.sin(h) * x + math.cos(h) * y
+        return tuple(_f32(Fraction(_official_product(row, x, y)) - Fraction(row[2])) for row in frame)
 
     def box(t, yaw):
         l, w = t.dimensions.x / 2, t.dimensions.y / 2
@@ -119,6 +152,38 @@ def _reference_raster(scene, track_id, size=128, res=1.0, history=0):
     if roads:
         cv2.fillPoly(m[7], roads, 1.0, lineType=cv2.LINE_AA)
     return fm
+
+
+def test_fused_multiply_add_rounds_once():
+    rng = np.random.default_rng(3)
+    a = (rng.normal(size=3000) * 1000).astype(np.float32)
+    b = rng.normal(size=3000).astype(np.float32)
+    c = np.concatenate([(rng.normal(size=1500) * 5000), -(a[1500:].astype(np.float64) * b[1500:])]).astype(np.float32)
+    # exact a b + c just below a float32 tie: rounding through float64 lands on the tie and goes up
+    a = np.append(a, np.float32(1 + 2.0**-23))
+    b = np.append(b, np.float32(2.0**-24 * (1 - 2.0**-23)))
+    c = np.append(c, np.float32(1 + 2.0**-23))
+    expected = [_f32(Fraction(float(x)) * Fraction(float(y)) + Fraction(float(z))) for x, y, z in zip(a, b, c)]
+    got = float32_frame.fma32(a, b, c)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, np.array(expected, dtype=np.float32))
+    assert got[-1] == np.float32(1 + 2.0**-23) != np.float32(a[-1].astype(np.float64) * b[-1] + c[-1])
+
+
+def test_vector_channels_carry_the_float32_spacing_of_the_frame():
+    # the official vectors are (R v + t) - t in float32: multiples of the float32 spacing near |t|
+    scene = random_scene(np.random.default_rng(4), "far", n_vehicles=12, n_lanes=5)  # near (1e4, 2e4) m
+    arrays = scene_to_arrays(scene)
+    track = int(arrays.request_track_ids[valid_request_mask(arrays)][0])
+    state = latest_state(arrays, track)
+    raster = SceneRenderer(arrays).render(state)
+    shift = np.abs(float32_frame.frame_matrix(state.position, state.heading)[:, 2])
+    assert np.spacing(shift.max()) >= 2.0**-10  # |t| of some 1e4 m
+    occupied = raster[0] > 0
+    for channel, row in ((1, 0), (2, 1), (3, 0), (4, 1)):  # velocity x, y, acceleration x, y
+        values = raster[channel][occupied].astype(np.float64)
+        assert np.all(np.mod(values, np.spacing(shift[row]) / 2) == 0), channel  # half: a binade below |t|
+    assert len(np.unique(raster[1][occupied])) > 3
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
