@@ -69,9 +69,11 @@ def test_rotation_equals_the_raster_of_the_rotated_frame_and_turns_the_future(se
         assert agree > 0.9 and 1 - agree < 0.6 * (1 - wrong), (name, agree, wrong)
     both = (out[0] > 0) & (redrawn[0] > 0)
     assert both.sum() > 20
-    for x, y in VECTOR_PAIRS[:2]:  # agent-frame vectors turned like the frame, where both have a vehicle
-        assert np.allclose(out[CHANNEL[x]][both], redrawn[CHANNEL[x]][both], atol=1e-4)
-        assert np.allclose(out[CHANNEL[y]][both], redrawn[CHANNEL[y]][both], atol=1e-4)
+    # agent-frame vectors turned like the frame, where both have a vehicle; each raster's vectors are
+    # float32 multiples of the spacing near the frame's translation (2**-9 m/s at 2e4 m), as the official ones
+    for x, y in VECTOR_PAIRS[:2]:
+        assert np.allclose(out[CHANNEL[x]][both], redrawn[CHANNEL[x]][both], atol=4e-3)
+        assert np.allclose(out[CHANNEL[y]][both], redrawn[CHANNEL[y]][both], atol=4e-3)
     yaw = CHANNEL["vehicle_yaw"]
     assert np.allclose(out[yaw][both], redrawn[yaw][both])  # the global yaw does not turn with the view
     direction, occupancy = CHANNEL["lane_direction"], CHANNEL["lane_occupancy"]
