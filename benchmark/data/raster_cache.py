@@ -2,9 +2,9 @@
 
 Size: N x C x H x W x 2 bytes (17 x 128 x 128 -> 557,056 bytes per request; 1 GB holds ~1,900
 requests). A JSON file beside it (``<path>.json``) records the key: the index's fingerprint, its
-requests and the raster config; a cache whose key differs is not used. Both files are written
-atomically (the array under a temporary name, renamed when complete). float16 keeps ~3 significant
-digits: channel values up to a few tens (speeds) round by at most ~0.02.
+requests, the raster config and the renderer's version; a cache whose key differs is not used. Both
+files are written atomically (the array under a temporary name, renamed when complete). float16 keeps
+~3 significant digits: channel values up to a few tens (speeds) round by at most ~0.02.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 
 from benchmark.data.errors import SceneError
 from benchmark.data.index import parallel_map
-from benchmark.data.render import RasterConfig, SceneRenderer
+from benchmark.data.render import RENDERER_VERSION, RasterConfig, SceneRenderer
 from benchmark.data.requests import latest_state
 from benchmark.data.scene_io import read_scene_arrays
 from benchmark.data.splits import RequestIndex
@@ -36,8 +36,10 @@ def cache_bytes(n: int, config: RasterConfig) -> int:
 
 
 def cache_key(index: RequestIndex, config: RasterConfig) -> str:
-    """sha256 of what the cached rasters depend on: the data fingerprint, the requests, the config."""
+    """sha256 of what the cached rasters depend on: the data fingerprint, the requests, the config and
+    the renderer's version."""
     digest = hashlib.sha256(index.fingerprint.encode())
+    digest.update(f"renderer {RENDERER_VERSION}".encode())
     digest.update(json.dumps(dataclasses.asdict(config), sort_keys=True).encode())
     digest.update(np.ascontiguousarray(index.request_scene_id.astype(str)).tobytes())
     digest.update(np.ascontiguousarray(index.track_id).tobytes())

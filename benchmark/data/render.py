@@ -44,6 +44,7 @@ MAP_CHANNELS = ("crosswalk_occupancy", "crosswalk_availability", "lane_availabil
                 "lane_occupancy", "lane_priority", "lane_speed_limit", "road_polygons")
 CHANNELS = VEHICLE_CHANNELS + PEDESTRIAN_CHANNELS + MAP_CHANNELS
 SPEED_LIMIT_SCALE = 15.0  # m/s; the speed-limit channel holds max_velocity / 15
+RENDERER_VERSION = 2  # raised whenever a raster's content changes: cached rasters of another are redrawn
 _BOX = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]]) * 0.5  # corner order of the official boxes
 
 
