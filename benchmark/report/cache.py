@@ -9,6 +9,10 @@ entry is a folder ``<cache>/<key>/`` with ``result.json`` (the evaluation record
 that a cached entry is shown without reading the submission again. All are written atomically and
 ``result.json`` last, so a folder without it is ignored and overwritten. Only NumPy writes them: the
 cache works on a plain install, without pyarrow.
+
+Runs may share a cache: :meth:`ScoreCache.get_or_score` scores a key in one process at a time (a
+``flock`` on ``<cache>/<key>/.lock``); a second run that wants the same entry waits for the first, says
+so, and reads the entry it wrote.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,13 +28,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark.io import atomic_path, atomic_write_text
+from benchmark.io import atomic_path, atomic_write_text, exclusive_lock
 from benchmark.provenance import SCHEMA_VERSION, package_version
 
 log = logging.getLogger(__name__)
 
 DEFAULT_CACHE_DIR = Path(".bench-cache")
 TABLE_FILE = "per_request.npz"
+LOCK_FILE = ".lock"  # in an entry's folder: held while that entry is scored
 _CHUNK = 1 << 20
 
 
@@ -158,3 +163,24 @@ class ScoreCache:
                 np.savez(tmp, **score.replicates)
         record = {"result": score.result, "metadata": score.metadata}
         atomic_write_text(folder / "result.json", json.dumps(record, indent=1, sort_keys=True, default=str))
+
+    def get_or_score(self, key: str, score: Callable[[], CachedScore]) -> CachedScore:
+        """The cached score for ``key``, or ``score()`` stored under it, one process per key at a time.
+
+        While a process scores ``key`` it holds the entry's lock; another process asking for the same key
+        waits (logging which process it waits for) and then finds the entry complete instead of scoring
+        it again. Other keys are not held up.
+
+        Raises:
+            whatever ``score`` raises (nothing is stored then, and the lock is released).
+        """
+        def waiting(holder: str) -> None:
+            log.warning("cache entry %s is being scored by %s; waiting for it", key[:12], holder)
+
+        with exclusive_lock(self._folder(key) / LOCK_FILE, on_wait=waiting):
+            hit = self.get(key)
+            if hit is not None:
+                return hit
+            scored = score()
+            self.put(key, scored)
+            return scored

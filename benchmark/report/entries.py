@@ -130,16 +130,21 @@ def score_submission(path: Path, submission_sha256: str, ground_truth: Any, grou
         ground_truth: a loaded ``GroundTruth``.
         ground_truth_sha256: hex sha256 of the ground-truth file (part of the cache key).
         config: its ``scoring_config()`` is passed to ``evaluate`` and is part of the key.
-        cache: where scored entries are kept; None scores without caching.
+        cache: where scored entries are kept (runs sharing it score each entry once); None scores
+            without caching.
 
     Raises:
         BenchmarkError: the file cannot be read or checked (an ``InvalidInputError`` lists every problem).
     """
+    if cache is None:
+        return _evaluate_file(path, ground_truth, config)
+    key = cache_key(submission_sha256, ground_truth_sha256, config.scoring_config())
+    return cache.get_or_score(key, lambda: _evaluate_file(path, ground_truth, config))
+
+
+def _evaluate_file(path: Path, ground_truth: Any, config: LeaderboardConfig) -> CachedScore:
     from benchmark.evaluate import evaluate
 
-    key = cache_key(submission_sha256, ground_truth_sha256, config.scoring_config())
-    if cache is not None and (hit := cache.get(key)) is not None:
-        return hit
     submission = _read_submission(path)
     options = config.scoring_config()
     result = evaluate(submission, ground_truth, n_resamples=options["n_resamples"], seed=options["seed"],
@@ -147,11 +152,8 @@ def score_submission(path: Path, submission_sha256: str, ground_truth: Any, grou
                       f_auc_intervals=tuple(options["f_auc_intervals"]), ood_interval=options["ood_interval"])
     replicates = {name: np.asarray(s.bootstrap.r_auc["cnll"].replicates) for name, s in result.subsets.items()
                   if s.bootstrap is not None}
-    score = CachedScore(result=result.to_json_dict(), metadata=json_safe(dict(submission.metadata)),
-                        per_request=_normalise_per_request(result.per_request), replicates=replicates or None)
-    if cache is not None:
-        cache.put(key, score)
-    return score
+    return CachedScore(result=result.to_json_dict(), metadata=json_safe(dict(submission.metadata)),
+                       per_request=_normalise_per_request(result.per_request), replicates=replicates or None)
 
 
 def _read_submission(path: Path) -> Any:

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import pickle
+
+import pandas as pd
 import pytest
 
 import benchmark.evaluate
 from benchmark.formats import save_ground_truth, save_submission
 from benchmark.leaderboard import LeaderboardConfig, leaderboard
+from benchmark.report.cache import CachedScore
 
 from lb_constructed import make_ground_truth, noisy_submission
 
@@ -80,3 +84,64 @@ def test_cached_replicates_are_kept_and_an_entry_without_them_gives_the_same_boa
     assert len(counted) == 2
     assert sorted(e.replicates is None for e in second.entries) == [False, True]
     assert second.to_json_dict()["tables"] == first.to_json_dict()["tables"]
+
+
+def test_a_run_waits_for_the_entry_another_run_is_scoring(tmp_path, caplog):
+    import subprocess
+    import sys
+    import time
+
+    from benchmark.report.cache import LOCK_FILE, ScoreCache
+
+    cache, key = ScoreCache(tmp_path / "cache"), "ab" * 32
+    first = CachedScore({"n": 1}, {"team": "first"}, pd.DataFrame({"scene_id": ["s"], "track_id": [1]}))
+    (tmp_path / "cache" / key).mkdir(parents=True)
+    # another process holds the entry's lock for two seconds, then stores its score and lets go
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import fcntl, pickle, sys, time\n"
+        "from benchmark.report.cache import ScoreCache\n"
+        f"f = open({str(tmp_path / 'cache' / key / LOCK_FILE)!r}, 'a+'); fcntl.flock(f, fcntl.LOCK_EX)\n"
+        "f.write('process 4242'); f.flush(); print('locked', flush=True); time.sleep(2)\n"
+        f"ScoreCache({str(tmp_path / 'cache')!r}).put({key!r}, pickle.loads(sys.stdin.buffer.read()))\n")],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=False, env=_env())
+    holder.stdin.write(pickle.dumps(first))
+    holder.stdin.close()
+    assert holder.stdout.readline().strip() == b"locked"
+    started = time.perf_counter()
+    with caplog.at_level("WARNING"):
+        got = cache.get_or_score(key, lambda: pytest.fail("the entry was scored twice"))
+    assert holder.wait() == 0
+    assert time.perf_counter() - started >= 1.5
+    assert got.metadata == {"team": "first"} and got.result == {"n": 1}
+    assert f"cache entry {key[:12]} is being scored by process 4242; waiting for it" in caplog.text
+
+
+def test_two_runs_at_once_share_the_cache_and_write_the_same_bytes(benchmark_files, tmp_path):
+    import subprocess
+    import sys
+
+    gt_path, folder = benchmark_files({"a.npz": (0.2, {}), "b.npz": (1.0, {}), "c.npz": (0.5, {})})
+    runs = [subprocess.Popen([sys.executable, "-m", "benchmark", "leaderboard", str(folder), "--ground-truth",
+                              str(gt_path), "--n-resamples", "50", "--cache-dir", str(tmp_path / "cache"),
+                              "--out", str(tmp_path / f"lb{i}")], cwd=tmp_path, env=_env(), text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE) for i in range(2)]
+    for run in runs:
+        _, stderr = run.communicate(timeout=300)
+        assert run.returncode == 0, stderr
+    outputs = [sorted((tmp_path / f"lb{i}").iterdir()) for i in range(2)]
+    assert [p.name for p in outputs[0]] == [p.name for p in outputs[1]] == ["leaderboard.csv", "leaderboard.json",
+                                                                            "leaderboard.md"]
+    for one, other in zip(*outputs):
+        assert one.read_bytes() == other.read_bytes(), one.name
+    entries = sorted(p for p in (tmp_path / "cache").iterdir())
+    assert len(entries) == 3
+    for entry in entries:  # each entry complete, no temporary file left
+        assert sorted(p.name for p in entry.iterdir()) == [".lock", "per_request.npz", "replicates.npz", "result.json"]
+
+
+def _env() -> dict[str, str]:
+    import os
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[2])
+    return {**os.environ, "COLUMNS": "320", "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
