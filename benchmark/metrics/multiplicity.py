@@ -39,7 +39,9 @@ Layout: positions are cut into blocks of ``span = rows * lanes`` consecutive pos
 the cache; within a block, position j (counted from the block's first) sits at row ``j % rows``, lane
 ``j // rows`` of a (rows, lanes) grid with the B count vectors innermost, so that a block's prefix sums
 are ``rows`` vectorised adds. A block is scored completely (counts gathered, prefix sums, R-AUC
-products, P read at the few positions that the runs and tie groups need) before the next one.
+products, P read at the few positions that the runs and tie groups need) before the next one. The count
+vectors of a batch share each pass over a block, so a batch is as wide as the arrays of the probed
+positions (``probes x B``) allow.
 """
 
 from __future__ import annotations
@@ -49,15 +51,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from benchmark.metrics._blas import add_product
 from benchmark.metrics._checks import MetricInputError, as_finite_vector
 from benchmark.metrics._ties import Ties, tie_positions, tie_r_auc, tie_sides, tie_wins
 from benchmark.metrics._workspace import Workspace
 from benchmark.metrics.harmonic import NTimesHarmonic, f_auc_of_runs
 
-_BLOCK_CELLS = 1 << 16  # positions x count vectors of one block: 256 KiB per int32 array, in cache
+_BLOCK_CELLS = 1 << 18  # positions x count vectors of one block: 1 MiB per int32 array, in cache
 _ROWS = 16  # rows of a block's grid: its prefix sums take this many vectorised adds
-_BATCH_CELLS = 1 << 22  # positions x count vectors that :func:`batch_size` aims at
-_MAX_BATCH = 16
+_BATCH_CELLS = 1 << 22  # probed positions x count vectors that :func:`batch_size` aims at
+_MAX_BATCH = 32  # wider batches gain little: the count table outgrows the cache
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,6 +72,8 @@ class CountsLayout:
     Attributes:
         n: number of requests N.
         table_size: entries of the count table (scenes for a scene bootstrap, N for per-request counts).
+        batch: how many count vectors to score at once (:func:`batch_size` of the probed positions); the
+            block grid is planned for it, any other number works too.
         order: (N,) descending stable argsort of U (position j holds request ``order[j]``).
         rows, lanes: grid of one block (module docstring); a block holds ``rows * lanes`` positions.
         cell_entry: (blocks, rows, lanes) intp count-table entry of each cell (``table_size`` for the
@@ -88,6 +93,7 @@ class CountsLayout:
 
     n: int
     table_size: int
+    batch: int
     order: np.ndarray
     rows: int
     lanes: int
@@ -128,9 +134,11 @@ def descending_order(uncertainty: np.ndarray) -> np.ndarray:
     return np.argsort(-np.asarray(uncertainty, dtype=np.float64), kind="stable")
 
 
-def batch_size(n: int) -> int:
-    """How many count vectors to give :func:`score_counts` at once for N requests (about 2**22 cells, at most 16)."""
-    return int(min(_MAX_BATCH, max(1, _BATCH_CELLS // max(n, 1))))
+def batch_size(probes: int) -> int:
+    """How many count vectors to score at once when P is read at ``probes`` positions (tie groups and runs
+    of acceptable requests): at most 32, and ``probes x B`` about 2**22 at most, which bounds the arrays
+    of the tie and F-beta corrections (several ``probes x B`` int64 and complex128 arrays per batch)."""
+    return int(min(_MAX_BATCH, max(1, _BATCH_CELLS // max(probes, 1))))
 
 
 def counts_layout(
@@ -168,10 +176,6 @@ def counts_layout(
     if f_errors is not None and beta2 != round(beta2):
         raise MetricInputError(f"f_beta ** 2 must be an integer for the multiplicity F-beta AUC; got {beta2!r}")
     order = descending_order(u)
-    rows = max(1, min(_ROWS, n))
-    lanes = max(1, min(_BLOCK_CELLS // (rows * batch_size(n)), -(-n // rows)))
-    span = rows * lanes
-    blocks = max(1, -(-n // span))
 
     def grid(values: np.ndarray, fill: float | int) -> np.ndarray:  # input order -> (blocks, rows, lanes)
         padded = np.concatenate([values[order], np.full(blocks * span - n, fill, dtype=values.dtype)])
@@ -192,6 +196,11 @@ def counts_layout(
         before_runs, last_runs = np.flatnonzero(edges == 1) - 1, np.flatnonzero(edges == -1) - 1
     tied, tie_group = tie_positions(u[order])
     positions = np.unique(np.concatenate([tied, before_runs[before_runs >= 0], last_runs]))
+    batch = batch_size(positions.shape[0])
+    rows = max(1, min(_ROWS, n))
+    lanes = max(1, min(_BLOCK_CELLS // (rows * batch), -(-n // rows)))
+    span = rows * lanes
+    blocks = max(1, -(-n // span))
     local = positions % span
 
     def probe(at: np.ndarray) -> np.ndarray:  # position -> probe; position -1 -> the extra probe P_{-1} = 0
@@ -210,6 +219,7 @@ def counts_layout(
     return CountsLayout(
         n=n,
         table_size=int(table_size),
+        batch=batch,
         order=order,
         rows=rows,
         lanes=lanes,
@@ -326,23 +336,25 @@ def _walk(layout: CountsLayout, table: np.ndarray, ws: Workspace) -> tuple[np.nd
     as_float = ws.array("as_float", c_flat.shape, np.float64) if n_weights else None
     probe_p = ws.array("probe_p", (layout.probe_cells.shape[0] + 1, b), dtype)
     probe_p[-1] = 0
+    totals = ws.array("totals", (lanes, b), dtype)
+    offsets = ws.array("offsets", (lanes, b), dtype)
     dots = np.zeros((n_weights, b))
     before = np.zeros(b, dtype=dtype)  # copies in the blocks before
     for k in range(layout.cell_entry.shape[0]):
         np.take(table, layout.cell_entry[k], axis=0, out=c, mode="clip")
-        totals = c.sum(axis=0, dtype=dtype)  # (lanes, B) copies in each lane of the block
-        offsets = np.cumsum(totals, axis=0, dtype=dtype)
+        np.sum(c, axis=0, dtype=dtype, out=totals)  # (lanes, B) copies in each lane of the block
+        np.cumsum(totals, axis=0, dtype=dtype, out=offsets)
         offsets -= totals
         offsets += before  # copies before each lane
         np.add(offsets, c[0], out=prefix[0])
         for r in range(1, rows):
             np.add(prefix[r - 1], c[r], out=prefix[r])
-        before = prefix[rows - 1, lanes - 1].copy()
+        np.copyto(before, prefix[rows - 1, lanes - 1])
         if n_weights:
             np.multiply(c_flat, p_flat, out=product)  # c_j P_j, exact
             as_float[...] = product
-            for w in range(n_weights):
-                dots[w] += np.einsum("nb,n->b", as_float, layout.cell_weights[w, k])
+            for w in range(n_weights):  # one product per weight: each row's rounding its own
+                add_product(layout.cell_weights[w:w + 1, k], as_float, dots[w:w + 1])  # sum_j w_j c_j P_j
         lo, hi = layout.probe_bounds[k], layout.probe_bounds[k + 1]
         if hi > lo:
             np.take(p_flat, layout.probe_cells[lo:hi], axis=0, out=probe_p[lo:hi], mode="clip")

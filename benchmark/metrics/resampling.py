@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from benchmark.metrics._blas import add_product
 from benchmark.metrics._checks import MetricInputError, as_finite_vector, as_vector
-from benchmark.metrics.multiplicity import CountScores, CountsLayout, Workspace, batch_size, counts_layout, score_many
+from benchmark.metrics.multiplicity import CountScores, CountsLayout, Workspace, counts_layout, score_many
 
 _BATCH_ELEMENTS = 1 << 21  # resamples x scenes per count matrix: bounds memory at about 16 MB
 
@@ -133,9 +134,9 @@ def replicates(
 ) -> tuple[np.ndarray, list[CountScores]]:
     """Statistics on every resample: (len(mean_values), n_resamples) means, and per layout its scores.
 
-    A mean is one product of the counts with the scene sums per batch of resamples (``numpy.einsum``,
-    single-threaded); the layouts' statistics are scored
-    :func:`~benchmark.metrics.multiplicity.batch_size` resamples at a time, split over ``workers``
+    A mean is one product of the counts with the scene sums per batch of resamples (in BLAS calls small
+    enough to stay on this thread, :mod:`benchmark.metrics._blas`); the layouts' statistics are scored at most the smallest
+    :attr:`~benchmark.metrics.multiplicity.CountsLayout.batch` resamples at a time, split over ``workers``
     threads (each with its own scratch memory); the result does not depend on ``workers``.
     """
 
@@ -144,10 +145,9 @@ def replicates(
 
     scene_size = np.bincount(codes, minlength=n_scenes).astype(np.float64)
     scene_sums = np.column_stack([per_scene(mean_values), scene_size]) if mean_values else scene_size[:, None]
-    scene_sums_t = np.ascontiguousarray(scene_sums.T)  # (m + 1, G)
     mean_reps = np.empty((len(mean_values), n_resamples))
     outputs = [_Scores(layout, n_resamples) for layout in layouts]
-    step = batch_size(codes.shape[0])
+    most = min((layout.batch for layout in layouts), default=1)
     local = threading.local()
 
     def score(counts: np.ndarray) -> list[CountScores]:
@@ -165,11 +165,10 @@ def replicates(
                     weights = np.empty(counts.shape)
                 batch = weights[:counts.shape[0]]
                 np.copyto(batch, counts)
-                # (B, m + 1): resampled sums, then request counts; einsum, not BLAS, whose threads keep
-                # spinning on the other core after each call
-                sums = np.einsum("bg,kg->bk", batch, scene_sums_t)
+                sums = add_product(batch, scene_sums, np.zeros((batch.shape[0], scene_sums.shape[1])))  # (B, m + 1)
                 mean_reps[:, done:stop] = (sums[:, :-1] / sums[:, -1:]).T
             if layouts:
+                step = -(-counts.shape[0] // -(-counts.shape[0] // most))  # parts of about equal size
                 firsts = range(0, counts.shape[0], step)
                 parts = [counts[i:i + step] for i in firsts]
                 scored = pool.map(score, parts) if workers > 1 and len(parts) > 1 else map(score, parts)

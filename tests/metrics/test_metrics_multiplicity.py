@@ -22,7 +22,7 @@ from benchmark.metrics import (
     sort_uncertainty,
 )
 from benchmark.metrics.harmonic import NTimesHarmonic
-from benchmark.metrics.multiplicity import Workspace, batch_size
+from benchmark.metrics.multiplicity import Workspace
 
 
 def duplicated_f_auc(errors, uncertainty, counts, threshold=1.0, beta=1.0):
@@ -80,7 +80,8 @@ def test_many_blocks_and_a_partial_batch():
     n, n_scenes = 40_000, 8_000
     scenes, errors, uncertainty, is_ood = inputs(rng, n, n_scenes, tied=True)
     counts = np.vstack(list(iter_resample_counts(n_scenes, 3, rng)))
-    assert counts.shape[0] < batch_size(n)
+    layout = counts_layout(uncertainty, scenes, n_scenes, errors=[errors], is_ood=is_ood, f_errors=errors)
+    assert counts.shape[0] < layout.batch and layout.cell_entry.shape[0] > 1  # several blocks, one partial batch
     check_against_duplicates(scenes, errors, uncertainty, is_ood, counts)
 
 
