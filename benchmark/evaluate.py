@@ -229,7 +229,8 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
     errors = {m: v for m, v in sub_values.items() if metrics.LOWER_IS_BETTER[m]}
     r_aucs = metrics.r_auc_many(errors, order=order)
     with_ood = name == "full" and 0 < is_ood.sum() < is_ood.size
-    boot = _bootstrap(sub_values, u, scene_index, is_ood[mask] if with_ood and config.ood_interval else None, config)
+    boot = _bootstrap(sub_values, u, order, scene_index, is_ood[mask] if with_ood and config.ood_interval else None,
+                      config)
     intervals = _intervals(boot)
     retention = metrics.official_retention_order(u) if config.f_metrics else None  # shared by every F-beta
     summaries = {}
@@ -260,7 +261,7 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
     return SubsetResult(name, n, int(scene_index.max()) + 1, summaries, ood, intervals.get(("", "ood_roc_auc")), boot)
 
 
-def _bootstrap(values, u, scene_index, is_ood, config) -> metrics.SceneBootstrapResult | None:
+def _bootstrap(values, u, order, scene_index, is_ood, config) -> metrics.SceneBootstrapResult | None:
     """The scene bootstrap of every mean and of the configured R-AUCs, F-beta AUCs and OOD ROC-AUC."""
     if config.n_resamples == 0:
         return None
@@ -276,6 +277,7 @@ def _bootstrap(values, u, scene_index, is_ood, config) -> metrics.SceneBootstrap
         n_resamples=config.n_resamples,
         confidence=config.confidence,
         seed=config.seed,
+        order=order,
     )
 
 

@@ -26,7 +26,7 @@ from benchmark.metrics._checks import MetricInputError, as_finite_vector
 from benchmark.metrics.fbeta import f_beta_retention
 from benchmark.metrics.multiplicity import counts_layout
 from benchmark.metrics.ood import ood_roc_auc
-from benchmark.metrics.ranking import sort_uncertainty
+from benchmark.metrics.ranking import UncertaintyOrder, sort_uncertainty
 from benchmark.metrics.resampling import replicates, scene_codes
 from benchmark.metrics.retention import r_auc
 
@@ -129,6 +129,7 @@ def scene_bootstrap(
     confidence: float = 0.95,
     seed: int | np.random.Generator = 0,
     workers: int = 1,
+    order: UncertaintyOrder | None = None,
 ) -> SceneBootstrapResult:
     """Scene-bootstrap intervals of means, and of R-AUCs, F-beta AUCs and the OOD ROC-AUC under one U.
 
@@ -147,7 +148,9 @@ def scene_bootstrap(
         confidence: interval coverage in (0, 1).
         seed: an integer seed (recorded in the result) or a ``numpy.random.Generator`` (consumed).
         workers: threads sharing the resamples of the R-AUCs, F-beta AUCs and ROC-AUC; the result does not
-            depend on it. Their scoring is many small NumPy calls, so a second thread gains little.
+            depend on it.
+        order: :func:`~benchmark.metrics.sort_uncertainty` of ``uncertainty`` when the caller has it (the
+            observed R-AUCs and ROC-AUC use it instead of sorting U again).
 
     Returns:
         A :class:`SceneBootstrapResult`; the same seed and inputs give the same result.
@@ -180,7 +183,8 @@ def scene_bootstrap(
     mean_out = {
         name: _estimate(float(np.mean(v)), mean_reps[i], confidence) for i, (name, v) in enumerate(mean_items.items())
     }
-    order = sort_uncertainty(u) if rauc_items or is_ood is not None else None
+    if order is None and (rauc_items or is_ood is not None):
+        order = sort_uncertainty(u)
     rauc_out = {
         name: _estimate(r_auc(e, order=order), scores[0].r_auc[i], confidence)
         for i, (name, e) in enumerate(rauc_items.items())
