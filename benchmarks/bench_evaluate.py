@@ -1,14 +1,18 @@
 """Wall time and peak memory of ``bench evaluate`` end to end, and of loading a ``.pb`` submission.
 
 Makes a synthetic submission of 500,000 requests (K = 5, about 40,000 scenes) and its ground truth
-(with is_ood) as ``.npz`` in a temporary folder, then runs, each as a fresh process:
+(with is_ood) as ``.npz`` in a temporary folder, the ground truth also as ``.pb``, then runs, each as a
+fresh process:
 
-1. ``python -m benchmark evaluate SUB.npz --ground-truth GT.npz --json OUT.json`` (start-up, load,
-   validate, score, scene-bootstrap intervals, write JSON);
+1. ``python -m benchmark evaluate SUB.npz --ground-truth GT.pb --json OUT.json`` (start-up, load,
+   validate, score, scene-bootstrap intervals of the three subsets, write JSON), and the same with
+   ``--resamples 0`` (no intervals) as the reference run: the ratio of the two is the price of the
+   intervals;
 2. loading the same submission converted to ``.pb`` (``load_submission``), and, for comparison,
    writing it.
 
-Prints the figures; targets for step 1 are 20 s and 4 GiB. Run from the repository root::
+Prints the figures; targets for step 1 are 10 s (with intervals) and 4 GiB. Run from the repository
+root::
 
     PYTHONPATH=. python benchmarks/bench_evaluate.py [--requests 500000] [--modes 5] [--scenes 40000] [--workers 1]
 """
@@ -90,23 +94,28 @@ def main() -> None:
         print(f"submission + ground truth npz: {mb:.0f} MiB")
 
         print(f"load average before: {' '.join(f'{x:.1f}' for x in os.getloadavg())} on {os.cpu_count()} CPUs")
-        out, pb = folder / "result.json", folder / "sub.pb"
+        out, pb, gt_pb = folder / "result.json", folder / "sub.pb", folder / "gt.pb"
+        subprocess.run(_call(f"convert({str(gt)!r}, {str(gt_pb)!r})"), check=True)
+        evaluate = [python, "-m", "benchmark", "evaluate", str(sub), "--ground-truth", str(gt_pb), "--json", str(out),
+                    "--workers", str(args.workers)]
         steps = [
             ("bench --help (start-up)", [python, "-m", "benchmark", "--help"]),
-            (
-                "bench evaluate (end to end)",
-                [python, "-m", "benchmark", "evaluate", str(sub), "--ground-truth", str(gt), "--json", str(out),
-                 "--workers", str(args.workers)],
-            ),
+            ("bench evaluate --resamples 0", [*evaluate, "--resamples", "0"]),
+            ("bench evaluate (end to end)", evaluate),
             ("convert npz -> pb (load + write)", _call(f"convert({str(sub)!r}, {str(pb)!r})")),
             ("load_submission(.pb)", _call(f"load_submission({str(pb)!r})")),
             ("load_submission(.npz)", _call(f"load_submission({str(sub)!r})")),
         ]
+        walls = {}
         for label, command in steps:
             wall, cpu, peak, err = measured(command)
+            walls[label] = wall, cpu
             print(f"{label:34s} wall {wall:6.2f} s  cpu {cpu:6.2f} s  peak {peak:5.2f} GiB")
-            if label.startswith("bench evaluate"):
-                print(f"{'':34s} (targets: 20 s, 4 GiB){'  stderr: ' + err.strip() if err.strip() else ''}")
+            if label == "bench evaluate (end to end)":
+                (w0, c0), (w1, c1) = walls["bench evaluate --resamples 0"], walls[label]
+                print(f"{'':34s} with / without intervals: wall {w1 / w0:.2f}x, cpu {c1 / c0:.2f}x; "
+                      f"intervals {w1 - w0:.2f} s of wall")
+                print(f"{'':34s} (targets: 10 s, 4 GiB){'  stderr: ' + err.strip() if err.strip() else ''}")
         print(f"pb file: {pb.stat().st_size / 2**20:.0f} MiB")
         print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
