@@ -104,7 +104,7 @@ def test_leaderboard_cache_needs_no_pyarrow(base):
     d, run = base
     assert run(*WORKS["leaderboard"]).returncode == 0
     (entry,) = (d / "c").iterdir()
-    assert sorted(p.name for p in entry.iterdir()) == ["per_request.npz", "replicates.npz", "result.json"]
+    assert sorted(p.name for p in entry.iterdir()) == [".lock", "per_request.npz", "replicates.npz", "result.json"]
     again = run(*WORKS["leaderboard"])  # read back from the cache
     assert again.returncode == 0 and (d / "lb" / "leaderboard.json").is_file()
 
