@@ -135,23 +135,25 @@ def score_submission(path: Path, submission_sha256: str, ground_truth: Any, grou
         ground_truth: a loaded ``GroundTruth``.
         ground_truth_sha256: hex sha256 of the ground-truth file (part of the cache key).
         config: its ``scoring_config()`` is passed to ``evaluate`` and is part of the key.
-        cache: where scored entries are kept; None scores without caching.
+        cache: where scored entries are kept (runs sharing it score each entry once); None scores
+            without caching.
 
     Raises:
         BenchmarkError: the file cannot be read or checked (an ``InvalidInputError`` lists every problem).
     """
+    if cache is None:
+        return _evaluate_file(path, ground_truth, config)
     key = cache_key(submission_sha256, ground_truth_sha256, config.scoring_config())
-    if cache is not None and (hit := cache.get(key)) is not None:
-        return hit
+    return cache.get_or_score(key, lambda: _evaluate_file(path, ground_truth, config))
+
+
+def _evaluate_file(path: Path, ground_truth: Any, config: LeaderboardConfig) -> CachedScore:
     submission = _read_submission(path)
     result = evaluation.evaluate(submission, ground_truth, **config.scoring_config())
     replicates = {name: np.asarray(s.bootstrap.r_auc[RANKED_METRIC].replicates) for name, s in result.subsets.items()
                   if s.bootstrap is not None}
-    score = CachedScore(result=result.without_replicates(), metadata=json_safe(dict(submission.metadata)),
-                        replicates=replicates or None)
-    if cache is not None:
-        cache.put(key, score)
-    return score
+    return CachedScore(result=result.without_replicates(), metadata=json_safe(dict(submission.metadata)),
+                       replicates=replicates or None)
 
 
 def _read_submission(path: Path) -> Any:
