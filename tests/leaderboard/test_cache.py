@@ -108,6 +108,7 @@ def test_cached_entry_reads_back_the_same_evaluation(benchmark_files, tmp_path):
 def test_a_run_waits_for_the_entry_another_run_is_scoring(benchmark_files, tmp_path, caplog):
     import subprocess
     import sys
+    import threading
     import time
 
     from benchmark.leaderboard.cache import LOCK_FILE, ScoreCache
@@ -127,14 +128,17 @@ def test_a_run_waits_for_the_entry_another_run_is_scoring(benchmark_files, tmp_p
         "f.write('process 4242'); f.flush(); print('locked', flush=True); time.sleep(2)\n"
         f"ScoreCache({str(tmp_path / 'cache')!r}).put({key!r}, pickle.loads(sys.stdin.buffer.read()))\n")],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=False, env=_env())
-    holder.stdin.write(pickle.dumps(first))
-    holder.stdin.close()
+    # the pickled entry is larger than a pipe holds: the holder reads it only after its sleep
+    feeder = threading.Thread(target=lambda: (holder.stdin.write(pickle.dumps(first)), holder.stdin.close()))
+    feeder.start()
     assert holder.stdout.readline().strip() == b"locked"
     started = time.perf_counter()
     with caplog.at_level("WARNING"):
         got = cache.get_or_score(key, lambda: pytest.fail("the entry was scored twice"))
+    waited = time.perf_counter() - started
+    feeder.join()
     assert holder.wait() == 0
-    assert time.perf_counter() - started >= 1.5
+    assert waited >= 1.5
     assert got.metadata == first.metadata and got.result.to_json_dict() == first.result.to_json_dict()
     assert f"cache entry {key[:12]} is being scored by process 4242; waiting for it" in caplog.text
 
