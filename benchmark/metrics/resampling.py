@@ -135,9 +135,10 @@ def replicates(
     """Statistics on every resample: (len(mean_values), n_resamples) means, and per layout its scores.
 
     A mean is one product of the counts with the scene sums per batch of resamples (in BLAS calls small
-    enough to stay on this thread, :mod:`benchmark.metrics._blas`); the layouts' statistics are scored at most the smallest
-    :attr:`~benchmark.metrics.multiplicity.CountsLayout.batch` resamples at a time, split over ``workers``
-    threads (each with its own scratch memory); the result does not depend on ``workers``.
+    enough to stay on this thread, :mod:`benchmark.metrics._blas`); the layouts' statistics are scored
+    at most the smallest :attr:`~benchmark.metrics.multiplicity.CountsLayout.batch` resamples at a time,
+    split over ``workers`` threads (each with its own scratch memory); the result does not depend on
+    ``workers``.
     """
 
     def per_scene(values: Sequence[np.ndarray]) -> np.ndarray:  # (G, len(values)) sums over each scene

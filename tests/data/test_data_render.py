@@ -83,7 +83,8 @@ def _reference_raster(scene, track_id, size=128, res=1.0, history=0):
     c, s = math.cos(h), math.sin(h)
     frame = [[_f32(c), _f32(s), _f32(-(c * px0 + s * py0))], [_f32(-s), _f32(c), _f32(s * px0 - c * py0)]]
     k = Fraction(_f32(1 / res))
-    raster = [[_f32(k * Fraction(m)) for m in row[:2]] + [_f32(Fraction(_f32(k * Fraction(row[2]))) + Fraction(size, 2))]
+    shift = Fraction(size, 2)
+    raster = [[_f32(k * Fraction(m)) for m in row[:2]] + [_f32(Fraction(_f32(k * Fraction(row[2]))) + shift)]
               for row in frame]
 
     def pix(x, y):
