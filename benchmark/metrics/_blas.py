@@ -16,8 +16,9 @@ _MOST_PRODUCTS = 1 << 16  # multiply-adds of one BLAS call: OpenBLAS 0.3 threads
 def add_product(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
     """``out += a @ b`` for float64 (m, k) ``a`` and (k, n) ``b``, the k axis cut into chunks.
 
-    The chunks are added to ``out`` in order, so the result does not depend on how many cores the
-    machine has.
+    Each chunk has at most ``_MOST_PRODUCTS`` multiply-adds (or one column of ``a``), so its call stays
+    on this thread, and the chunks are added to ``out`` in order: the result does not depend on how many
+    cores the machine has.
     """
     m, k = a.shape
     n = b.shape[1]
