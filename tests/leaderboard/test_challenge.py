@@ -293,7 +293,9 @@ def test_rasters_of_the_public_copy_differ_only_in_the_raw_yaw(dataset, tmp_path
     for i in range(public.index.n):
         a = public.item(i)
         b = full.item(row[(a["scene_id"], a["track_id"])])
-        differ = ~np.isclose(a["raster"], b["raster"], atol=1e-4)
+        # the official float32 arithmetic rounds agent-frame vectors to the float32 spacing of the map
+        # coordinates, which the copy moves: up to 2e-3 at 2e4 m
+        differ = ~np.isclose(a["raster"], b["raster"], atol=4e-3)
         assert differ[yaw].any() or not b["raster"][yaw].any()  # the raw global yaw turns with the scene
         differ[yaw] = False
         changed, total = changed + int(differ.sum()), total + differ.size
