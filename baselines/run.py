@@ -76,6 +76,7 @@ class TrainedBaseline:
         train_seconds: total training time of all members, earlier interrupted runs included.
         reused: every member came from a finished checkpoint; nothing was trained now.
         history: per member, its epoch records.
+        best_epochs: per member, the 1-based epoch its ``best.pt`` (the loaded weights) holds.
     """
 
     spec: BaselineSpec
@@ -87,6 +88,7 @@ class TrainedBaseline:
     train_seconds: float = 0.0
     reused: bool = False
     history: list[list[EpochRecord]] = field(default_factory=list)
+    best_epochs: list[int] = field(default_factory=list)
 
     def predictor(self, device: str | torch.device = "cpu") -> Predictor:
         """The predictor of the trained members (RIP when there are several)."""
@@ -138,7 +140,7 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
                 "data": data_fingerprint(splits["train"])}
     key = hashlib.sha256(json.dumps(run_info, sort_keys=True).encode()).hexdigest()[:12]
     run_dir = Path(runs_dir) / name / f"{preset}-seed{seed}-{key}"
-    members, histories, seconds, reused = [], [], 0.0, True
+    members, histories, best_epochs, seconds, reused = [], [], [], 0.0, True
     for m in range(config.ensemble.size):
         model = spec.factory(config, seed + m)
         result = train(model, config.train, splits["train"], splits["dev"],
@@ -147,9 +149,10 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         model.load_state_dict(load_checkpoint(result.best_path, ctx.device)["model"])
         members.append(model)
         histories.append(result.history)
+        best_epochs.append(result.best_epoch)
         seconds += result.train_seconds
         reused &= result.resumed_epochs == config.train.epochs
-    return TrainedBaseline(spec, preset, config, seed, members, run_dir, seconds, reused, histories)
+    return TrainedBaseline(spec, preset, config, seed, members, run_dir, seconds, reused, histories, best_epochs)
 
 
 def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...],

@@ -116,13 +116,10 @@ def train_baseline(
         return
     from baselines.train import selection_score
 
-    for m, history in enumerate(trained.history):
-        select_by = trained.config.train.select_by
-        # the rule train() chose best.pt by (the first epoch of the lowest score)
-        best = min(history, key=lambda r: selection_score(r.dev, select_by, r.loss), default=None)
-        if best is not None:
-            console.print(f"member {m}: {len(history)} epochs, best epoch {best.epoch} "
-                          f"(dev {select_by} {selection_score(best.dev, select_by, best.loss):.3f})")
+    for m, (history, best_epoch) in enumerate(zip(trained.history, trained.best_epochs)):
+        best, select_by = history[best_epoch - 1], trained.config.train.select_by  # the epoch best.pt holds
+        console.print(f"member {m}: {len(history)} epochs, best epoch {best_epoch} "
+                      f"(dev {select_by} {selection_score(best.dev, select_by, best.loss):.3f})")
     console.print(f"checkpoints in {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
 
 
