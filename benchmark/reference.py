@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +65,22 @@ def ground_truth_fingerprint(gt: GroundTruth) -> str:
     return digest.hexdigest()
 
 
+def reference_record(gt: GroundTruth, files: Mapping[str, Path], label: Callable[[str, dict], str]) -> dict[str, Any]:
+    """The record of ``files`` (name -> submission path) scored against ``gt`` without bootstrap, in
+    the layout of ``docs/reference_scores.json``; ``label(name, metadata)`` names each entry."""
+    from benchmark.evaluate import evaluate
+    from benchmark.formats import load_submission
+
+    entries = {}
+    for name, path in files.items():
+        result = evaluate(load_submission(path, ground_truth=gt), gt, n_resamples=0)
+        entries[name] = {"label": label(name, dict(result.submission_metadata)), **reference_figures(result)}
+    return {"schema_version": SCHEMA_VERSION,
+            "ground_truth": {"preset": "default", "seed": 0, "split": "eval", "requests": len(gt.scene_id),
+                             "sha256": ground_truth_fingerprint(gt)},
+            "entries": entries}
+
+
 def read_reference(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The recorded figures (``{"schema_version", "ground_truth", "entries": {file: {figure: value}}}``)."""
     doc = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -107,4 +124,4 @@ def markdown_table(entries: dict[str, dict[str, float]], labels: dict[str, str])
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["FIGURES", "differences", "ground_truth_fingerprint", "markdown_table", "read_reference", "reference_figures"]
+__all__ = ["FIGURES", "differences", "reference_record", "ground_truth_fingerprint", "markdown_table", "read_reference", "reference_figures"]

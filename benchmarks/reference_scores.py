@@ -16,11 +16,9 @@ import json
 import sys
 from pathlib import Path
 
-from benchmark.evaluate import evaluate
-from benchmark.formats import load_ground_truth, load_submission
+from benchmark.formats import load_ground_truth
 from benchmark.io import atomic_write_text
-from benchmark.reference import (SCHEMA_VERSION, differences, ground_truth_fingerprint, markdown_table, read_reference,
-                                 reference_figures)
+from benchmark.reference import differences, markdown_table, read_reference, reference_record
 from benchmark.world.default import default_ground_truth
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,18 +39,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--submissions", type=Path, default=ROOT / "submissions")
     args = parser.parse_args(argv)
 
-    gt_path = default_ground_truth("default", "eval")
-    gt = load_ground_truth(gt_path)
+    gt = load_ground_truth(default_ground_truth("default", "eval"))
     files = sorted(args.submissions.glob("*.npz"), key=lambda p: (ORDER.index(p.name) if p.name in ORDER else 99, p.name))
-    entries = {}
-    for path in files:
-        result = evaluate(load_submission(path, ground_truth=gt), gt, n_resamples=0)
-        entries[path.name] = {"label": label(path.name, dict(result.submission_metadata)),
-                              **reference_figures(result)}
-    doc = {"schema_version": SCHEMA_VERSION,
-           "ground_truth": {"preset": "default", "seed": 0, "split": "eval", "requests": len(gt.scene_id),
-                            "sha256": ground_truth_fingerprint(gt)},
-           "entries": entries}
+    doc = reference_record(gt, {p.name: p for p in files}, label)
+    entries = doc["entries"]
     print(markdown_table(entries, {k: v["label"] for k, v in entries.items()}), end="")
     if args.write:
         atomic_write_text(RECORD, json.dumps(doc, indent=1) + "\n")

@@ -13,10 +13,7 @@ from pathlib import Path
 import pytest
 
 from benchmark.data import ground_truth_for
-from benchmark.evaluate import evaluate
-from benchmark.formats import load_submission
-from benchmark.reference import (differences, ground_truth_fingerprint, markdown_table, read_reference,
-                                 reference_figures)
+from benchmark.reference import differences, markdown_table, read_reference, reference_record
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORD = ROOT / "docs" / "reference_scores.json"
@@ -39,12 +36,7 @@ def test_every_committed_entry_is_recorded_and_the_docs_show_the_record():
 
 
 def test_committed_entries_score_the_recorded_figures(default_eval_ground_truth):
-    gt = default_eval_ground_truth
     record = read_reference(RECORD)
-    found = {"ground_truth": {**record["ground_truth"], "requests": len(gt.scene_id),
-                              "sha256": ground_truth_fingerprint(gt)},
-             "entries": {}}
-    for name, recorded in record["entries"].items():
-        result = evaluate(load_submission(ROOT / "submissions" / name, ground_truth=gt), gt, n_resamples=0)
-        found["entries"][name] = {"label": recorded["label"], **reference_figures(result)}
+    files = {name: ROOT / "submissions" / name for name in record["entries"]}
+    found = reference_record(default_eval_ground_truth, files, lambda name, _: record["entries"][name]["label"])
     assert differences(record, json.loads(json.dumps(found))) == []

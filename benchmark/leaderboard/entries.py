@@ -103,8 +103,6 @@ class _Rejection:
     reasons: tuple[str, ...]
 
 
-
-
 @dataclass(frozen=True)
 class GroundTruthInfo:
     """What identifies the ground truth every entry was scored against."""
