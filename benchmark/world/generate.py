@@ -1,4 +1,4 @@
-"""Generating the simulated benchmark: plan, parallel runs, deterministic assembly, manifest.
+"""Generating the simulated benchmark: the plan, the runs in parallel, then the assembly (:mod:`benchmark.world.assemble`).
 
 Layout written under the root (the Shifts layout, readable by the official tools)::
 
@@ -21,10 +21,8 @@ import json
 import logging
 import multiprocessing
 import os
-import platform
 import shutil
 import time
-from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from dataclasses import asdict
@@ -32,12 +30,11 @@ from pathlib import Path
 
 from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_write_text, exclusive_lock
-from benchmark.provenance import provenance
-from benchmark.world.ladder import LADDER_DIR, LADDER_FILE, LADDER_SCHEMA_VERSION, LEVELS, ladder_plan
+from benchmark.world.assemble import assemble_folder, assemble_ladder, assemble_splits, build_manifest, ladder_section
+from benchmark.world.ladder import LADDER_DIR, LADDER_FILE, ladder_plan
 from benchmark.world.presets import DATA_VERSION, SPLITS, Preset, preset as get_preset
 from benchmark.world.progress import ProgressFn, rich_progress
-from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_district, read_district, read_index
-from benchmark.world.sumo_tools import sumo_version
+from benchmark.world.runs import RunSpec, derive_seed, execute_run, prepare_district, read_district
 
 log = logging.getLogger(__name__)
 
@@ -70,70 +67,6 @@ def _check_plan(staging: Path, p: Preset, seed: int) -> None:
             )
     else:
         atomic_write_text(plan_file, json.dumps(plan, indent=1) + "\n")
-
-
-def _link_or_copy(src: Path, dst: Path) -> None:
-    try:
-        os.link(src, dst)
-    except OSError:
-        shutil.copyfile(src, dst)
-
-
-def _assemble_folder(staging: Path, specs: list[RunSpec], pb_dir: Path, tags_file: Path,
-                     shard_size: int) -> dict[str, object]:
-    """Write one scene folder and its tags file from the committed runs ``specs``; returns its counts."""
-    entries = []
-    for spec in specs:
-        run_dir = staging / "runs" / spec.key
-        entries += [(e, run_dir) for e in read_index(run_dir)]
-    entries.sort(key=lambda er: str(er[0]["id"]))
-    partial = pb_dir.with_name(pb_dir.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    partial.mkdir(parents=True)
-    lines = []
-    per_track: Counter[str] = Counter()
-    per_track_requests: Counter[str] = Counter()
-    for i, (e, run_dir) in enumerate(entries):
-        shard = partial / f"{i // shard_size:03d}"
-        if i % shard_size == 0:
-            shard.mkdir()
-        _link_or_copy(run_dir / "scenes" / f"{e['id']}.pb", shard / f"{e['id']}.pb")
-        lines.append(json.dumps(e["tags"]))
-        name = f"{e['tags']['track']}/{e['tags']['precipitation']}"
-        per_track[name] += 1
-        per_track_requests[name] += int(e["requests"])  # type: ignore[arg-type]
-    if pb_dir.exists():
-        shutil.rmtree(pb_dir)
-    partial.rename(pb_dir)
-    atomic_write_text(tags_file, "".join(line + "\n" for line in lines))
-    return {
-        "scenes": len(entries),
-        "requests": sum(per_track_requests.values()),
-        "by_track_precipitation": {k: {"scenes": per_track[k], "requests": per_track_requests[k]}
-                                   for k in sorted(per_track)},
-    }
-
-
-def _assemble(root: Path, p: Preset, specs: list[RunSpec]) -> dict[str, dict[str, object]]:
-    """Write the split folders and tags files from the committed runs; returns per-split counts."""
-    return {split: _assemble_folder(root / STAGING, [s for s in specs if s.split == split], root / f"{split}_pb",
-                                    root / f"{split}_tags.txt", p.shard_size)
-            for split in SPLITS}
-
-
-def _assemble_ladder(root: Path, p: Preset, specs: list[RunSpec]) -> dict[str, dict[str, object]]:
-    """Write every ladder level's folder and ``ladder.json``; returns per-level counts."""
-    counts: dict[str, dict[str, object]] = {}
-    for lv in LEVELS:
-        level_root = root / LADDER_DIR / lv.folder
-        counts[lv.folder] = _assemble_folder(root / STAGING, [s for s in specs if s.split == lv.split],
-                                             level_root / "evaluation_pb", level_root / "evaluation_tags.txt",
-                                             p.shard_size)
-    levels = [{"level": lv.level, "name": lv.name, "folder": lv.folder, "description": lv.description}
-              for lv in LEVELS]
-    atomic_write_text(root / LADDER_DIR / LADDER_FILE,
-                      json.dumps({"schema_version": LADDER_SCHEMA_VERSION, "levels": levels}, indent=1) + "\n")
-    return counts
 
 
 def _run_all(tasks: list[tuple[Callable[..., object], tuple[object, ...]]], workers: int,
@@ -269,7 +202,7 @@ def generate_split(
                  workers, lambda _: None)
         todo = [s for s in specs if not (staging / "runs" / s.key / "run.json").exists()]
         _run_all([(execute_run, (s, p, staging)) for s in todo], workers, lambda _: None)
-        _assemble_folder(staging, specs, out / f"{split}_pb", tags, p.shard_size)
+        assemble_folder(staging, specs, out / f"{split}_pb", tags, p.shard_size)
         shutil.rmtree(staging)
     return out
 
@@ -334,64 +267,15 @@ def _generate(p: Preset, out: Path, seed: int, workers: int | None, progress: Pr
         found = json.loads(manifest.read_text(encoding="utf-8"))
     else:
         canonical = [s for s in specs if s.split in SPLITS]
-        found = _manifest(p, seed, workers, _assemble(out, p, canonical),
-                          [r for r in summaries if r["split"] in SPLITS], drawn, time.perf_counter() - started)
+        found = build_manifest(p, seed, workers, assemble_splits(out, staging, p, canonical),
+                               [r for r in summaries if r["split"] in SPLITS], drawn, time.perf_counter() - started)
     if ladder:
-        found["ladder"] = _ladder_manifest(_assemble_ladder(out, p, specs),
-                                           [r for r in summaries if r["split"] not in SPLITS], drawn)
+        found["ladder"] = ladder_section(assemble_ladder(out, staging, p, specs),
+                                         [r for r in summaries if r["split"] not in SPLITS], drawn)
     atomic_write_text(manifest, json.dumps(found, indent=1) + "\n")
     report("assemble", 1, 1)
     shutil.rmtree(staging)
     return out
-
-
-def _ladder_manifest(counts: dict[str, dict[str, object]], summaries: list[dict],
-                     districts: dict[str, dict]) -> dict[str, object]:
-    rejected: dict[str, Counter[str]] = {f: Counter() for f in counts}
-    for r in summaries:
-        rejected[r["split"].removeprefix("ladder-")].update(r["rejected"])
-    used = sorted({r["district"] for r in summaries})
-    return {
-        "levels": counts,
-        "rejections": {k: dict(sorted(c.items())) for k, c in rejected.items()},
-        "districts": {name: districts[name] for name in used},
-        "runs": [{k: r[k] for k in ("key", "district", "family", "seed", "scenes", "requests", "rejected")}
-                 for r in summaries],
-    }
-
-
-def _manifest(p: Preset, seed: int, workers: int, counts: dict[str, dict[str, object]],
-              summaries: list[dict], districts: dict[str, dict], wall_s: float) -> dict[str, object]:
-    import numpy
-    import google.protobuf
-
-    rejected: dict[str, Counter[str]] = {s: Counter() for s in SPLITS}
-    sim_s = cut_s = 0.0
-    for r in summaries:
-        rejected[r["split"]].update(r["rejected"])
-        sim_s += r["timings"]["demand_s"] + r["timings"]["simulate_s"]
-        cut_s += r["timings"]["cut_s"]
-    scenes = sum(int(c["scenes"]) for c in counts.values())  # type: ignore[call-overload]
-    manifest = {
-        **provenance(),
-        "data_version": DATA_VERSION,
-        "preset": asdict(p),
-        "seed": seed,
-        "versions": {"sumo": sumo_version(), "numpy": numpy.__version__, "protobuf": google.protobuf.__version__,
-                     "python": platform.python_version()},
-        "splits": counts,
-        "rejections": {s: dict(sorted(c.items())) for s, c in rejected.items()},
-        "districts": {name: districts[name] for name in sorted({r["district"] for r in summaries})},
-        "runs": [{k: r[k] for k in ("key", "district", "family", "seed", "scenes", "requests", "rejected", "timings")}
-                 for r in summaries],
-        # timings differ between machines and runs; nothing else in the folder does
-        "timings": {
-            "wall_s": round(wall_s, 1), "workers": workers, "simulate_s": round(sim_s, 1), "cut_s": round(cut_s, 1),
-            "scenes_per_core_s": round(scenes / max(sim_s + cut_s, 1e-9), 2),
-            "scenes_per_wall_s": round(scenes / max(wall_s, 1e-9), 2),
-        },
-    }
-    return manifest
 
 
 def default_root(preset: str) -> Path:
