@@ -139,21 +139,7 @@ def evaluate(
         workers, submission.weight_normalization, tuple(f_auc_intervals), bool(ood_interval),
     )
     _check_config(config)
-    sub_row = _rows_for_ground_truth(submission, ground_truth)
-    gt_row = np.empty_like(sub_row)
-    gt_row[sub_row] = np.arange(sub_row.size)
-    identity = bool(np.array_equal(sub_row, np.arange(sub_row.size)))
-    truth = ground_truth.trajectory if identity else ground_truth.trajectory[gt_row]  # in submission order
-    values = metrics.per_request_metrics(
-        submission.trajectories,
-        submission.weights,
-        truth,
-        None if submission.mode_mask.all() else submission.mode_mask,
-        chunk_size=chunk_size,
-        workers=workers,
-    )
-    values = {name: v if identity else v[sub_row] for name, v in values.items()}  # ground-truth order
-    uncertainty = submission.uncertainty[sub_row].astype(np.float64)
+    values, uncertainty = _per_request_values(submission, ground_truth, chunk_size, workers)
     scenes, _ = metrics.scene_codes(ground_truth.scene_id)  # sorted order of the ids, as every resample codes them
     is_ood = np.asarray(ground_truth.is_ood, dtype=bool)
 
@@ -182,6 +168,24 @@ def evaluate(
         warnings=warnings,
         metric_names=tuple(values),
     )
+
+
+def _per_request_values(submission: Submission, ground_truth: GroundTruth, chunk_size: int,
+                        workers: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The per-request metrics (name -> (N,)) and the (N,) float64 uncertainty, in ground-truth row order."""
+    sub_row = _rows_for_ground_truth(submission, ground_truth)
+    identity = bool(np.array_equal(sub_row, np.arange(sub_row.size)))
+    if identity:
+        truth = ground_truth.trajectory
+    else:  # the ground truth in submission order
+        gt_row = np.empty_like(sub_row)
+        gt_row[sub_row] = np.arange(sub_row.size)
+        truth = ground_truth.trajectory[gt_row]
+    mask = None if submission.mode_mask.all() else submission.mode_mask
+    values = metrics.per_request_metrics(submission.trajectories, submission.weights, truth, mask,
+                                         chunk_size=chunk_size, workers=workers)
+    values = {name: v if identity else v[sub_row] for name, v in values.items()}
+    return values, submission.uncertainty[sub_row].astype(np.float64)
 
 
 def _check_config(config: EvaluationConfig) -> None:
