@@ -1,4 +1,5 @@
-"""The project's imports, read from its source: no circles, torch and the baselines off the scoring path.
+"""The project's source read as source: no import circles, torch and the baselines off the scoring
+path, modules and functions of a size a reader takes in.
 
 An import counts wherever it stands: at module level, under ``if TYPE_CHECKING:`` or inside a function.
 A circle through any of them is one a reader has to untangle, and one a refactor turns into an import
@@ -146,4 +147,24 @@ def test_only_the_report_and_the_cli_import_the_report():
     offenders = sorted(f"{m} imports {target}" for m, targets in every.items() for target in targets
                        if m.startswith("benchmark") and not _in(m, ABOVE_THE_LIBRARY)
                        and _in(target, ("benchmark.report",)))
+    assert not offenders, "\n".join(offenders)
+
+
+MAX_FILE_LINES = 400  # a module a reader takes in at one sitting
+MAX_FUNCTION_LINES = 60  # a function's code, its docstring not counted
+
+
+def test_modules_and_functions_stay_within_the_size_bounds():
+    offenders = []
+    for module, path in _module_files().items():
+        source = path.read_text(encoding="utf-8")
+        if source.count("\n") > MAX_FILE_LINES:
+            offenders.append(f"{module}: {source.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(source)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if ast.get_docstring(node) is not None:
+                    lines -= node.body[0].end_lineno - node.body[0].lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    offenders.append(f"{module}.{node.name}: {lines} lines besides its docstring")
     assert not offenders, "\n".join(offenders)
