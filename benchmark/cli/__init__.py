@@ -11,7 +11,10 @@ report that ranked the valid submissions and rejected others (listed in its outp
 
 from __future__ import annotations
 
+import inspect
 import sys
+
+import typer
 
 from benchmark.cli.common import (  # noqa: F401  (re-exported: the app and what the commands share)
     DEFAULT_WORKERS,
@@ -29,6 +32,21 @@ from benchmark.errors import BenchmarkError
 def _register_commands() -> None:
     # imported for their side effect of adding commands; none imports torch or SUMO at module level
     from benchmark.cli import baselines, challenge, data, leaderboard, pipeline, scoring, world  # noqa: F401
+
+    _reflow_help(app)
+
+
+def _reflow_help(group: typer.Typer) -> None:
+    """Give every command its docstring as help with the line breaks inside paragraphs removed: the
+    help renderer keeps them, so a paragraph wrapped at 100 columns in the source would break
+    mid-sentence on a terminal of any other width."""
+    for command in group.registered_commands:
+        if command.help is None and command.callback is not None and command.callback.__doc__:
+            paragraphs = inspect.cleandoc(command.callback.__doc__).split("\n\n")
+            command.help = "\n\n".join(" ".join(p.split()) for p in paragraphs)
+    for sub in group.registered_groups:
+        if sub.typer_instance is not None:
+            _reflow_help(sub.typer_instance)
 
 
 def main() -> None:

@@ -148,3 +148,13 @@ def test_reproduce_prints_the_compact_tables_whole(files, capsys, monkeypatch):
     assert caught.value.code == 0
     assert f" {LONG} " in out and "\u2026" not in out
     assert max(len(line.rstrip()) for line in _table_lines(out)) <= 100
+
+
+@pytest.mark.parametrize("command,sentence", [
+    (["reproduce"], "Exits with 3 when a baseline's submission was rejected"),
+    (["data", "stats"], "layout families, junction controls, lanes, widths and speed limits"),
+])
+def test_help_paragraphs_wrap_at_the_terminal_width_not_the_source_width(tmp_path, command, sentence):
+    wide = bench(*command, "--help", cwd=tmp_path, columns="240")
+    assert wide.returncode == 0, wide.stderr
+    assert sentence in wide.stdout  # one line on a wide terminal, not broken where the source breaks it
