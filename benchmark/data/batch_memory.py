@@ -1,38 +1,37 @@
-"""Reusable memory for whole batches, and its passage from a DataLoader worker to the main process.
+"""Reusable memory for the batches of a DataLoader worker, handed to the main process without a copy.
 
-A batch of 32 rasters of 17 x 128 x 128 float32 is 36 MB. Drawn into a fresh array and sent from a
-worker the usual way (torch moves each tensor into a new shared-memory segment), every batch costs
-one zero-filled page fault per 4 KiB on the worker side, another per 4 KiB when the main process
-reads it, and the creation and removal of the segments: about as much CPU as drawing the rasters.
+Sent the usual way, a batch drawn in a worker costs a new shared-memory segment per batch: one
+zero-filled page fault per 4 KiB in the worker and another in the main process: about 1 ms of CPU per
+request of 17 x 128 x 128, half as much again as drawing it. Measured in the training loop on 2 cores (``benchmarks/bench_loader.py``, figures
+in docs/training.md), this memory gives a worker's loader about 1.4x the requests per CPU-second, and
+the training loop with one worker about 1.1x the samples per second. In the main process itself fresh
+memory is as fast, so there a batch simply gets arrays of its own (:meth:`BatchArrays.fresh`).
 
-Here a process keeps a few *slots*, each one block of memory that holds every array of a batch. A
-worker's slots are memory files (``memfd``) mapped once by the worker and once by the main process,
-so after the first batches no page is faulted or zeroed again. A slot is reused only when nothing
-can still see its previous batch:
+A worker keeps up to ``max_blocks`` *blocks* (:class:`BatchBlocks`): memory files (``memfd``), each
+mapped once by the worker and holding every array of one batch. A batch from a block is pickled as
+the block's file descriptor and the arrays' places in it; the main process maps the block, and the
+batch's tensors view it. Who may write a block is decided by two things:
 
-* in the process that filled it, the arrays handed out all keep one small owner object
-  (:class:`_Region`) alive; the slot is busy while that object lives;
-* a batch sent to the main process marks the slot busy in the slot's header (a byte in the shared
-  memory itself) when it is pickled; the main process clears the byte when the last array of the
-  batch it rebuilt is garbage collected (pinned copies, views, ``.numpy()`` results all count).
+* byte 0 of the block, its state: 1 from the moment the worker pickles a batch of it until the main
+  process has let go of every tensor of that batch (garbage collected: views, ``.numpy()`` results and
+  pinned copies' sources count), 0 otherwise. The worker sets it, the main process clears it, each
+  under an ``fcntl`` lock on that byte of the memory file, which orders the two processes' reads and
+  writes and which the kernel drops if its holder dies;
+* in the worker, one owner object that every array handed out keeps alive; the block is busy while
+  it lives.
 
-When every slot is busy (a user keeping many batches) the pool hands out fresh memory instead, so
-correctness never depends on how the batches are used; only the speed does. A batch that is sent
-but never received (a loader dropped mid-epoch) leaves its slot busy for good; the pool then works
-with fewer slots.
-
-The main process keeps its mappings of worker slots in a module-level table, a cache only: a
-mapping is found again by the memory file's identity and a random token in its header, and the
-mappings of workers that have exited are dropped when a new slot is first seen.
+When every block is busy (a consumer keeping many batches) the worker draws into fresh memory, sent
+the usual way: correctness never depends on how the batches are used, only the speed does. A batch
+pickled but never received (a loader dropped mid-epoch) keeps its block busy until the worker exits.
+The main process keeps nothing between batches: each received batch maps its block and unmaps it
+when released.
 """
 
 from __future__ import annotations
 
 import mmap
 import os
-import secrets
 import weakref
-from collections import OrderedDict
 from collections.abc import Sequence
 from multiprocessing.reduction import DupFd
 from typing import Any
@@ -40,26 +39,31 @@ from typing import Any
 import numpy as np
 import torch
 
-_HEADER = 64  # bytes before the arrays: busy flag (byte 0), owner pid (8..16), slot token (16..32)
+try:
+    import fcntl
+except ImportError:  # not POSIX: no blocks (BLOCKS_SUPPORTED is False), every batch gets fresh memory
+    fcntl = None  # type: ignore[assignment]
+
+BLOCKS_SUPPORTED = fcntl is not None and hasattr(os, "memfd_create")
+
+Specs = Sequence[tuple[str, tuple[int, ...], np.dtype]]
+
+_HEADER = 64  # bytes before the arrays; byte 0 is the block's state
 _ALIGN = 64  # each array starts on a 64-byte boundary
-_MAPPED: OrderedDict[tuple[int, int], mmap.mmap] = OrderedDict()  # main process: slots of workers, mapped once
-_MAX_MAPPED = 16  # enough for 4 workers' slots; beyond, a slot is mapped again (slower, still correct)
+_FREE, _SENT = 0, 1
 
 
 class _Region:
-    """Owner of one batch's view of a slot: numpy arrays made from it keep it (and the memory) alive,
+    """Owner of one batch's view of a block: numpy arrays made from it keep it (and the memory) alive,
     and their views too, so its death means no array of the batch is left."""
 
-    def __init__(self, buffer: Any, address: int, nbytes: int) -> None:
-        self._buffer = buffer  # keeps the mapping alive
+    def __init__(self, memory: Any, nbytes: int) -> None:
+        self._memory = memory  # keeps the mapping alive
+        address = np.frombuffer(memory, dtype=np.uint8).ctypes.data
         self.__array_interface__ = {"shape": (nbytes,), "typestr": "|u1", "data": (address, False), "version": 3}
 
 
-def _address(buffer: Any) -> int:
-    return np.frombuffer(buffer, dtype=np.uint8).ctypes.data
-
-
-def _layout(specs: Sequence[tuple[str, tuple[int, ...], np.dtype]]) -> tuple[list[int], int]:
+def _layout(specs: Specs) -> tuple[list[int], int]:
     """Byte offsets of the arrays of ``specs`` after the header, and the bytes needed in all."""
     offsets, end = [], _HEADER
     for _, shape, dtype in specs:
@@ -68,157 +72,140 @@ def _layout(specs: Sequence[tuple[str, tuple[int, ...], np.dtype]]) -> tuple[lis
     return offsets, end
 
 
-def _views(region: _Region, specs, offsets) -> dict[str, np.ndarray]:
+def _views(region: _Region, specs: Specs, offsets: Sequence[int]) -> dict[str, np.ndarray]:
     base = np.asarray(region)  # base is the region object, which every view below keeps
     return {key: base[off : off + int(np.prod(shape)) * np.dtype(dtype).itemsize].view(dtype).reshape(shape)
             for (key, shape, dtype), off in zip(specs, offsets)}
 
 
-class _Slot:
-    """One block of memory: anonymous in the main process, a memory file in a worker."""
+def _state(fd: int, new: int | None = None) -> int:
+    """The block's state byte, read (and set to ``new``) under the lock on that byte of its file."""
+    fcntl.lockf(fd, fcntl.LOCK_EX, 1, 0)
+    try:
+        old = os.pread(fd, 1, 0)[0]
+        if new is not None:
+            os.pwrite(fd, bytes([new]), 0)
+        return old
+    finally:
+        fcntl.lockf(fd, fcntl.LOCK_UN, 1, 0)
 
-    def __init__(self, nbytes: int, shared: bool) -> None:
-        self.nbytes, self.fd = nbytes, None
-        if shared:
-            self.fd = os.memfd_create("benchmark-batch", os.MFD_CLOEXEC)
-            os.ftruncate(self.fd, nbytes)
-            self.memory: Any = mmap.mmap(self.fd, nbytes)
-            header = np.frombuffer(self.memory, dtype=np.uint8, count=_HEADER)
-            header[8:16] = np.frombuffer(np.int64(os.getpid()).tobytes(), np.uint8)
-            header[16:32] = np.frombuffer(secrets.token_bytes(16), np.uint8)
-        else:
-            self.memory = np.empty(nbytes, dtype=np.uint8)
-        self.header = np.frombuffer(self.memory, dtype=np.uint8, count=_HEADER)
-        if not shared:
-            self.header[0] = 0  # not busy (np.empty leaves the byte undefined)
-        self.address = _address(self.memory)
-        self.region: weakref.ref | None = None
+
+class _Block:
+    """One memory file of a worker, mapped once."""
+
+    def __init__(self, nbytes: int) -> None:
+        self.nbytes = nbytes
+        self.fd = os.memfd_create("benchmark-batch", os.MFD_CLOEXEC)
+        os.ftruncate(self.fd, nbytes)  # a new memory file reads as zeros: the state starts free
+        self.memory = mmap.mmap(self.fd, nbytes)
+        self.owner: weakref.ref | None = None
 
     def free(self) -> bool:
-        # the local owner first: once it is gone, a pickling that marked the header has happened
-        return (self.region is None or self.region() is None) and self.header[0] == 0
+        # the local owner first: once it is gone, a pickling that marked the state has happened
+        return (self.owner is None or self.owner() is None) and _state(self.fd) == _FREE
 
     def close(self) -> None:
-        if self.fd is not None:
-            os.close(self.fd)
-            self.fd = None
+        self.memory.close()
+        os.close(self.fd)
 
 
-class BatchPool:
-    """A few reusable slots for the arrays of one batch (see the module docstring).
+class BatchBlocks:
+    """A loader worker's reusable blocks (see the module docstring). Make one per worker process.
 
     Args:
-        shared: slots in memory files that a batch can be sent through to another process (for a
-            DataLoader worker); otherwise ordinary memory.
-        max_slots: slots kept; more batches alive at once get fresh memory.
+        max_blocks: blocks kept; a batch finding none free gets fresh memory.
     """
 
-    def __init__(self, shared: bool, max_slots: int = 4) -> None:
-        self.shared = shared and hasattr(os, "memfd_create")
-        self.max_slots = max_slots
+    def __init__(self, max_blocks: int = 4) -> None:
+        self.max_blocks = max_blocks
         self.pid = os.getpid()
-        self._slots: list[_Slot] = []
+        self._blocks: list[_Block] = []
 
-    def take(self, specs: Sequence[tuple[str, tuple[int, ...], np.dtype]]) -> PooledArrays:
-        """Uninitialised arrays of the given (key, shape, dtype), all in one free slot."""
+    def take(self, specs: Specs) -> BatchArrays:
+        """Uninitialised arrays of the given (key, shape, dtype), all in one free block (or fresh memory)."""
+        if not BLOCKS_SUPPORTED:
+            return BatchArrays.fresh(specs)
         offsets, nbytes = _layout(specs)
-        slot = next((s for s in self._slots if s.nbytes >= nbytes and s.free()), None)
-        if slot is None:
-            small = next((k for k, s in enumerate(self._slots) if s.free()), None)
-            if small is not None:  # a free slot too small for this batch: replace it
-                self._slots.pop(small).close()
-            keep = len(self._slots) < self.max_slots
-            slot = _Slot(nbytes, self.shared and keep)  # not kept: ordinary memory, sent the usual way
-            if keep:
-                self._slots.append(slot)
-        region = _Region(slot.memory, slot.address, nbytes)
-        slot.region = weakref.ref(region)
-        return PooledArrays(_views(region, specs, offsets), slot if slot.fd is not None else None, specs, offsets)
+        block = next((b for b in self._blocks if b.nbytes >= nbytes and b.free()), None)
+        if block is None:
+            small = next((k for k, b in enumerate(self._blocks) if b.free()), None)
+            if small is not None:  # a free block too small for this batch: replace it
+                self._blocks.pop(small).close()
+            if len(self._blocks) >= self.max_blocks:
+                return BatchArrays.fresh(specs)
+            block = _Block(nbytes)
+            self._blocks.append(block)
+        region = _Region(block.memory, nbytes)
+        block.owner = weakref.ref(region)
+        return BatchArrays(_views(region, specs, offsets), block, specs, offsets)
 
 
-class PooledArrays:
-    """The arrays of one batch in a slot (``arrays``: key -> array); :meth:`batch` makes the batch dict."""
+class BatchArrays:
+    """The arrays of one batch (``arrays``: key -> array), in a worker's block or in memory of their own;
+    :meth:`batch` makes the batch dict."""
 
-    def __init__(self, arrays: dict[str, np.ndarray], slot: _Slot | None, specs, offsets) -> None:
-        self.arrays, self._slot, self._specs, self._offsets = arrays, slot, specs, offsets
+    def __init__(self, arrays: dict[str, np.ndarray], block: _Block | None = None, specs: Specs = (),
+                 offsets: Sequence[int] = ()) -> None:
+        self.arrays, self._block, self._specs, self._offsets = arrays, block, specs, offsets
 
-    def batch(self, extra: dict[str, Any], order: Sequence[str], in_slot: Sequence[str]) -> dict[str, Any]:
-        """A batch dict with keys in ``order``: the arrays named in ``in_slot`` as tensors sharing the
-        slot, the other arrays as tensors of their own (copies), plus ``extra`` (lists, ...). From a
-        worker's shared slot it is a :class:`SlotBatch`, which pickles as a reference to the slot.
+    @classmethod
+    def fresh(cls, specs: Specs) -> BatchArrays:
+        """Uninitialised arrays of their own."""
+        return cls({key: np.empty(shape, dtype) for key, shape, dtype in specs})
 
-        Only the large arrays should stay in the slot: any tensor sharing it keeps the whole slot
-        busy, so a caller that keeps a small array of every batch (the futures, say) would otherwise
-        keep every batch's rasters alive."""
-        tensors = {key: torch.from_numpy(a) for key, a in self.arrays.items() if key in in_slot}
-        copies = {key: torch.from_numpy(a.copy()) for key, a in self.arrays.items() if key not in in_slot}
+    def batch(self, extra: dict[str, Any], order: Sequence[str], in_block: Sequence[str]) -> dict[str, Any]:
+        """A batch dict with keys in ``order``: the arrays named in ``in_block`` as tensors sharing this
+        memory, the other arrays as tensors of their own (copies), plus ``extra`` (lists, ...). From a
+        block it is a :class:`BlockBatch`, which pickles as a reference to the block.
+
+        Only the large arrays should stay in a block: any tensor sharing it keeps the whole block busy,
+        so a consumer that keeps a small array of every batch (the futures, say) would otherwise keep
+        every batch's rasters alive."""
+        tensors = {key: torch.from_numpy(a) for key, a in self.arrays.items() if key in in_block}
+        copies = {key: torch.from_numpy(a.copy()) for key, a in self.arrays.items() if key not in in_block}
         values = {**tensors, **copies, **extra}
         values = {key: values[key] for key in order}
-        return values if self._slot is None else SlotBatch(values, tensors, self)
+        return values if self._block is None else BlockBatch(values, tensors, self)
 
 
-class SlotBatch(dict):
-    """A batch dict whose tensors live in a worker's shared slot. Pickled (to go to the main process),
-    the tensors still unchanged travel as the slot's file descriptor and their places in it; the
-    other values (or tensors replaced since) are pickled as usual."""
+class BlockBatch(dict):
+    """A batch dict whose tensors live in a worker's block. Pickled (to go to the main process), the
+    tensors still unchanged travel as the block's file descriptor and their places in it; the other
+    values (or tensors replaced since) are pickled as usual."""
 
-    def __init__(self, values: dict[str, Any], tensors: dict[str, torch.Tensor], pooled: PooledArrays) -> None:
+    def __init__(self, values: dict[str, Any], tensors: dict[str, torch.Tensor], arrays: BatchArrays) -> None:
         super().__init__(values)
-        self._tensors, self._pooled = tensors, pooled
+        self._tensors, self._arrays = tensors, arrays
 
     def __reduce_ex__(self, protocol):
-        pooled, slot = self._pooled, self._pooled._slot
-        kept = [k for k, spec in enumerate(pooled._specs)
+        arrays, block = self._arrays, self._arrays._block
+        kept = [k for k, spec in enumerate(arrays._specs)
                 if spec[0] in self._tensors and self.get(spec[0]) is self._tensors[spec[0]]]
-        specs = [pooled._specs[k] for k in kept]
-        offsets = [pooled._offsets[k] for k in kept]
+        specs = [arrays._specs[k] for k in kept]
+        offsets = [arrays._offsets[k] for k in kept]
         rest = {key: value for key, value in self.items() if key not in {s[0] for s in specs}}
-        order = list(self)
-        slot.header[0] = 1  # busy until the main process lets go of the batch
-        token = bytes(slot.header[16:32])
-        return _rebuild, (DupFd(slot.fd), slot.nbytes, token, specs, offsets, rest, order)
+        _state(block.fd, _SENT)  # busy until the main process lets go of the batch
+        return _rebuild, (DupFd(block.fd), block.nbytes, specs, offsets, rest, list(self))
 
 
-def _mapping(fd: int, nbytes: int, token: bytes) -> mmap.mmap:
-    """The main process's mapping of a worker's slot, made on first sight and kept."""
-    info = os.fstat(fd)
-    key = (info.st_dev, info.st_ino)
-    memory = _MAPPED.get(key)
-    if memory is not None and len(memory) == nbytes and memory[16:32] == token:
-        _MAPPED.move_to_end(key)
-        return memory
-    memory = mmap.mmap(fd, nbytes)
-    _MAPPED[key] = memory
-    for old in [k for k, m in _MAPPED.items() if k != key and not _alive(int.from_bytes(m[8:16], "little"))]:
-        del _MAPPED[old]  # slots of workers that have exited
-    while len(_MAPPED) > _MAX_MAPPED:
-        _MAPPED.popitem(last=False)
-    return memory
-
-
-def _alive(pid: int) -> bool:
+def _release(fd: int) -> None:
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _release(memory: mmap.mmap) -> None:
-    memory[0] = 0
-
-
-def _rebuild(dup: DupFd, nbytes: int, token: bytes, specs, offsets, rest: dict[str, Any],
-             order: list[str]) -> dict[str, Any]:
-    fd = dup.detach()
-    try:
-        memory = _mapping(fd, nbytes, token)
+        _state(fd, _FREE)
     finally:
         os.close(fd)
-    region = _Region(memory, _address(memory), nbytes)
-    weakref.finalize(region, _release, memory)
+
+
+def _rebuild(dup: DupFd, nbytes: int, specs: Specs, offsets: Sequence[int], rest: dict[str, Any],
+             order: list[str]) -> dict[str, Any]:
+    """The batch in the main process: tensors viewing the block, which is released when the last goes."""
+    fd = dup.detach()
+    try:
+        memory = mmap.mmap(fd, nbytes)
+    except BaseException:
+        os.close(fd)
+        raise
+    region = _Region(memory, nbytes)
+    weakref.finalize(region, _release, fd)  # the file stays open for the lock until then
     arrays = _views(region, specs, offsets)
     values = {**{key: torch.from_numpy(a) for key, a in arrays.items()}, **rest}
     return {key: values[key] for key in order}

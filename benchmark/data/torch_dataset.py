@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler, default_collate, get_worker_info
 
-from benchmark.data.batch_memory import BatchPool, PooledArrays
+from benchmark.data.batch_memory import BatchArrays, BatchBlocks
 from benchmark.data.items import ITEM_KEYS, SceneReader, batch_specs
 from benchmark.data.raster_cache import open_raster_cache
 from benchmark.data.render import RasterConfig
@@ -70,7 +70,7 @@ class RequestDataset(Dataset):
         self._reader = SceneReader(index, None if self.raster_cache is not None else raster_config,
                                    capacity=scene_cache_size)
         self._rasters: np.memmap | None = None
-        self._pool: BatchPool | None = None
+        self._blocks: BatchBlocks | None = None  # a loader worker's batch memory
 
     def __len__(self) -> int:
         return self.index.n
@@ -95,32 +95,36 @@ class RequestDataset(Dataset):
     def __getitems__(self, indices: list[int]) -> list[dict[str, Any]]:
         """The items of ``indices`` (what a DataLoader asks for one batch), written straight into the
         arrays of the batch, which :func:`collate` then hands out without stacking them again. In a
-        loader worker the arrays live in memory that goes to the main process without a copy
+        loader worker the arrays live in reused memory that goes to the main process without a copy
         (:mod:`benchmark.data.batch_memory`)."""
         for i in indices:
             self._check(i)
-        if self._pool is None or self._pool.pid != os.getpid():  # a worker starts its own
-            self._pool = BatchPool(shared=get_worker_info() is not None)
-        pooled = self._pool.take(batch_specs(len(indices), self.raster_config))
-        ids = [self._reader.fill(int(i), pooled.arrays, b, self._cached_raster(int(i))) for b, i in enumerate(indices)]
-        return RequestBatch(pooled, ids)
+        specs = batch_specs(len(indices), self.raster_config)
+        if get_worker_info() is None:
+            arrays = BatchArrays.fresh(specs)
+        else:
+            if self._blocks is None or self._blocks.pid != os.getpid():  # each worker has its own
+                self._blocks = BatchBlocks()
+            arrays = self._blocks.take(specs)
+        ids = [self._reader.fill(int(i), arrays.arrays, b, self._cached_raster(int(i))) for b, i in enumerate(indices)]
+        return RequestBatch(arrays, ids)
 
     def __getstate__(self) -> dict[str, Any]:
-        return {**self.__dict__, "_rasters": None, "_pool": None}
+        return {**self.__dict__, "_rasters": None, "_blocks": None}
 
 
 class RequestBatch(list):
     """The items of one batch as :meth:`RequestDataset.__getitems__` returns them: a list of item
     dicts (tensors viewing rows of the batch arrays), and the batch arrays for :func:`collate`."""
 
-    def __init__(self, pooled: PooledArrays, ids: list[tuple[str, int]]) -> None:
-        rows = {key: torch.from_numpy(a) for key, a in pooled.arrays.items()}
+    def __init__(self, arrays: BatchArrays, ids: list[tuple[str, int]]) -> None:
+        rows = {key: torch.from_numpy(a) for key, a in arrays.arrays.items()}
         order = [k for k in ITEM_KEYS[1:] if k in _LIST_KEYS or k in rows] + (["raster"] if "raster" in rows else [])
-        columns = {key: pooled.arrays[key].tolist() if t.dim() == 1 else t.unbind(0) for key, t in rows.items()}
+        columns = {key: arrays.arrays[key].tolist() if t.dim() == 1 else t.unbind(0) for key, t in rows.items()}
         columns["scene_id"], columns["track_id"] = [s for s, _ in ids], [t for _, t in ids]
         items = [{key: columns[key][b] for key in order} for b in range(len(ids))]
         super().__init__(items)
-        self._pooled, self._order, self._originals = pooled, order, [dict(item) for item in items]
+        self._arrays, self._order, self._originals = arrays, order, [dict(item) for item in items]
 
     def _intact(self) -> bool:
         """True when the list and its items are as made (then the batch arrays are their stack)."""
@@ -134,8 +138,8 @@ class RequestBatch(list):
             return None
         # only the rasters stay in batch memory: a small array kept by the caller (the futures of every
         # batch, say) must not keep the rasters of its batch alive
-        return self._pooled.batch({key: [item[key] for item in self] for key in _LIST_KEYS}, self._order,
-                                  in_slot=("raster",))
+        return self._arrays.batch({key: [item[key] for item in self] for key in _LIST_KEYS}, self._order,
+                                  in_block=("raster",))
 
 
 def collate(items: list[dict[str, Any]]) -> dict[str, Any]:

@@ -1,3 +1,5 @@
+import gc
+import os
 import pickle
 
 import numpy as np
@@ -8,6 +10,7 @@ from benchmark.data import (
     RasterConfig, SceneRenderer, build_raster_cache, cache_bytes, latest_state, open_split, scene_to_arrays,
     write_dataset_split,
 )
+from benchmark.data.batch_memory import BLOCKS_SUPPORTED
 from benchmark.data.scene_io import read_scene
 from benchmark.data.synthetic import random_scene
 from benchmark.data.torch_dataset import RequestDataset, collate, make_loader, request_order
@@ -160,10 +163,22 @@ def test_collate_of_changed_batched_items_stacks_what_it_is_given(root):
         ds.__getitems__([0, 99])
 
 
+def _mapped_blocks() -> int:
+    """Mappings of loader workers' batch blocks in this process."""
+    with open("/proc/self/maps", encoding="utf-8") as f:
+        return sum("memfd:benchmark-batch" in line for line in f)
+
+
+@pytest.mark.skipif(not BLOCKS_SUPPORTED or not os.path.exists("/proc/self/maps"), reason="needs memfd and /proc")
 def test_small_arrays_kept_from_every_batch_do_not_hold_the_rasters(root):
     # a prediction loop keeps the futures of every batch; they must not keep each batch's rasters alive
     ds = RequestDataset(root, "development", SMALL)
-    kept = [(batch["ground_truth"], batch["history"]) for batch in make_loader(ds, 2)]
-    assert len(kept) > 1
-    slots = ds._pool._slots
-    assert slots and all(slot.free() for slot in slots)  # every batch block is free for reuse
+    loader = make_loader(ds, 2, num_workers=2)
+    kept, mapped = [], 0
+    for batch in loader:
+        kept.append((batch["ground_truth"], batch["history"]))
+        mapped = max(mapped, _mapped_blocks())
+    del batch
+    gc.collect()
+    assert len(kept) > 1 and mapped >= 1  # the rasters did come through blocks
+    assert _mapped_blocks() == 0  # and none is held by the small arrays kept
