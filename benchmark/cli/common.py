@@ -4,6 +4,7 @@ the default workers and the default ground truth."""
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import typer
@@ -48,3 +49,13 @@ def resolve_ground_truth(path: Path | None) -> Path:
     err_console.print("no --ground-truth given: scoring against the embedded default benchmark's evaluation split",
                       markup=False, soft_wrap=True)
     return default_ground_truth("default", "eval")
+
+
+def interrupt_on_sigterm() -> None:
+    """Treat SIGTERM (``kill PID``) as Ctrl-C for the rest of this command: the command stops its
+    worker processes and exits with 130 instead of dying at once and leaving them running."""
+
+    def stop(signum, frame):  # noqa: ANN001 (signal handler signature)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)

@@ -9,7 +9,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from benchmark.cli.common import data_app
+from benchmark.cli.common import data_app, interrupt_on_sigterm
 from benchmark.cli.render import print_whole, stdout_console
 
 
@@ -41,11 +41,17 @@ def generate_command(
     from benchmark.world.generate import generate
     from benchmark.world.progress import rich_progress
 
-    if progress:
-        with rich_progress() as report:
-            root = generate(preset, out, seed=seed, workers=workers, progress=report, ladder=ladder, cluster=cluster)
-    else:
-        root = generate(preset, out, seed=seed, workers=workers, ladder=ladder, cluster=cluster)
+    interrupt_on_sigterm()
+    try:
+        if progress:
+            with rich_progress() as report:
+                root = generate(preset, out, seed=seed, workers=workers, progress=report, ladder=ladder,
+                                cluster=cluster)
+        else:
+            root = generate(preset, out, seed=seed, workers=workers, ladder=ladder, cluster=cluster)
+    except KeyboardInterrupt:
+        typer.echo("interrupted; run the same command again to resume", err=True)
+        raise typer.Exit(130) from None
     manifest = json.loads((root / "manifest.json").read_text(encoding="utf-8"))
     table = Table(title=f"{root} (preset {preset}, seed {seed})")
     for col in ("split", "scenes", "requests", "rejected windows"):

@@ -81,7 +81,13 @@ def _run_all(tasks: list[tuple[Callable[..., object], tuple[object, ...]]], work
         return
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        _drain(pool, tasks, on_done)
+        try:
+            _drain(pool, tasks, on_done)
+        except BaseException:  # interrupted or failed: the runs still going are not waited for
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in list(getattr(pool, "_processes", None) or {}.values()):
+                process.terminate()
+            raise
 
 
 def _drain(pool: Executor, tasks: list[tuple[Callable[..., object], tuple[object, ...]]],
