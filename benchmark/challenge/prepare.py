@@ -32,8 +32,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shutil
-import tempfile
 from collections.abc import Collection
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -175,40 +173,30 @@ def _read_folders(dataset: Path, folders: list[str], key: bytes, requested: dict
 def _publish_folder(dataset: Path, folder: str, layout: list[tuple[str, str]], public_dir: Path, key: bytes,
                     scored: dict[str, set[int]], keep_tags: Collection[str], shard_size: int,
                     ids: dict[tuple[str, int], tuple[str, int]]) -> tuple[int, int]:
-    """Write ``<public>/<folder>_pb`` in the order of ``layout`` and its tags file; record (scene, track) ->
-    public (scene, track) of the scored requests in ``ids``.
-
-    The scenes go to a temporary folder renamed into place when all are written, so the public folder
-    never holds a partial split. Returns the number of scene files and of those left unturned.
+    """Write ``<public>/<folder>_pb`` in the order of ``layout`` (public id, scene file) and its tags file
+    (written as :func:`~benchmark.data.folders.write_dataset_split` writes, so the public folder never
+    holds a partial split); record (scene, track) -> public (scene, track) of the scored requests in
+    ``ids``. Returns the number of scene files and of those left unturned.
     """
-    from benchmark.data.folders import split_dir, tags_line, tags_path
+    from benchmark.data.folders import write_dataset_split
     from benchmark.data.scene_io import read_scene
-    from benchmark.io import atomic_write_text
 
-    width = max(3, len(str(max(len(layout) - 1, 0) // shard_size)))
-    final = split_dir(public_dir, folder)
-    public_dir.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=public_dir))
-    tmp.chmod(0o755)
-    lines, unturned = [], 0
-    try:
-        for i, (pid, rel) in enumerate(layout):
+    unturned = 0
+
+    def public_scenes():
+        nonlocal unturned
+        for pid, rel in layout:
             scene = read_scene(dataset / rel)
             tracks = scored.get(scene.id, set())
             moved, vehicles, motion = anonymize_scene(scene, key, tracks)
             unturned += motion.theta == 0.0
             ids.update({(scene.id, t): (pid, vehicles[t]) for t in tracks})
-            public = public_scene(moved, {vehicles[t] for t in tracks}, keep_tags)
-            target = tmp / f"{i // shard_size:0{width}d}" / f"{pid}.pb"
-            target.parent.mkdir(exist_ok=True)
-            target.write_bytes(public.SerializeToString())
-            lines.append(tags_line(public.scene_tags))
-        os.replace(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    atomic_write_text(tags_path(public_dir, folder), "".join(line + "\n" for line in lines))
-    return len(layout), unturned
+            yield public_scene(moved, {vehicles[t] for t in tracks}, keep_tags)
+
+    width = max(3, len(str(max(len(layout) - 1, 0) // shard_size)))
+    written = write_dataset_split(public_dir, folder, public_scenes(), shard_size=shard_size,
+                                  names=lambda i: layout[i][0], shard_digits=width)
+    return written, unturned
 
 
 def _public_ground_truth(gt: GroundTruth, ids: dict[tuple[str, int], tuple[str, int]], metadata: dict) -> GroundTruth:

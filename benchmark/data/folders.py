@@ -13,7 +13,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from benchmark.data.arrays import SCENE_TAG_FIELDS, scene_tags_dict
@@ -134,11 +134,14 @@ def write_dataset_split(
     scenes: Iterable[shifts_pb2.Scene],
     *,
     shard_size: int = 1000,
+    names: Callable[[int], str] | None = None,
+    shard_digits: int = 4,
 ) -> int:
     """Write scenes as a dataset folder in the Shifts layout, with its tags file.
 
-    Scene ``i`` goes to ``<root>/<folder>_pb/<i // shard_size:04d>/<i:07d>.pb``, so sorted file
-    order is the order given; the tags file gets one line per scene from ``scene.scene_tags``. The
+    Scene ``i`` goes to ``<root>/<folder>_pb/<i // shard_size:04d>/<i:07d>.pb`` (with ``names``,
+    ``<names(i)>.pb``), so sorted file order is the order given as long as the names sort in it; the
+    tags file gets one line per scene from ``scene.scene_tags``. The
     scenes are written into a temporary folder beside the target, which is renamed into place when
     all are written, and then the tags file is written atomically: a reader never sees a partial
     folder. Scenes are consumed one at a time (a generator is fine).
@@ -148,6 +151,8 @@ def write_dataset_split(
         folder: folder name, e.g. ``"train"``, ``"development"``, ``"evaluation"``.
         scenes: the scenes, in order.
         shard_size: scene files per shard sub-folder.
+        names: the file name (without ``.pb``) of scene ``i``; default its position, zero-padded to 7 digits.
+        shard_digits: zero-padded width of the shard folder names.
 
     Returns:
         The number of scenes written.
@@ -167,10 +172,10 @@ def write_dataset_split(
     lines = []
     try:
         for i, scene in enumerate(scenes):
-            shard = tmp / f"{i // shard_size:04d}"
+            shard = tmp / f"{i // shard_size:0{shard_digits}d}"
             if i % shard_size == 0:
                 shard.mkdir()
-            (shard / f"{i:07d}.pb").write_bytes(scene.SerializeToString())
+            (shard / f"{names(i) if names else f'{i:07d}'}.pb").write_bytes(scene.SerializeToString())
             lines.append(tags_line(scene.scene_tags))
         os.replace(tmp, final)
     except BaseException:
