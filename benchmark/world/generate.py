@@ -84,8 +84,9 @@ def _run_all(tasks: list[tuple[Callable[..., object], tuple[object, ...]]], work
         try:
             _drain(pool, tasks, on_done)
         except BaseException:  # interrupted or failed: the runs still going are not waited for
+            processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
             pool.shutdown(wait=False, cancel_futures=True)
-            for process in list(getattr(pool, "_processes", None) or {}.values()):
+            for process in processes:
                 process.terminate()
             raise
 

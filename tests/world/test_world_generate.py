@@ -177,3 +177,20 @@ def test_one_split_alone_has_the_bytes_of_that_split_of_the_full_generation(tiny
                                                                                     "evaluation_tags.txt"]
     with pytest.raises(BenchmarkError, match="unknown split 'eval'"):
         generate_split("tiny", tmp_path / "x", "eval")
+
+
+def test_a_failed_or_interrupted_batch_of_runs_does_not_wait_for_the_runs_still_going():
+    import multiprocessing
+    import time
+
+    from benchmark.world.generate import _run_all
+
+    def stop(_):
+        raise KeyboardInterrupt  # what SIGTERM or Ctrl-C raises while the runs go on
+
+    started = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        _run_all([(time.sleep, (120,)), (abs, (1,))], 2, stop)  # a long run, and one that ends at once
+    assert time.monotonic() - started < 60  # the 120 s run was stopped, not waited for
+    time.sleep(0.5)
+    assert not multiprocessing.active_children()
