@@ -113,7 +113,6 @@ class GroundTruthInfo:
     n_shifted: int
 
 
-
 def _flat_table(result: EvaluationResult) -> pd.DataFrame:
     """The evaluation's per-request table with its key as columns."""
     table = result.per_request.reset_index()
