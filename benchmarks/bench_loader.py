@@ -107,7 +107,7 @@ def _train_once(mode: str, index, spec, config, workers: int, seed: int, tmp: Pa
     cpu1, faults1 = _usage()
     record = result.history[-1]
     checksum = float(sum(p.detach().double().sum() for p in model.parameters()))
-    samples = result.history[-1].samples_per_s * record.seconds
+    samples = record.samples_per_s * record.seconds
     # the loader alone, same arguments as the training loop's
     _, loader = _loader(dataset, config.train, context("cpu"), seed, workers)
     (cpu2, faults2), t2, touched = _usage(), time.perf_counter(), 0.0

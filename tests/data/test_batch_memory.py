@@ -10,15 +10,13 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from benchmark.data import RasterConfig, write_dataset_split
+from benchmark.data import write_dataset_split
 from benchmark.data.batch_memory import BLOCKS_SUPPORTED, BatchBlocks
 from benchmark.data.synthetic import random_scene
 from benchmark.data.torch_dataset import RequestDataset, collate, make_loader
+from data_batches import SMALL, assert_same_batch, per_item_batch
 
 pytestmark = pytest.mark.skipif(not BLOCKS_SUPPORTED, reason="batch blocks need memfd and fcntl")
-
-SMALL = RasterConfig(height_px=32, width_px=32, resolution_m=2.0)
-
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
@@ -28,23 +26,8 @@ def dataset(tmp_path_factory):
     return RequestDataset(root, "development", SMALL)
 
 
-def _expected(dataset, indices):
-    """The batch of ``indices`` drawn item by item in this process."""
-    return collate([dataset[i] for i in indices])
-
-
 def _batches_of(loader):
-    sampler = loader.batch_sampler
-    return [list(b) for b in sampler]
-
-
-def _assert_batch(got, want):
-    assert list(got) == list(want)
-    for key, value in want.items():
-        if isinstance(value, torch.Tensor):
-            assert torch.equal(got[key], value), key
-        else:
-            assert got[key] == value, key
+    return [list(b) for b in loader.batch_sampler]
 
 
 def _copy(batch):
@@ -53,7 +36,7 @@ def _copy(batch):
 
 def test_batches_stay_right_when_a_worker_is_killed(dataset):
     loader = make_loader(dataset, 3, shuffle=True, seed=1, num_workers=2)
-    expected = [_expected(dataset, b) for b in _batches_of(loader)]
+    expected = [per_item_batch(dataset, b) for b in _batches_of(loader)]
     it = iter(loader)
     kept = [next(it) for _ in range(3)]
     snapshots = [_copy(b) for b in kept]
@@ -63,17 +46,17 @@ def test_batches_stay_right_when_a_worker_is_killed(dataset):
             pass
     del it
     for batch, snapshot, want in zip(kept, snapshots, expected):
-        _assert_batch(batch, want)  # what arrived before the kill is still right
-        _assert_batch(batch, snapshot)
+        assert_same_batch(batch, want)  # what arrived before the kill is still right
+        assert_same_batch(batch, snapshot)
     fresh = make_loader(dataset, 3, shuffle=True, seed=1, num_workers=2)
     for got, want in zip(fresh, expected):
-        _assert_batch(got, want)
+        assert_same_batch(got, want)
 
 
 @pytest.mark.parametrize("persistent", [True, False])
 def test_a_loader_dropped_mid_epoch_leaves_every_later_batch_right(dataset, persistent):
     loader = DataLoader(dataset, batch_size=2, num_workers=2, collate_fn=collate, persistent_workers=persistent)
-    expected = [_expected(dataset, b) for b in _batches_of(loader)]
+    expected = [per_item_batch(dataset, b) for b in _batches_of(loader)]
     kept = None
     for _ in range(3):
         for k, batch in enumerate(loader):  # dropped after three batches, with batches in flight
@@ -82,20 +65,20 @@ def test_a_loader_dropped_mid_epoch_leaves_every_later_batch_right(dataset, pers
             if k == 2:
                 break
         del batch
-    _assert_batch(kept, expected[0])
+    assert_same_batch(kept, expected[0])
     for _ in range(2):  # whole epochs afterwards: the blocks left busy by the dropped batches are skipped
         got = list(loader)
         assert len(got) == len(expected)
         for a, b in zip(got, expected):
-            _assert_batch(a, b)
-    _assert_batch(kept, expected[0])
+            assert_same_batch(a, b)
+    assert_same_batch(kept, expected[0])
 
 
 def test_two_loaders_at_once_over_one_dataset(dataset):
     a = make_loader(dataset, 2, shuffle=True, seed=5, num_workers=2)
     b = make_loader(dataset, 3, shuffle=True, seed=6, num_workers=1)
-    want_a = [_expected(dataset, i) for i in _batches_of(a)]
-    want_b = [_expected(dataset, i) for i in _batches_of(b)]
+    want_a = [per_item_batch(dataset, i) for i in _batches_of(a)]
+    want_b = [per_item_batch(dataset, i) for i in _batches_of(b)]
     for _ in range(2):
         got_a, got_b = [], []
         for x, y in zip(a, b):  # the two loaders' batches interleaved, all kept
@@ -104,8 +87,8 @@ def test_two_loaders_at_once_over_one_dataset(dataset):
         n = min(len(want_a), len(want_b))
         assert len(got_a) == n
         for x, y, wx, wy in zip(got_a, got_b, want_a, want_b):
-            _assert_batch(x, wx)
-            _assert_batch(y, wy)
+            assert_same_batch(x, wx)
+            assert_same_batch(y, wy)
 
 
 def test_a_block_is_reused_only_once_its_batch_is_let_go():

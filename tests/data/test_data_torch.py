@@ -15,8 +15,8 @@ from benchmark.data.scene_io import read_scene
 from benchmark.data.synthetic import random_scene
 from benchmark.data.torch_dataset import RequestDataset, collate, make_loader, request_order
 from benchmark.errors import BenchmarkError
+from data_batches import SMALL, assert_same_batch, per_item_batch
 
-SMALL = RasterConfig(height_px=32, width_px=32, resolution_m=2.0)
 
 
 @pytest.fixture(scope="module")
@@ -107,17 +107,7 @@ def test_raster_cache(root, tmp_path):
 
 
 def _per_item_batches(ds, order, batch_size):
-    return [collate([ds[i] for i in order[k : k + batch_size]]) for k in range(0, len(order), batch_size)]
-
-
-def _assert_same_batch(got, expected):
-    assert list(got) == list(expected)  # same keys in the same order
-    for key, value in expected.items():
-        if isinstance(value, torch.Tensor):
-            assert got[key].dtype == value.dtype and got[key].shape == value.shape, key
-            assert torch.equal(got[key], value), key
-        else:
-            assert got[key] == value, key
+    return [per_item_batch(ds, order[k : k + batch_size]) for k in range(0, len(order), batch_size)]
 
 
 @pytest.mark.parametrize("num_workers", [0, 2])
@@ -130,9 +120,9 @@ def test_batched_loading_gives_the_batches_of_the_per_item_path(root, num_worker
         got = list(loader)  # all batches held at once: more than the reusable memory
         assert len(got) == len(expected)
         for a, b in zip(got, expected):
-            _assert_same_batch(a, b)
+            assert_same_batch(a, b)
     for a, b in zip(loader, expected):  # each batch dropped before the next
-        _assert_same_batch(a, b)
+        assert_same_batch(a, b)
 
 
 @pytest.mark.parametrize("num_workers", [0, 2])
