@@ -47,10 +47,16 @@ class ViTConfig:
     dec_ff: int = 2048
     dropout: float = 0.0  # none, so that a DDP run follows a single-process run exactly
     use_kinematics: bool = False  # add a linear embedding of velocity and acceleration to the latent
+    # convolutional stem (a hybrid, not the paper's ViT): one 3x3 stride-2 conv + BatchNorm + ReLU per entry,
+    # with that many output channels, then a patchify of patch_size / 2**len(stem) pixels; () is pure patchify
+    stem: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if self.raster_size % self.patch_size:
             raise BenchmarkError(f"raster_size {self.raster_size} is not a multiple of patch_size {self.patch_size}")
+        if self.patch_size % 2 ** len(self.stem):
+            raise BenchmarkError(f"a stem of {len(self.stem)} stride-2 convolutions needs a patch_size divisible by "
+                                 f"{2 ** len(self.stem)}; got {self.patch_size}")
         if self.n_embd % self.n_head or self.latent_dim % self.dec_head:
             raise BenchmarkError(f"widths must divide by heads; got n_embd {self.n_embd} / n_head {self.n_head}, "
                                  f"latent_dim {self.latent_dim} / dec_head {self.dec_head}")
@@ -119,13 +125,29 @@ class DecoderBlock(nn.Module):
         return x + self.mlp(self.ln_3(x))
 
 
+def conv_stem(in_channels: int, channels: tuple[int, ...]) -> nn.Sequential:
+    """3x3 stride-2 convolutions with BatchNorm and ReLU, one per entry of ``channels`` (empty: identity).
+
+    The convolutional stem of "Early convolutions help transformers see better" (Xiao et al. 2021), in
+    place of the first stages of the patchify: each conv halves the resolution, the final patchify takes
+    what is left of the patch.
+    """
+    layers: list[nn.Module] = []
+    for c in channels:
+        layers += [nn.Conv2d(in_channels, c, 3, 2, 1, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True)]
+        in_channels = c
+    return nn.Sequential(*layers)
+
+
 class ViTEncoder(nn.Module):
     """Raster (B, C, H, W) -> tokens (B, 1 + P, n_embd), CLS first, final LayerNorm applied."""
 
     def __init__(self, cfg: ViTConfig) -> None:
         super().__init__()
         patches = (cfg.raster_size // cfg.patch_size) ** 2
-        self.patch = nn.Conv2d(cfg.in_channels, cfg.n_embd, cfg.patch_size, cfg.patch_size)
+        self.stem = conv_stem(cfg.in_channels, cfg.stem)
+        final = cfg.patch_size // 2 ** len(cfg.stem)  # the patchify left after the stem's strides
+        self.patch = nn.Conv2d(cfg.stem[-1] if cfg.stem else cfg.in_channels, cfg.n_embd, final, final)
         self.cls = nn.Parameter(torch.zeros(1, 1, cfg.n_embd))
         self.position = nn.Parameter(torch.randn(1, 1 + patches, cfg.n_embd) * 0.02)
         self.blocks = nn.ModuleList(EncoderBlock(cfg.n_embd, cfg.n_head, cfg.mlp_ratio * cfg.n_embd, cfg.dropout)
@@ -133,7 +155,9 @@ class ViTEncoder(nn.Module):
         self.ln_f = nn.LayerNorm(cfg.n_embd)
 
     def forward(self, raster: torch.Tensor) -> torch.Tensor:
-        x = self.patch(raster).flatten(2).transpose(1, 2)  # (B, P, n_embd)
+        # channels-last (NHWC): the CPU patchify convolution is ~4x faster in that layout (docs/training.md)
+        x = raster.contiguous(memory_format=torch.channels_last)
+        x = self.patch(self.stem(x)).flatten(2).transpose(1, 2)  # (B, P, n_embd)
         if x.shape[1] + 1 != self.position.shape[1]:
             raise BenchmarkError(f"raster of {tuple(raster.shape[-2:])} pixels gives {x.shape[1]} patches; "
                                  f"the model was built for {self.position.shape[1] - 1}")
@@ -200,7 +224,7 @@ def build(config: ViTBaselineConfig, seed: int) -> ViTTransformerModel:
     """A freshly initialised model; the same seed always gives the same weights."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        return ViTTransformerModel(config.model)
+        return ViTTransformerModel(config.model).to(memory_format=torch.channels_last)  # the patchify's layout
 
 
 SPEC = BaselineSpec(

@@ -1,0 +1,239 @@
+"""The fixed-budget recipe study of the learned CPU presets: one proxy run per candidate, scored on dev.
+
+Every candidate (a change of one thing against its model's CPU preset, or a combination of winners)
+trains at the same proxy cost, ``--budget`` CPU-seconds of training on 2 cores, and is scored on the
+full development split (in-distribution and shifted) by the harness scorer: R-AUC of cNLL (the
+figure the presets are chosen by), cNLL and minADE. The search is the same for both models: the
+same number of candidates, the same budget, the same proxy schedule and the same data.
+
+The proxy: a candidate's CPU-seconds per training sample are measured first (``--calibration-steps``
+real training steps, data loading included, on a throw-away copy of the model), which fixes how many
+samples the budget buys; the candidate then trains ``PROXY_EPOCHS`` epochs over a seeded subset of
+whole training scenes of a third of that many requests, with its own schedule compressed to those
+epochs (warm-up and the AdamW -> SGD switch at the same fractions). The subset of a cheaper
+candidate holds the subset of a dearer one (the same scene order), so more budget means more data.
+
+Resumable: each candidate has its folder under ``--out`` (``calibration.json``, the training loop's
+``last.pt``, ``result.json``); running the script again skips what is done and resumes the rest.
+``--table`` prints the Markdown table of every finished row (the one in docs/training.md)::
+
+    python benchmarks/recipe_study.py --out runs/recipe_study [--only vit_transformer/base] [--round 1]
+    python benchmarks/recipe_study.py --out runs/recipe_study --table
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from baselines.augment import AugmentConfig
+from baselines.batch import model_inputs
+from baselines.checkpoint import load_checkpoint
+from baselines.losses import motion_loss
+from baselines.registry import get_baseline
+from baselines.run import default_data_dir, open_split
+from baselines.train import _optimizer, evaluate_dev, train
+from benchmark.data.torch_dataset import RequestDataset
+from benchmark.io import atomic_write_text
+
+PROXY_EPOCHS = 3
+SEED = 0
+ROT = AugmentConfig(max_rotation_deg=15.0)
+ROT_MIRROR = AugmentConfig(max_rotation_deg=15.0, mirror=True)
+
+# (model, candidate, what it changes, {"model.<field>" | "train.<field>": value}); round 1 changes one
+# thing against the preset, the same kinds of change for both models where both have them
+CANDIDATES: list[tuple[str, str, str, dict[str, Any]]] = [
+    ("vit_transformer", "base", "cpu_small as it is: patchify 16 (64 tokens), 4 x 128 encoder, 2 decoder layers, "
+     "lr 5e-4, AdamW then SGD, no augmentation", {}),
+    ("cnn", "base", "cpu as it is: MobileNetV2 x0.35, 5 stages, 128 features, lr 1e-3, AdamW, no augmentation", {}),
+    ("vit_transformer", "aug_rot", "rotation +-15 deg", {"train.augment": ROT}),
+    ("cnn", "aug_rot", "rotation +-15 deg", {"train.augment": ROT}),
+    ("vit_transformer", "aug_rot_mirror", "rotation +-15 deg and mirroring", {"train.augment": ROT_MIRROR}),
+    ("cnn", "aug_rot_mirror", "rotation +-15 deg and mirroring", {"train.augment": ROT_MIRROR}),
+    ("vit_transformer", "lr_x2", "AdamW lr 1e-3", {"train.adamw_lr": 1e-3}),
+    ("cnn", "lr_x2", "AdamW lr 2e-3", {"train.adamw_lr": 2e-3}),
+    ("vit_transformer", "lr_x0.5", "AdamW lr 2.5e-4", {"train.adamw_lr": 2.5e-4}),
+    ("cnn", "lr_x0.5", "AdamW lr 5e-4", {"train.adamw_lr": 5e-4}),
+    ("vit_transformer", "adamw_only", "AdamW for the whole schedule (no switch to SGD)", {"train.sgd_epochs": 0}),
+    ("cnn", "adamw_sgd", "AdamW then SGD for the last third (the transformer's schedule)",
+     {"train.sgd_epochs": 1, "train.sgd_lr": 1e-3, "train.restart_epochs": 1}),
+    ("vit_transformer", "hybrid16", "hybrid: conv stem 3 x (3x3 stride 2: 32, 64, 128 ch) + patchify 2 (64 tokens)",
+     {"model.stem": (32, 64, 128)}),
+    ("cnn", "width_0.5", "width multiplier 0.5", {"model.width_mult": 0.5}),
+    ("vit_transformer", "patch8", "patchify 8 (256 tokens of 8 m)", {"model.patch_size": 8}),
+    ("cnn", "width_0.25", "width multiplier 0.25", {"model.width_mult": 0.25}),
+    ("vit_transformer", "hybrid8", "hybrid: conv stem 2 x (32, 64 ch) + patchify 2 (256 tokens)",
+     {"model.stem": (32, 64), "model.patch_size": 8}),
+    ("cnn", "stages_6", "6 MobileNetV2 stages (adds the 160-channel stage, stride 32)",
+     {"model.stages": "stages_6"}),
+    ("vit_transformer", "deep_narrow", "encoder 8 x 96 (about the step time of 4 x 128)",
+     {"model.n_layer": 8, "model.n_embd": 96}),
+    ("cnn", "features_256", "256 features (GRU state)", {"model.feature_dim": 256}),
+    ("vit_transformer", "shallow_wide", "encoder 2 x 192 (about the step time of 4 x 128)",
+     {"model.n_layer": 2, "model.n_embd": 192, "model.n_head": 4}),
+    ("cnn", "head_512", "head convolution 512 channels", {"model.head_channels": 512}),
+    ("vit_transformer", "dec_4", "4 decoder layers", {"model.dec_layer": 4}),
+    ("cnn", "no_kinematics", "without the velocity/acceleration input", {"model.use_kinematics": False}),
+    ("vit_transformer", "dec_1", "1 decoder layer", {"model.dec_layer": 1}),
+    ("cnn", "features_64", "64 features (GRU state)", {"model.feature_dim": 64}),
+]
+
+
+def candidate_config(model: str, changes: dict[str, Any]) -> Any:
+    """The model's CPU preset with ``changes`` applied and its schedule compressed to the proxy epochs."""
+    spec = get_baseline(model)
+    config = spec.config(spec.default_preset)
+    rooms: dict[str, dict[str, Any]] = {"model": {}, "train": {}}
+    for key, value in changes.items():
+        room, name = key.split(".")
+        if value == "stages_6":
+            from baselines.cnn import MOBILENET_V2_STAGES
+
+            value = MOBILENET_V2_STAGES[:6]
+        rooms[room][name] = value
+    train_cfg = dataclasses.replace(config.train, **rooms["train"])
+    return dataclasses.replace(config, model=dataclasses.replace(config.model, **rooms["model"]),
+                               train=proxy_schedule(config.train, train_cfg))
+
+
+def proxy_schedule(preset: Any, train_cfg: Any) -> Any:
+    """``train_cfg`` over ``PROXY_EPOCHS`` epochs: the SGD share of its schedule kept (rounded, at least one
+    AdamW epoch), the warm-up the same fraction of the AdamW phase as in the preset."""
+    total = train_cfg.adamw_epochs + train_cfg.sgd_epochs
+    sgd = min(PROXY_EPOCHS - 1, round(PROXY_EPOCHS * train_cfg.sgd_epochs / total)) if train_cfg.sgd_epochs else 0
+    if train_cfg.sgd_epochs and train_cfg.sgd_epochs != preset.sgd_epochs:
+        sgd = train_cfg.sgd_epochs  # a candidate that sets the SGD phase sets it in proxy epochs
+    adamw = PROXY_EPOCHS - sgd
+    warmup = preset.warmup_epochs / max(1, preset.adamw_epochs) * adamw
+    return dataclasses.replace(train_cfg, adamw_epochs=adamw, sgd_epochs=sgd, warmup_epochs=warmup,
+                               restart_epochs=min(train_cfg.restart_epochs, max(1, sgd)))
+
+
+def calibrate(spec: Any, config: Any, train_set: Any, steps: int) -> dict[str, float]:
+    """CPU- and wall-seconds per training sample of the real loop (loader, augmentation, step) on a copy."""
+    from baselines.augment import augment_batch
+    from torch.utils.data import DataLoader
+    from benchmark.data.torch_dataset import collate
+
+    model = spec.factory(config, SEED).train()
+    optimizer = _optimizer("adamw", model, config.train)
+    loader = iter(DataLoader(train_set, batch_size=config.train.global_batch_size, shuffle=False,
+                             collate_fn=collate, num_workers=0))
+    for i in range(steps + 2):
+        if i == 2:
+            cpu, wall = time.process_time(), time.perf_counter()
+        batch = next(loader)
+        if config.train.augment.enabled:
+            batch = augment_batch(batch, config.train.augment, (SEED, 1))
+        out = model(*model_inputs(batch, "cpu", model.noise_shape, (SEED, 1)))
+        loss = motion_loss(out.trajectories, out.logits, out.uncertainty, batch["ground_truth"],
+                           batch["has_ground_truth"], config.train.uncertainty_weight)
+        optimizer.zero_grad(set_to_none=True)
+        loss.total.backward()
+        optimizer.step()
+    n = steps * config.train.global_batch_size
+    return {"cpu_s_per_sample": (time.process_time() - cpu) / n, "wall_s_per_sample": (time.perf_counter() - wall) / n,
+            "parameters": sum(p.numel() for p in model.parameters())}
+
+
+def scene_subset(train_set: RequestDataset, requests: int) -> RequestDataset:
+    """Whole scenes of the training split in a fixed seeded order, until ``requests`` requests are in."""
+    index = train_set.index
+    counts = np.bincount(index.request_scene, minlength=index.num_scenes)
+    order = np.random.default_rng(12345).permutation(index.num_scenes)
+    take = order[: int(np.searchsorted(np.cumsum(counts[order]), requests)) + 1]
+    keep = np.zeros(index.num_scenes, bool)
+    keep[take] = True
+    return RequestDataset(index.select(scenes=keep), raster_config=train_set.raster_config)
+
+
+def run_candidate(entry: tuple, out: Path, budget: float, splits: dict[str, Any], steps: int) -> dict[str, Any]:
+    """Calibrate, train and score one candidate in ``out`` (resuming what an earlier run left)."""
+    model_name, name, what, changes = entry
+    spec = get_baseline(model_name)
+    config = candidate_config(model_name, changes)
+    out.mkdir(parents=True, exist_ok=True)
+    calibration_path = out / "calibration.json"
+    if calibration_path.exists():
+        calibration = json.loads(calibration_path.read_text())
+    else:
+        calibration = calibrate(spec, config, splits["train"], steps)
+        atomic_write_text(calibration_path, json.dumps(calibration, indent=1))
+    samples = budget / calibration["cpu_s_per_sample"]
+    subset = scene_subset(splits["train"], int(samples / PROXY_EPOCHS))
+    model = spec.factory(config, SEED)
+    cpu = time.process_time()
+    result = train(model, config.train, subset, None, out_dir=out, seed=SEED, num_workers=1,
+                   run_info={"study": name, "baseline": model_name})
+    train_cpu = time.process_time() - cpu  # the main process only (the loader worker's CPU is not in it)
+    model.load_state_dict(load_checkpoint(result.last_path, "cpu")["model"])
+    start = time.perf_counter()
+    dev = evaluate_dev(model, splits["dev"], SEED, 256, torch.device("cpu"), num_workers=1)
+    row = {"model": model_name, "candidate": name, "what": what, "parameters": calibration["parameters"],
+           "cpu_s_per_sample": calibration["cpu_s_per_sample"], "wall_s_per_sample": calibration["wall_s_per_sample"],
+           "train_requests": len(subset), "train_samples": len(subset) * PROXY_EPOCHS,
+           "train_seconds": result.train_seconds, "train_main_cpu_s": train_cpu if result.resumed_epochs == 0 else None,
+           "dev_seconds": time.perf_counter() - start, "final_loss": result.history[-1].loss,
+           "config": {"model": dataclasses.asdict(config.model), "train": dataclasses.asdict(config.train)}, **dev}
+    return row
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    """Markdown: one row per candidate, grouped by model, in run order; the best R-AUC of each model bold."""
+    lines = ["| model | candidate | what | params | CPU ms/sample | train requests x epochs | dev R-AUC cNLL | "
+             "dev cNLL | dev minADE | dev cNLL in / shifted |", "| --- | --- | --- | --- | --- | --- | --- | --- | "
+             "--- | --- |"]
+    for model in ("vit_transformer", "cnn"):
+        mine = [r for r in rows if r["model"] == model]
+        best = min((r["r_auc_cnll_all"] for r in mine), default=math.nan)
+        for r in mine:
+            score = f"{r['r_auc_cnll_all']:.2f}"
+            lines.append(f"| {model} | {r['candidate']} | {r['what']} | {r['parameters'] / 1e6:.2f} M | "
+                         f"{r['cpu_s_per_sample'] * 1e3:.1f} | {r['train_requests']:,} x {PROXY_EPOCHS} | "
+                         f"{'**' + score + '**' if r['r_auc_cnll_all'] == best else score} | {r['cnll_all']:.1f} | "
+                         f"{r['min_ade_all']:.3f} | {r['cnll_in']:.1f} / {r['cnll_shifted']:.1f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("runs/recipe_study"), help="the study's folder")
+    parser.add_argument("--budget", type=float, default=600.0, help="CPU-seconds of training per candidate")
+    parser.add_argument("--calibration-steps", type=int, default=10, help="timed steps of the calibration")
+    parser.add_argument("--only", action="append", default=[], help="MODEL/CANDIDATE to run (repeatable)")
+    parser.add_argument("--table", action="store_true", help="print the table of the finished rows and stop")
+    args = parser.parse_args()
+    rows_path = args.out / "rows.jsonl"
+    rows = [json.loads(line) for line in rows_path.read_text().splitlines()] if rows_path.exists() else []
+    if args.table:
+        print(table(rows))
+        return
+    done = {(r["model"], r["candidate"]) for r in rows}
+    root = default_data_dir()
+    splits = {"train": open_split(root, "train"), "dev": open_split(root, "dev")}
+    torch.set_num_threads(2)
+    for entry in CANDIDATES:
+        key = f"{entry[0]}/{entry[1]}"
+        if (entry[0], entry[1]) in done or (args.only and key not in args.only):
+            continue
+        print(f"{time.strftime('%H:%M:%S')} {key}: {entry[2]}", flush=True)
+        row = run_candidate(entry, args.out / entry[0] / entry[1], args.budget, splits, args.calibration_steps)
+        rows.append(row)
+        atomic_write_text(rows_path, "".join(json.dumps(r) + "\n" for r in rows))
+        print(f"{time.strftime('%H:%M:%S')} {key}: dev R-AUC cNLL {row['r_auc_cnll_all']:.2f}, cNLL {row['cnll_all']:.1f}, "
+              f"minADE {row['min_ade_all']:.3f}; {row['train_requests']} requests x {PROXY_EPOCHS}, "
+              f"{row['train_seconds']:.0f} s training, {row['dev_seconds']:.0f} s dev", flush=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
