@@ -30,17 +30,26 @@ from benchmark.formats import save_submission
 from benchmark.provenance import package_version
 
 
-def open_split(data_dir: str | os.PathLike[str], split: str, raster: bool = True) -> Any:
+def open_split(data_dir: str | os.PathLike[str], split: str, raster: bool = True,
+               raster_cache: str | os.PathLike[str] | None = None) -> Any:
     """The torch dataset of a named split (``train``, ``dev``, ``eval``, ``dev_in``, ...) of a dataset folder.
 
     Args:
         raster: draw the 17 x 128 x 128 rasters (the data layer's default ``RasterConfig``); False for
             baselines that do not look at them.
+        raster_cache: a folder for lossless raster caches (:mod:`benchmark.data.raster_cache`): the split's
+            rasters are drawn once into ``<raster_cache>/<split>-<key>/`` (or found there) and read back.
     """
+    from benchmark.data.raster_cache import build_raster_cache, cache_key
     from benchmark.data.render import RasterConfig
     from benchmark.data.torch_dataset import RequestDataset
 
-    return RequestDataset(Path(data_dir), split=split, raster_config=RasterConfig() if raster else None)
+    dataset = RequestDataset(Path(data_dir), split=split, raster_config=RasterConfig() if raster else None)
+    if raster_cache is None or not raster:
+        return dataset
+    index, config = dataset.index, dataset.raster_config
+    path = build_raster_cache(index, config, Path(raster_cache) / f"{split}-{cache_key(index, config)[:16]}")
+    return RequestDataset(index, raster_config=config, raster_cache=path)
 
 
 def default_data_dir() -> Path:
@@ -110,7 +119,8 @@ def resolve_config(spec: BaselineSpec, preset: str | None, epochs: int | None) -
 def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.PathLike[str] | None = None,
                    datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
                    seed: int = 0, runs_dir: str | os.PathLike[str] = "runs", progress: bool = False,
-                   loader_workers: int | None = None) -> TrainedBaseline:
+                   loader_workers: int | None = None,
+                   raster_cache: str | os.PathLike[str] | None = None) -> TrainedBaseline:
     """Train every member of a baseline, or load them when a finished run with the same fingerprint exists.
 
     Under ``torchrun`` every rank must call this; all ranks return the trained members.
@@ -128,13 +138,15 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         progress: rich progress bars.
         loader_workers: DataLoader workers per rank (default: the preset's ``num_workers``); not part
             of the fingerprint, as the weights do not depend on it.
+        raster_cache: read the rasters from lossless caches in this folder (built on first use, see
+            :func:`open_split`); not part of the fingerprint either: the batches are bitwise the same.
     """
     spec = get_baseline(name)
     preset = preset or spec.default_preset
     config = resolve_config(spec, preset, epochs)
     if not spec.trains:
         return TrainedBaseline(spec, preset, config, seed, [spec.factory(config, seed)])
-    splits = _splits(data_dir, datasets, ("train", "dev"))
+    splits = _splits(data_dir, datasets, ("train", "dev"), raster_cache=raster_cache)
     ctx = init_distributed(device)
     run_info = {"baseline": name, "preset": preset, "config": config_to_dict(config), "seed": seed,
                 "data": data_fingerprint(splits["train"])}
@@ -156,14 +168,14 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
 
 
 def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...],
-            raster: bool = True) -> dict[str, Any]:
+            raster: bool = True, raster_cache: Any = None) -> dict[str, Any]:
     if datasets is not None:
         missing = [n for n in names if n not in datasets]
         if missing:
             raise BenchmarkError(f"datasets must have the splits {', '.join(names)}; missing {', '.join(missing)}")
         return {n: datasets[n] for n in names}
     root = Path(data_dir) if data_dir is not None else default_data_dir()
-    return {n: open_split(root, n, raster) for n in names}
+    return {n: open_split(root, n, raster, raster_cache) for n in names}
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,7 +206,8 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
                  datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
                  out: str | os.PathLike[str] | None = None, pb: bool = False, seed: int = 0,
                  runs_dir: str | os.PathLike[str] = "runs", team: str = "shifts-bench",
-                 batch_size: int = 256, progress: bool = False, loader_workers: int | None = None) -> RunResult | None:
+                 batch_size: int = 256, progress: bool = False, loader_workers: int | None = None,
+                 raster_cache: str | os.PathLike[str] | None = None) -> RunResult | None:
     """Train or reuse a baseline, predict dev and eval, write the eval submission, score both.
 
     Args:
@@ -202,6 +215,7 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
             form beside it (same stem, ``.pb``).
         team: the submission's ``team`` metadata.
         loader_workers: DataLoader workers per rank in training, and of the dev and eval predictions.
+        raster_cache: as :func:`train_baseline`, for training and for the dev and eval predictions.
         Others: as :func:`train_baseline`; ``datasets`` must then also hold ``"eval"``.
 
     Returns:
@@ -212,10 +226,11 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     if datasets is None and data_dir is None:
         data_dir = default_data_dir()
     trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
-                             seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers)
+                             seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers,
+                             raster_cache=raster_cache)
     if shutdown_distributed() != 0:  # training was the distributed part; rank 0 predicts alone
         return None
-    splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster)
+    splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster, raster_cache=raster_cache)
     predictor = trained.predictor(device)
     metadata = {"team": team, "method": name, "preset": trained.preset, "seed": seed,
                 "training_seconds": round(trained.train_seconds, 3), "package_version": package_version(),

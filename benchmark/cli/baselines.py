@@ -36,6 +36,9 @@ Pb = Annotated[bool, typer.Option("--pb", help="Also write the Shifts protobuf s
 LoaderWorkers = Annotated[int | None, typer.Option(
     "--loader-workers", help="DataLoader workers per rank drawing the rasters (default: the preset's; a GPU "
     "needs several, docs/training.md). The weights do not depend on it.")]
+RasterCacheDir = Annotated[Path | None, typer.Option(
+    "--raster-cache", help="Folder for lossless raster caches: each split's rasters are drawn once and read "
+    "back in every epoch (about 90 kB per request). The weights do not depend on it.")]
 
 
 @list_app.command("baselines")
@@ -70,6 +73,7 @@ def run_baseline(
     runs_dir: RunsDir = Path("runs"),
     team: Annotated[str, typer.Option("--team", help="Team name in the submission metadata.")] = "shifts-bench",
     loader_workers: LoaderWorkers = None,
+    raster_cache: RasterCacheDir = None,
 ) -> None:
     """Train (or reuse a matching checkpoint), predict dev and eval, write the eval submission, score it."""
     console = _console()
@@ -79,7 +83,7 @@ def run_baseline(
 
     out = out or Path("submissions") / f"{name}.npz"
     result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out, pb=pb, seed=seed,
-                 runs_dir=runs_dir, team=team, progress=True, loader_workers=loader_workers)
+                 runs_dir=runs_dir, team=team, progress=True, loader_workers=loader_workers, raster_cache=raster_cache)
     if result is None:  # the other ranks of a torchrun job: rank 0 reports
         return
     trained = result.trained
@@ -102,6 +106,7 @@ def train_baseline(
     seed: Seed = 0,
     runs_dir: RunsDir = Path("runs"),
     loader_workers: LoaderWorkers = None,
+    raster_cache: RasterCacheDir = None,
 ) -> None:
     """Train only; runs under `torchrun --nproc_per_node N -m benchmark train-baseline ...` (docs/training.md)."""
     console = _console()
@@ -111,7 +116,7 @@ def train_baseline(
     from baselines.distributed import shutdown_distributed
 
     trained = train(name, preset, data_dir=data, epochs=epochs, device=device, seed=seed, runs_dir=runs_dir,
-                    progress=True, loader_workers=loader_workers)
+                    progress=True, loader_workers=loader_workers, raster_cache=raster_cache)
     if shutdown_distributed() != 0:
         return
     from baselines.train import selection_score

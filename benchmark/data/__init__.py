@@ -17,7 +17,7 @@ from benchmark.data.folders import read_tags_file, write_dataset_split
 from benchmark.data.ground_truth import ground_truth_for, index_ground_truth
 from benchmark.data.index import FolderIndex, load_folder_index
 from benchmark.data.items import ITEM_KEYS, SceneReader
-from benchmark.data.raster_cache import build_raster_cache, cache_bytes, open_raster_cache
+from benchmark.data.raster_cache import RasterCache, build_raster_cache, open_raster_cache
 from benchmark.data.render import CHANNELS, RasterConfig, SceneRenderer, channel_names, render_request
 from benchmark.data.requests import AgentState, Request, extract_request, latest_state, to_agent_frame
 from benchmark.data.scene_io import parse_scene, read_scene, read_scene_arrays, write_scene
@@ -37,7 +37,7 @@ def __getattr__(name: str) -> Any:
 __all__ = [
     "AgentState", "CHANNELS", "FUTURE_STEPS", "FolderIndex", "ITEM_KEYS", "PAST_STEPS", "RasterConfig", "Request",
     "RequestIndex", "SCENE_TAG_FIELDS", "SPLITS", "SceneArrays", "SceneError", "SceneReader", "SceneRenderer",
-    "TRAJECTORY_TAGS", "build_raster_cache", "cache_bytes", "channel_names", "extract_request", "ground_truth_for",
+    "RasterCache", "TRAJECTORY_TAGS", "build_raster_cache", "channel_names", "extract_request", "ground_truth_for",
     "index_ground_truth", "latest_state", "load_folder_index", "open_folder", "open_raster_cache", "open_split",
     "parse_scene", "read_scene", "read_scene_arrays", "read_tags_file", "render_request", "scene_to_arrays",
     "to_agent_frame",

@@ -11,6 +11,7 @@ past positions oldest first, ``history_mask`` bool (25,), ``velocity`` float32 (
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,8 @@ from benchmark.data.render import RasterConfig, SceneRenderer
 from benchmark.data.requests import Request, extract_request
 from benchmark.data.scene_io import read_scene_arrays
 from benchmark.data.splits import RequestIndex
+
+RasterSource = Callable[[np.ndarray], None]  # writes one request's raster into a (C, H, W) float32 array
 
 ITEM_KEYS = ("raster", "ground_truth", "has_ground_truth", "history", "history_mask", "velocity",
              "acceleration", "scene_id", "track_id", "is_ood")
@@ -77,16 +80,18 @@ class SceneReader:
             raise error.at(self.index.scene_path(s)) from None
         return request, renderer
 
-    def item(self, i: int, raster: np.ndarray | None = None) -> dict[str, Any]:
+    def item(self, i: int, raster: RasterSource | None = None, shape: tuple[int, ...] | None = None) -> dict[str, Any]:
         """The item dict of request ``i`` (see the module docstring).
 
         Args:
             i: request row.
-            raster: a raster already at hand (a cache); drawn when None and a config is set.
+            raster: writes the request's raster into the (C, H, W) float32 array it is given (a cache);
+                drawn when None and a config is set.
+            shape: the raster's (C, H, W) when ``raster`` is given without a raster config.
         """
         specs = batch_specs(1, self.raster_config)
         if raster is not None and self.raster_config is None:
-            specs.append(("raster", (1, *np.shape(raster)), np.dtype(np.float32)))
+            specs.append(("raster", (1, *shape), np.dtype(np.float32)))
         out = {key: np.empty(shape, dtype) for key, shape, dtype in specs}
         scene_id, track_id = self.fill(i, out, 0, raster)
         item: dict[str, Any] = {key: out[key][0] for key in ("ground_truth", "has_ground_truth", "history",
@@ -97,15 +102,15 @@ class SceneReader:
             item["raster"] = out["raster"][0]
         return item
 
-    def fill(self, i: int, out: dict[str, np.ndarray], b: int, raster: np.ndarray | None = None) -> tuple[str, int]:
+    def fill(self, i: int, out: dict[str, np.ndarray], b: int, raster: RasterSource | None = None) -> tuple[str, int]:
         """Write request ``i`` into row ``b`` of batch arrays, the same values as :meth:`item`.
 
         Args:
             i: request row.
             out: arrays (B, ...) under the item keys of :func:`batch_specs`; ``raster`` is filled
-                when present (from ``raster`` if given, else drawn).
+                when present (by ``raster`` if given, else drawn).
             b: the row to write.
-            raster: a raster already at hand (a cache).
+            raster: writes the request's raster into the (C, H, W) array it is given (a cache).
 
         Returns:
             (scene_id, track_id) of the request.
@@ -124,7 +129,7 @@ class SceneReader:
         out["is_ood"][b] = request.is_ood
         if "raster" in out:
             if raster is not None:
-                out["raster"][b] = raster
+                raster(out["raster"][b])
             else:
                 renderer.render(request.state, out=out["raster"][b])
         return request.scene_id, request.track_id

@@ -8,6 +8,7 @@ the batch; :func:`collate` then returns those arrays as they are.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,7 +20,7 @@ from torch.utils.data import DataLoader, Dataset, Sampler, default_collate, get_
 
 from benchmark.data.batch_memory import BatchArrays, BatchBlocks
 from benchmark.data.items import ITEM_KEYS, SceneReader, batch_specs
-from benchmark.data.raster_cache import open_raster_cache
+from benchmark.data.raster_cache import RasterCache, open_raster_cache
 from benchmark.data.render import RasterConfig
 from benchmark.data.splits import RequestIndex, open_split
 
@@ -37,8 +38,8 @@ class RequestDataset(Dataset):
         split: the split name when ``index`` is a folder; None with an index.
         raster_config: raster geometry, by default the paper's 17 x 128 x 128 at 1 m per pixel; None for
             items without ``raster`` (e.g. for a constant-velocity model).
-        raster_cache: a file made by :func:`~benchmark.data.raster_cache.build_raster_cache` for
-            this index and config; rasters are then read from it (float16, returned as float32).
+        raster_cache: a folder made by :func:`~benchmark.data.raster_cache.build_raster_cache` for
+            this index and config; rasters are then read from it (lossless: bitwise the drawn ones).
         skip_invalid: passed to :func:`~benchmark.data.splits.open_split` when opening a folder.
         scene_cache_size: converted scenes kept per process.
     """
@@ -69,7 +70,7 @@ class RequestDataset(Dataset):
             open_raster_cache(self.raster_cache, index, raster_config)  # fail now, not in a worker
         self._reader = SceneReader(index, None if self.raster_cache is not None else raster_config,
                                    capacity=scene_cache_size)
-        self._rasters: np.memmap | None = None
+        self._rasters: RasterCache | None = None
         self._blocks: BatchBlocks | None = None  # a loader worker's batch memory
 
     def __len__(self) -> int:
@@ -79,16 +80,17 @@ class RequestDataset(Dataset):
         if not 0 <= i < len(self):
             raise IndexError(f"request {i} out of range for {len(self)} requests")
 
-    def _cached_raster(self, i: int) -> np.ndarray | None:
+    def _cached_raster(self, i: int) -> Any:
+        """What writes request ``i``'s raster from the cache, or None without one."""
         if self.raster_cache is None:
             return None
         if self._rasters is None:  # checked against the index in __init__; a worker only maps it
-            self._rasters = np.load(self.raster_cache, mmap_mode="r")
-        return self._rasters[i]
+            self._rasters = RasterCache(self.raster_cache, self.raster_config.shape)
+        return functools.partial(self._rasters.read, i)
 
     def __getitem__(self, i: int) -> dict[str, Any]:
         self._check(i)
-        item = self._reader.item(i, self._cached_raster(i))
+        item = self._reader.item(i, self._cached_raster(i), self.raster_config and self.raster_config.shape)
         return {k: torch.from_numpy(np.ascontiguousarray(v)) if isinstance(v, np.ndarray) else v
                 for k, v in item.items()}
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from benchmark.data import (
-    RasterConfig, SceneRenderer, build_raster_cache, cache_bytes, latest_state, open_split, scene_to_arrays,
+    RasterConfig, SceneRenderer, build_raster_cache, latest_state, open_split, scene_to_arrays,
     write_dataset_split,
 )
 from benchmark.data.batch_memory import BLOCKS_SUPPORTED
@@ -90,19 +90,25 @@ def test_workers_give_the_same_batches_as_one_process(root):
     assert state["_rasters"] is None and len(state["_reader"]._scenes) == 0
 
 
-def test_raster_cache(root, tmp_path):
+def test_raster_cache_gives_the_drawn_rasters_bit_for_bit_in_a_fraction_of_the_dense_size(root, tmp_path):
     index = open_split(root, "development")
-    path = build_raster_cache(index, SMALL, tmp_path / "rasters.npy", workers=1)
-    assert cache_bytes(index.n, SMALL) == index.n * 17 * 32 * 32 * 2
-    assert path.stat().st_size == cache_bytes(index.n, SMALL) + 128  # .npy header
-    mtime = path.stat().st_mtime_ns
-    assert build_raster_cache(index, SMALL, path, workers=1) == path and path.stat().st_mtime_ns == mtime
+    path = build_raster_cache(index, SMALL, tmp_path / "rasters", workers=2)
     cached = RequestDataset(index, raster_config=SMALL, raster_cache=path)
     drawn = RequestDataset(index, raster_config=SMALL)
-    for i in (0, index.n - 1):
-        np.testing.assert_allclose(cached[i]["raster"].numpy(), drawn[i]["raster"].numpy(), rtol=1e-3, atol=1e-3)
-        assert cached[i]["raster"].dtype == torch.float32
-    with pytest.raises(BenchmarkError, match=r"rasters\.npy is missing or was built for other data"):
+    for i in range(index.n):
+        a, b = cached[i], drawn[i]
+        assert a["raster"].dtype == torch.float32 and torch.equal(a["raster"], b["raster"])
+        assert all(torch.equal(a[k], b[k]) for k in ("ground_truth", "history", "velocity", "acceleration"))
+    batch_cached = collate(cached.__getitems__(list(range(index.n))))
+    batch_drawn = collate(drawn.__getitems__(list(range(index.n))))
+    assert torch.equal(batch_cached["raster"], batch_drawn["raster"])
+    dense = index.n * 17 * 32 * 32 * 4
+    on_disk = sum(f.stat().st_size for f in path.iterdir())
+    assert 0 < on_disk < dense / 2
+    mtime = (path / "key.json").stat().st_mtime_ns
+    assert build_raster_cache(index, SMALL, path, workers=1) == path and (path / "key.json").stat().st_mtime_ns == mtime
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary folder left
+    with pytest.raises(BenchmarkError, match=r"rasters is missing or was built for other data"):
         RequestDataset(index, raster_config=RasterConfig(height_px=16, width_px=16), raster_cache=path)
 
 
