@@ -12,6 +12,14 @@ are random tensors made on the GPU, so nothing but the model and optimiser is ti
     python benchmarks/bench_baselines.py --paper-gpu-step [--baseline vit_transformer] [--batch 1024] [--steps 10]
 
 ``--paper-gpu-step --device cpu --batch 2`` runs the same loop on the CPU, as a smoke test of the script.
+
+Training loop (``--train-loop``): each learned CPU preset on the default benchmark's real training
+requests, one step's time split by stage (data: scene decode, render or cache read, collate; model
+inputs; forward and loss; backward; optimiser), for the loop as it was (rasters drawn every epoch, the
+ViT patchify in the default NCHW layout) and as it is (rasters read from the lossless cache, NHWC
+patchify); rounds alternate the two and the medians are printed with their ratio::
+
+    python benchmarks/bench_baselines.py --train-loop [--threads 2] [--steps 6] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -19,7 +27,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import time
+from pathlib import Path
 
+import numpy as np
 import torch
 
 from baselines.batch import model_inputs
@@ -152,11 +162,102 @@ def paper_gpu_step(baseline: str, batch: int, steps: int, compile_model: bool, d
             batch //= 2
 
 
+def _nchw_forward(self, raster: torch.Tensor) -> torch.Tensor:
+    """The ViT encoder's forward as it was: the patchify convolution on the NCHW raster."""
+    x = self.patch(self.stem(raster)).flatten(2).transpose(1, 2)
+    x = torch.cat([self.cls.expand(x.shape[0], -1, -1), x], dim=1) + self.position
+    for block in self.blocks:
+        x = block(x)
+    return self.ln_f(x)
+
+
+def _loop_stages(model, dataset, order, batch_size: int, steps: int) -> dict[str, float]:
+    """Seconds per sample of each stage of ``steps`` training steps (two untimed warm-up steps first)."""
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    totals = dict.fromkeys(("data", "inputs", "forward", "backward", "optimiser"), 0.0)
+    for i in range(steps + 2):
+        marks = [time.perf_counter()]
+        batch = collate(dataset.__getitems__(order[i * batch_size:(i + 1) * batch_size]))
+        marks.append(time.perf_counter())
+        inputs = model_inputs(batch, "cpu", model.noise_shape, (0, 1))
+        marks.append(time.perf_counter())
+        out = model(*inputs)
+        loss = motion_loss(out.trajectories, out.logits, out.uncertainty, batch["ground_truth"],
+                           batch["has_ground_truth"])
+        marks.append(time.perf_counter())
+        optimizer.zero_grad(set_to_none=True)
+        loss.total.backward()
+        marks.append(time.perf_counter())
+        optimizer.step()
+        marks.append(time.perf_counter())
+        if i >= 2:
+            for key, a, b in zip(totals, marks, marks[1:]):
+                totals[key] += (b - a) / (steps * batch_size)
+    return totals
+
+
+def train_loop_report(steps: int, rounds: int) -> None:
+    """The training step of each learned CPU preset by stage, as it was and as it is (see the module doc)."""
+    import statistics
+    import tempfile
+
+    from baselines.run import default_data_dir, open_split
+    from baselines.vit_transformer import ViTEncoder
+    from benchmark.data.torch_dataset import request_order
+
+    root = default_data_dir()
+    drawn = open_split(root, "train")
+    with tempfile.TemporaryDirectory() as tmp:
+        sub = drawn.index.select(requests=np.isin(np.arange(drawn.index.n), _first_requests(drawn, 4096)))
+        from benchmark.data.raster_cache import build_raster_cache
+        from benchmark.data.torch_dataset import RequestDataset
+
+        start = time.perf_counter()
+        path = build_raster_cache(sub, drawn.raster_config, Path(tmp) / "train", workers=1)
+        print(f"raster cache of {sub.n} requests: {time.perf_counter() - start:.1f} s on one process, "
+              f"{sum(f.stat().st_size for f in path.iterdir()) / sub.n / 1e3:.0f} kB per request")
+        datasets = {"was": RequestDataset(sub, raster_config=drawn.raster_config),
+                    "is": RequestDataset(sub, raster_config=drawn.raster_config, raster_cache=path)}
+        order = request_order(sub, 0).tolist()
+        print(f"CPU, {torch.get_num_threads()} threads; stages in ms per sample, medians of {rounds} rounds")
+        print(f"{'preset':<28} {'loop':<4} " + " ".join(f"{k:>9}" for k in ("data", "inputs", "forward",
+              "backward", "optimiser")) + f" {'samples/s':>10}")
+        for name in ("vit_transformer", "cnn"):
+            spec = get_baseline(name)
+            config = spec.config(spec.default_preset)
+            batch = config.train.global_batch_size
+            results: dict[str, list[dict[str, float]]] = {"was": [], "is": []}
+            for r in range(rounds):
+                for loop in ("was", "is") if r % 2 == 0 else ("is", "was"):
+                    model = spec.factory(config, 0).train()
+                    if loop == "was" and name == "vit_transformer":
+                        model = model.to(memory_format=torch.contiguous_format)
+                        model.encoder.forward = _nchw_forward.__get__(model.encoder, ViTEncoder)
+                    results[loop].append(_loop_stages(model, datasets[loop], order, batch, steps))
+            rates = {}
+            for loop, runs in results.items():
+                median = {k: statistics.median(run[k] for run in runs) for k in runs[0]}
+                rates[loop] = 1.0 / sum(median.values())
+                print(f"{name + ' ' + spec.default_preset:<28} {loop:<4} "
+                      + " ".join(f"{v * 1e3:9.2f}" for v in median.values()) + f" {rates[loop]:10.1f}")
+            print(f"{'':<28} is / was: {rates['is'] / rates['was']:.2f}x samples/s")
+
+
+def _first_requests(dataset, n: int) -> np.ndarray:
+    """The rows of the first ``n`` requests of the training order (whole scenes of seed 0's order)."""
+    from benchmark.data.torch_dataset import request_order
+
+    return np.sort(request_order(dataset.index, 0)[:n])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--steps", type=int, default=5, help="timed training steps per preset")
     parser.add_argument("--paper-gpu-step", action="store_true", help="GPU training steps of a paper preset")
+    parser.add_argument("--train-loop", action="store_true", help="the CPU presets' training step by stage, "
+                        "as it was and as it is, on the default benchmark")
+    parser.add_argument("--rounds", type=int, default=3, help="with --train-loop: alternating rounds")
     parser.add_argument("--baseline", default="vit_transformer", help="with --paper-gpu-step: which baseline")
     parser.add_argument("--batch", type=int, default=None, help="with --paper-gpu-step: first batch to try "
                         "(default: the preset's global batch)")
@@ -166,7 +267,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    if args.paper_gpu_step:
+    if args.train_loop:
+        train_loop_report(max(args.steps, 2), args.rounds)
+    elif args.paper_gpu_step:
         batch = args.batch or get_baseline(args.baseline).config("paper").train.global_batch_size
         paper_gpu_step(args.baseline, batch, max(args.steps, 3), args.compile, args.device)
     else:
