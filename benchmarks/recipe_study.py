@@ -1,23 +1,25 @@
 """The fixed-budget recipe study of the learned CPU presets: one proxy run per candidate, scored on dev.
 
 Every candidate (a change of one thing against its model's CPU preset, or a combination of winners)
-trains at the same proxy cost, ``--budget`` CPU-seconds of training on 2 cores, and is scored on the
-full development split (in-distribution and shifted) by the harness scorer: R-AUC of cNLL (the
-figure the presets are chosen by), cNLL and minADE. The search is the same for both models: the
-same number of candidates, the same budget, the same proxy schedule and the same data.
+trains on the same proxy budget, ``--samples`` training samples, and is scored on the full
+development split (in-distribution and shifted) by the harness scorer: R-AUC of cNLL (the figure the
+presets are chosen by), cNLL and minADE. The search is the same for both models: the same number of
+candidates, the same samples, the same proxy schedule and the same data.
 
-The proxy: a candidate's CPU-seconds per training sample are measured first (``--calibration-steps``
-real training steps, data loading included, on a throw-away copy of the model), which fixes how many
-samples the budget buys; the candidate then trains ``PROXY_EPOCHS`` epochs over a seeded subset of
-whole training scenes of a third of that many requests, with its own schedule compressed to those
-epochs (warm-up and the AdamW -> SGD switch at the same fractions). The subset of a cheaper
-candidate holds the subset of a dearer one (the same scene order), so more budget means more data.
+The proxy: ``PROXY_EPOCHS`` epochs over a seeded subset of whole training scenes holding
+``samples / PROXY_EPOCHS`` requests (the same subset for every candidate), each candidate's schedule
+compressed to those epochs (warm-up and the AdamW -> SGD switch at the same fractions). A budget of
+samples rather than seconds keeps the study exact on a shared machine; what each candidate costs is
+measured beside it (``--calibration-steps`` real training steps, data loading included, on a
+throw-away copy of the model: CPU- and wall-milliseconds per sample), so that a candidate which
+wins only by costing more is seen as such. Rasters come from lossless caches in the study folder
+(bitwise the drawn ones), so the study spends its time on the models.
 
 Resumable: each candidate has its folder under ``--out`` (``calibration.json``, the training loop's
 ``last.pt``, ``result.json``); running the script again skips what is done and resumes the rest.
 ``--table`` prints the Markdown table of every finished row (the one in docs/training.md)::
 
-    python benchmarks/recipe_study.py --out runs/recipe_study [--only vit_transformer/base] [--round 1]
+    python benchmarks/recipe_study.py --out runs/recipe_study [--samples 18000] [--only vit_transformer/base]
     python benchmarks/recipe_study.py --out runs/recipe_study --table
 """
 
@@ -42,6 +44,7 @@ from baselines.losses import motion_loss
 from baselines.registry import get_baseline
 from baselines.run import default_data_dir, open_split
 from baselines.train import _optimizer, evaluate_dev, train
+from benchmark.data.raster_cache import build_raster_cache, cache_key
 from benchmark.data.torch_dataset import RequestDataset
 from benchmark.io import atomic_write_text
 
@@ -146,18 +149,21 @@ def calibrate(spec: Any, config: Any, train_set: Any, steps: int) -> dict[str, f
             "parameters": sum(p.numel() for p in model.parameters())}
 
 
-def scene_subset(train_set: RequestDataset, requests: int) -> RequestDataset:
-    """Whole scenes of the training split in a fixed seeded order, until ``requests`` requests are in."""
+def cached_subset(train_set: RequestDataset, requests: int, cache: Path) -> RequestDataset:
+    """Whole scenes of the training split in a fixed seeded order, until ``requests`` requests are in,
+    with their rasters from a lossless cache under ``cache``."""
     index = train_set.index
     counts = np.bincount(index.request_scene, minlength=index.num_scenes)
     order = np.random.default_rng(12345).permutation(index.num_scenes)
     take = order[: int(np.searchsorted(np.cumsum(counts[order]), requests)) + 1]
     keep = np.zeros(index.num_scenes, bool)
     keep[take] = True
-    return RequestDataset(index.select(scenes=keep), raster_config=train_set.raster_config)
+    sub = index.select(scenes=keep)
+    path = build_raster_cache(sub, train_set.raster_config, cache / f"train-{cache_key(sub, train_set.raster_config)[:16]}")
+    return RequestDataset(sub, raster_config=train_set.raster_config, raster_cache=path)
 
 
-def run_candidate(entry: tuple, out: Path, budget: float, splits: dict[str, Any], steps: int) -> dict[str, Any]:
+def run_candidate(entry: tuple, out: Path, splits: dict[str, Any], steps: int) -> dict[str, Any]:
     """Calibrate, train and score one candidate in ``out`` (resuming what an earlier run left)."""
     model_name, name, what, changes = entry
     spec = get_baseline(model_name)
@@ -167,10 +173,9 @@ def run_candidate(entry: tuple, out: Path, budget: float, splits: dict[str, Any]
     if calibration_path.exists():
         calibration = json.loads(calibration_path.read_text())
     else:
-        calibration = calibrate(spec, config, splits["train"], steps)
+        calibration = calibrate(spec, config, splits["subset"], steps)
         atomic_write_text(calibration_path, json.dumps(calibration, indent=1))
-    samples = budget / calibration["cpu_s_per_sample"]
-    subset = scene_subset(splits["train"], int(samples / PROXY_EPOCHS))
+    subset = splits["subset"]
     model = spec.factory(config, SEED)
     cpu = time.process_time()
     result = train(model, config.train, subset, None, out_dir=out, seed=SEED, num_workers=1,
@@ -190,16 +195,15 @@ def run_candidate(entry: tuple, out: Path, budget: float, splits: dict[str, Any]
 
 def table(rows: list[dict[str, Any]]) -> str:
     """Markdown: one row per candidate, grouped by model, in run order; the best R-AUC of each model bold."""
-    lines = ["| model | candidate | what | params | CPU ms/sample | train requests x epochs | dev R-AUC cNLL | "
-             "dev cNLL | dev minADE | dev cNLL in / shifted |", "| --- | --- | --- | --- | --- | --- | --- | --- | "
-             "--- | --- |"]
+    lines = ["| model | candidate | what | params | CPU / wall ms per sample | dev R-AUC cNLL | dev cNLL | dev minADE | "
+             "dev cNLL in / shifted |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for model in ("vit_transformer", "cnn"):
         mine = [r for r in rows if r["model"] == model]
         best = min((r["r_auc_cnll_all"] for r in mine), default=math.nan)
         for r in mine:
             score = f"{r['r_auc_cnll_all']:.2f}"
             lines.append(f"| {model} | {r['candidate']} | {r['what']} | {r['parameters'] / 1e6:.2f} M | "
-                         f"{r['cpu_s_per_sample'] * 1e3:.1f} | {r['train_requests']:,} x {PROXY_EPOCHS} | "
+                         f"{r['cpu_s_per_sample'] * 1e3:.1f} / {r['wall_s_per_sample'] * 1e3:.1f} | "
                          f"{'**' + score + '**' if r['r_auc_cnll_all'] == best else score} | {r['cnll_all']:.1f} | "
                          f"{r['min_ade_all']:.3f} | {r['cnll_in']:.1f} / {r['cnll_shifted']:.1f} |")
     return "\n".join(lines)
@@ -208,7 +212,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("runs/recipe_study"), help="the study's folder")
-    parser.add_argument("--budget", type=float, default=600.0, help="CPU-seconds of training per candidate")
+    parser.add_argument("--samples", type=int, default=18000, help="training samples per candidate")
     parser.add_argument("--calibration-steps", type=int, default=10, help="timed steps of the calibration")
     parser.add_argument("--only", action="append", default=[], help="MODEL/CANDIDATE to run (repeatable)")
     parser.add_argument("--table", action="store_true", help="print the table of the finished rows and stop")
@@ -220,14 +224,16 @@ def main() -> None:
         return
     done = {(r["model"], r["candidate"]) for r in rows}
     root = default_data_dir()
-    splits = {"train": open_split(root, "train"), "dev": open_split(root, "dev")}
+    splits = {"train": open_split(root, "train"), "dev": open_split(root, "dev", raster_cache=args.out / "rasters")}
+    splits["subset"] = cached_subset(splits["train"], args.samples // PROXY_EPOCHS, args.out / "rasters")
+    print(f"{len(splits['subset'])} training requests x {PROXY_EPOCHS} epochs per candidate", flush=True)
     torch.set_num_threads(2)
     for entry in CANDIDATES:
         key = f"{entry[0]}/{entry[1]}"
         if (entry[0], entry[1]) in done or (args.only and key not in args.only):
             continue
         print(f"{time.strftime('%H:%M:%S')} {key}: {entry[2]}", flush=True)
-        row = run_candidate(entry, args.out / entry[0] / entry[1], args.budget, splits, args.calibration_steps)
+        row = run_candidate(entry, args.out / entry[0] / entry[1], splits, args.calibration_steps)
         rows.append(row)
         atomic_write_text(rows_path, "".join(json.dumps(r) + "\n" for r in rows))
         print(f"{time.strftime('%H:%M:%S')} {key}: dev R-AUC cNLL {row['r_auc_cnll_all']:.2f}, cNLL {row['cnll_all']:.1f}, "
