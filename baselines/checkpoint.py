@@ -8,6 +8,7 @@ the baseline config and data fingerprint) plus provenance (package version, git 
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,8 @@ from torch import nn
 from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_path
 from benchmark.provenance import provenance
+
+log = logging.getLogger(__name__)
 
 CHECKPOINT_FORMAT = "shifts-bench-checkpoint/1"
 IDENTITY_KEYS = ("model_config", "train_config", "seed", "run")  # a resumed run must match all of them
@@ -71,6 +74,24 @@ def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.devi
     return checkpoint
 
 
+def restore_cuda_rng(states: list[torch.Tensor], path: Path) -> int:
+    """Restore the saved per-GPU RNG states for the GPUs present (the first ``min(saved, present)``).
+
+    A run resumed on another number of GPUs (or on none) restores what it can and logs what it could
+    not; the training's own draws are keyed by seed, epoch and request and do not depend on these states.
+
+    Returns:
+        How many device states were restored.
+    """
+    present = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    restored = min(len(states), present)
+    for device in range(restored):
+        torch.cuda.set_rng_state(states[device], device)
+    if len(states) != present and (states or present):
+        log.info("%s: RNG states of %d GPU(s) saved, %d present; restored %d", path, len(states), present, restored)
+    return restored
+
+
 def resume_state(path: Path, identity: dict[str, Any], model: nn.Module) -> dict[str, Any]:
     """Load weights and RNG state from the checkpoint at ``path`` into ``model`` and this process.
 
@@ -87,7 +108,6 @@ def resume_state(path: Path, identity: dict[str, Any], model: nn.Module) -> dict
                                  f"{identity[key]!r} here); remove it or pick another output folder")
     model.load_state_dict(checkpoint["model"])
     torch.set_rng_state(checkpoint["rng"]["torch"])
-    if checkpoint["rng"]["cuda"] and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(checkpoint["rng"]["cuda"])
+    restore_cuda_rng(checkpoint["rng"]["cuda"], path)
     return {key: checkpoint[key] for key in ("epoch", "step", "history", "best_epoch", "best_score",
                                             "optimizer_kind", "optimizer")}

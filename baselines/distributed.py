@@ -2,12 +2,13 @@
 
 Under ``torchrun`` the process group comes from torchrun's environment (RANK, WORLD_SIZE, LOCAL_RANK,
 MASTER_ADDR, MASTER_PORT): NCCL on CUDA, gloo on CPU; without it a process runs alone as rank 0 of 1.
-Each of W ranks takes every W-th request of the epoch's seeded order (:class:`RankSampler`), so the W
-ranks' step j together covers the requests of a single process's step j.
+Each of W ranks takes a contiguous slice of every global batch of the epoch's seeded order
+(:class:`RankSampler`), so the W ranks' step j together covers the requests of a single process's step j.
 """
 
 from __future__ import annotations
 
+import datetime
 import os
 from typing import Any, NamedTuple
 
@@ -28,14 +29,36 @@ class DistributedContext(NamedTuple):
     device: torch.device
 
 
-def init_distributed(device: str = "cpu") -> DistributedContext:
+# how long a collective waits for the slowest rank; rank 0 scores the whole dev split between two
+# barriers (at `large` size, 0.33 M requests, tens of minutes on a GPU's loader cores), far longer than
+# NCCL's default of 10 minutes
+DEFAULT_TIMEOUT_MINUTES = 120.0
+
+
+def check_device(device: str) -> None:
+    """Refuse a device this machine does not have, before any data is opened.
+
+    Raises:
+        BenchmarkError: not ``cpu`` or ``cuda``, or ``cuda`` where torch sees no CUDA device (with why).
+    """
+    if device not in ("cpu", "cuda"):
+        raise BenchmarkError(f"--device must be cpu or cuda; got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        build = "this torch is a CPU-only build" if torch.version.cuda is None else \
+            f"this torch is built for CUDA {torch.version.cuda}, but no GPU or driver is visible"
+        raise BenchmarkError(f"--device cuda was asked for, but torch sees no CUDA device ({build}); "
+                             "use --device cpu")
+
+
+def init_distributed(device: str = "cpu", timeout_minutes: float | None = None) -> DistributedContext:
     """Join the process group torchrun described in the environment, or run alone when it did not.
 
     Args:
         device: ``"cpu"`` (gloo) or ``"cuda"`` (NCCL, one GPU per local rank).
+        timeout_minutes: how long a collective waits for the other ranks (default
+            :data:`DEFAULT_TIMEOUT_MINUTES`, or ``SHIFTS_BENCH_DIST_TIMEOUT_MINUTES`` from the environment).
     """
-    if device == "cuda" and not torch.cuda.is_available():
-        raise BenchmarkError("--device cuda was asked for, but torch sees no CUDA device")
+    check_device(device)
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world == 1 and not dist.is_initialized():
         return DistributedContext(0, 1, torch.device(device))
@@ -43,7 +66,8 @@ def init_distributed(device: str = "cpu") -> DistributedContext:
     if device == "cuda":
         torch.cuda.set_device(local_rank)
     if not dist.is_initialized():
-        dist.init_process_group("nccl" if device == "cuda" else "gloo")
+        minutes = timeout_minutes or float(os.environ.get("SHIFTS_BENCH_DIST_TIMEOUT_MINUTES", DEFAULT_TIMEOUT_MINUTES))
+        dist.init_process_group("nccl" if device == "cuda" else "gloo", timeout=datetime.timedelta(minutes=minutes))
     target = torch.device("cuda", local_rank) if device == "cuda" else torch.device("cpu")
     return DistributedContext(dist.get_rank(), dist.get_world_size(), target)
 
@@ -71,14 +95,21 @@ def epoch_order(dataset: Any, seed: int, grouped: bool = True) -> np.ndarray:
 
 
 class RankSampler(Sampler[int]):
-    """This rank's share of an epoch: ``order[rank : N - N % W : W]`` for W ranks.
+    """This rank's share of an epoch: a contiguous slice of every global batch.
 
-    With per-rank batches of ``B / W``, step j of the W ranks together covers ``order[j B : (j + 1) B]``,
-    exactly the requests of step j of a single process with batch B.
+    With W ranks and a global batch of B (``b = B / W`` per rank), rank r takes
+    ``order[j B + r b : j B + (r + 1) b]`` for every whole global batch j, so step j of the W ranks
+    together covers ``order[j B : (j + 1) B]``, exactly the requests of step j of a single process, and
+    each rank's slice keeps the scene grouping of the order (a loader worker converts each scene once).
+    Without ``global_batch`` a rank takes every W-th request instead.
     """
 
-    def __init__(self, dataset: Any, seed: int, rank: int = 0, world_size: int = 1, grouped: bool = True) -> None:
+    def __init__(self, dataset: Any, seed: int, rank: int = 0, world_size: int = 1, grouped: bool = True,
+                 global_batch: int | None = None) -> None:
+        if global_batch is not None and global_batch % world_size:
+            raise BenchmarkError(f"global batch {global_batch} does not split over {world_size} ranks")
         self.dataset, self.seed, self.rank, self.world_size, self.grouped = dataset, seed, rank, world_size, grouped
+        self.global_batch = global_batch
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -87,11 +118,17 @@ class RankSampler(Sampler[int]):
 
     def __iter__(self):
         order = epoch_order(self.dataset, self.seed * 1_000_003 + self.epoch, self.grouped)
-        usable = len(order) - len(order) % self.world_size
-        return iter(order[self.rank : usable : self.world_size].tolist())
+        if self.global_batch is None:
+            usable = len(order) - len(order) % self.world_size
+            return iter(order[self.rank : usable : self.world_size].tolist())
+        b = self.global_batch // self.world_size
+        batches = order[: len(order) // self.global_batch * self.global_batch].reshape(-1, self.global_batch)
+        return iter(batches[:, self.rank * b : (self.rank + 1) * b].reshape(-1).tolist())
 
     def __len__(self) -> int:
-        return len(self.dataset) // self.world_size
+        if self.global_batch is None:
+            return len(self.dataset) // self.world_size
+        return len(self.dataset) // self.global_batch * (self.global_batch // self.world_size)
 
 
 def context(device: str | torch.device) -> DistributedContext:

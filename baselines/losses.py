@@ -66,10 +66,12 @@ def motion_loss(trajectories: torch.Tensor, logits: torch.Tensor, uncertainty: t
         has_ground_truth: (B,) bool; requests without ground truth are left out.
         uncertainty_weight: factor of the RMSE term.
     """
-    mask = has_ground_truth.to(trajectories.device, torch.bool)
-    nll = mixture_nll(trajectories[mask], torch.log_softmax(logits[mask].float(), dim=-1), ground_truth[mask])  # (B',)
+    # masked by where() rather than by indexing, which would wait for the device to count the mask
+    mask = has_ground_truth.to(trajectories.device, torch.bool, non_blocking=True)
+    every = mixture_nll(trajectories, torch.log_softmax(logits.float(), dim=-1), ground_truth)  # (B,)
+    nll = torch.where(mask, every, 0.0)
     count = mask.sum().clamp(min=1)
-    error = uncertainty[mask].float() - nll.detach()
+    error = torch.where(mask, uncertainty.float() - every.detach(), 0.0)
     mse = error.square().sum() / count
     global_mse = mse.detach().clone()
     if dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:

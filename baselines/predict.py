@@ -12,6 +12,8 @@ request whatever batch it is in, and twice in a row.
 
 from __future__ import annotations
 
+import contextlib
+
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -40,14 +42,22 @@ class ModelPredictor:
         ensemble: aggregation rules (its ``size`` is not checked against ``len(members)``).
         seed: salt of the evaluation noise.
         device: where the members run.
+        bf16: on CUDA, run the members under bf16 autocast (as training does); the CPU always runs float32.
     """
 
     def __init__(self, members: Sequence[nn.Module], ensemble: EnsembleConfig | None = None, seed: int = 0,
-                 device: str | torch.device = "cpu") -> None:
+                 device: str | torch.device = "cpu", bf16: bool = True) -> None:
         self.device = torch.device(device)
+        self.bf16 = bf16
         self.members = [member.to(self.device) for member in members]
         self.ensemble = ensemble or EnsembleConfig(size=len(self.members))
         self.seed = seed
+
+    def _autocast(self) -> Any:
+        """bf16 autocast on CUDA, as training runs (positions and the loss stay float32); none on the CPU."""
+        if self.device.type == "cuda" and self.bf16:
+            return torch.autocast("cuda", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
 
     @torch.no_grad()
     def predict(self, batch: Mapping[str, Any]) -> Prediction:
@@ -62,7 +72,8 @@ class ModelPredictor:
             member.eval()
             try:
                 inputs = model_inputs(batch, self.device, member.noise_shape, (self.seed, EVAL_SALT))
-                out = member(*inputs)
+                with self._autocast():
+                    out = member(*inputs)
             finally:
                 member.train(was_training)
             trajectories.append(out.trajectories.float())
@@ -111,8 +122,9 @@ def predict_dataset(predictor: Predictor, dataset: Any, batch_size: int = 256, n
     """
     if len(dataset) == 0:
         raise BenchmarkError("the split to predict has no requests")
+    on_gpu = getattr(predictor, "device", torch.device("cpu")).type == "cuda"
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, shuffle=False,
-                                         num_workers=num_workers, collate_fn=collate)
+                                         num_workers=num_workers, collate_fn=collate, pin_memory=on_gpu)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("scene_id", "track_id", "is_ood", "trajectories",
                                                           "weights", "uncertainty", "ground_truth", "has_gt")}
     start = time.perf_counter()

@@ -22,7 +22,7 @@ from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, 
 from baselines.prediction import Predictor
 from baselines.registry import BaselineSpec, config_from_dict, config_to_dict, get_baseline
 from baselines.checkpoint import load_checkpoint
-from baselines.distributed import init_distributed, shutdown_distributed
+from baselines.distributed import check_device, init_distributed, shutdown_distributed
 from baselines.train import EpochRecord, train
 from benchmark.errors import BenchmarkError
 from benchmark.evaluate import EvaluationResult
@@ -141,6 +141,7 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         raster_cache: read the rasters from lossless caches in this folder (built on first use, see
             :func:`open_split`); not part of the fingerprint either: the batches are bitwise the same.
     """
+    check_device(device)  # before any data is opened (first use may simulate the whole benchmark)
     spec = get_baseline(name)
     preset = preset or spec.default_preset
     config = resolve_config(spec, preset, epochs)
@@ -222,6 +223,7 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
         The result on rank 0; None on the other ranks of a torchrun job. Under torchrun the process
         group is left after training, so rank 0 predicts and scores alone.
     """
+    check_device(device)
     resolve_config(get_baseline(name), preset, epochs)  # unknown names and presets fail before any work
     if datasets is None and data_dir is None:
         data_dir = default_data_dir()
@@ -307,6 +309,7 @@ def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str], *, data_di
                        dataset: Any | None = None, split: str = "eval", out: str | os.PathLike[str] | None = None,
                        pb: bool = False, device: str = "cpu", batch_size: int = 256) -> PredictResult:
     """Inference only: predict one split with a trained checkpoint (and write its submission)."""
+    check_device(device)
     trained = load_trained(name, checkpoint, device)
     if dataset is None and data_dir is None:
         data_dir = default_data_dir()

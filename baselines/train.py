@@ -201,6 +201,10 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
     out_dir = Path(out_dir)
     paths = (out_dir / "last.pt", out_dir / "best.pt")
     workers = config.num_workers if num_workers is None else num_workers
+    if ctx.device.type == "cuda":
+        _fast_cuda()
+        if num_workers is None and config.num_workers == 0:
+            workers = default_loader_workers()
     sampler, loader = _loader(train_set, config, ctx, seed, workers)
     identity = {"model_config": config_to_dict(model.config), "train_config": config_to_dict(config), "seed": seed,
                 "run": run_info or {}}
@@ -235,8 +239,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                 dist.barrier()
             if on_epoch_end is not None:
                 on_epoch_end(record)
-    if ctx.world_size > 1:  # every rank reports the best epoch rank 0 chose
-        best = torch.tensor([state["best_epoch"]])
+    if ctx.world_size > 1:  # every rank reports the best epoch rank 0 chose (NCCL takes device tensors only)
+        best = torch.tensor([state["best_epoch"]], device=ctx.device)
         dist.broadcast(best, src=0)
         state["best_epoch"] = int(best.item())
     return TrainResult(paths[0], paths[1], state["best_epoch"], history, sum(r.seconds for r in history),
@@ -268,9 +272,9 @@ def _loader(train_set: Any, config: TrainConfig, ctx: DistributedContext, seed: 
     if config.global_batch_size % ctx.world_size:
         raise BenchmarkError(f"global_batch_size {config.global_batch_size} does not split over {ctx.world_size} ranks")
     per_rank = config.global_batch_size // ctx.world_size
-    sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle)
+    sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle, config.global_batch_size)
     loader = DataLoader(train_set, batch_size=per_rank, sampler=sampler, drop_last=True, collate_fn=collate,
-                        num_workers=workers, pin_memory=ctx.device.type == "cuda")
+                        num_workers=workers, pin_memory=ctx.device.type == "cuda", persistent_workers=workers > 0)
     if len(loader) == 0:
         raise BenchmarkError(f"the training split has {len(train_set)} requests, fewer than one global batch "
                              f"of {config.global_batch_size}")
@@ -302,14 +306,14 @@ def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float]:
     loop.net.train()
     task = bars.add_task(f"epoch {epoch + 1}/{loop.config.epochs}", total=loop.steps_per_epoch, loss=math.nan) \
         if bars else None
-    totals = torch.zeros(3, dtype=torch.float64)
+    totals = torch.zeros(3, dtype=torch.float64, device=loop.ctx.device)  # collectives need ctx.device (NCCL)
     lr = math.nan
     start = time.perf_counter()
     for done_steps, batch in enumerate(loop.loader, start=1):
         values, lr = _step(loop, batch, epoch)
         totals += values
         if bars:
-            _show_step(loop, task, epoch, done_steps, values[0].item(), start)
+            _show_step(loop, task, epoch, done_steps, values, start)
     if loop.ctx.world_size > 1:
         dist.all_reduce(totals)
         totals /= loop.ctx.world_size
@@ -327,27 +331,40 @@ def _step(loop: _Loop, batch: dict[str, Any], epoch: int) -> tuple[torch.Tensor,
         group["lr"] = lr
     if config.augment.enabled:
         batch = augment_batch(batch, config.augment, (loop.seed, 1 + epoch))
+    # every input of the step is sent before the forward pass (non-blocking from pinned memory on CUDA)
     inputs = model_inputs(batch, device, loop.model.noise_shape, (loop.seed, 1 + epoch))
+    ground_truth = torch.as_tensor(batch["ground_truth"]).to(device, non_blocking=True)
+    has_ground_truth = torch.as_tensor(batch["has_ground_truth"]).to(device, non_blocking=True)
     with loop.autocast:
         out = loop.net(*inputs)
-    loss = motion_loss(out.trajectories, out.logits, out.uncertainty,
-                       torch.as_tensor(batch["ground_truth"]).to(device),
-                       torch.as_tensor(batch["has_ground_truth"]), config.uncertainty_weight)
+    loss = motion_loss(out.trajectories, out.logits, out.uncertainty, ground_truth, has_ground_truth,
+                       config.uncertainty_weight)
     loop.optimizer.zero_grad(set_to_none=True)
     loss.total.backward()
     if config.grad_clip_norm is not None:
         nn.utils.clip_grad_norm_(loop.net.parameters(), config.grad_clip_norm)
     loop.optimizer.step()
     loop.step += 1
-    values = torch.tensor([loss.total.item(), loss.nll.item(), loss.uncertainty_rmse.item()], dtype=torch.float64)
+    # on the device, no host sync: the epoch's means are read once, at its end
+    values = torch.stack([loss.total.detach(), loss.nll, loss.uncertainty_rmse]).to(torch.float64)
     return values, lr
 
 
-def _show_step(loop: _Loop, task: Any, epoch: int, done_steps: int, loss: float, start: float) -> None:
-    """Advances the epoch's bar; without a live bar (a log file), a line every tenth of an epoch instead."""
+SHOW_EVERY = 20  # steps between two loss readings of the progress bar (each one waits for the device)
+
+
+def _show_step(loop: _Loop, task: Any, epoch: int, done_steps: int, values: torch.Tensor, start: float) -> None:
+    """Advances the epoch's bar, reading the loss every :data:`SHOW_EVERY` steps; without a live bar (a log
+    file), a line every tenth of an epoch instead."""
     bars, steps = loop.bars, loop.steps_per_epoch
-    bars.update(task, advance=1, loss=loss)
-    if not bars.console.is_terminal and done_steps % max(1, steps // 10) == 0:
+    tenth = done_steps % max(1, steps // 10) == 0
+    if done_steps % SHOW_EVERY == 1 or tenth or done_steps == steps:
+        loss = float(values[0])
+        bars.update(task, advance=1, loss=loss)
+    else:
+        bars.update(task, advance=1)
+        return
+    if not bars.console.is_terminal and tenth:
         rate = done_steps * loop.config.global_batch_size / (time.perf_counter() - start)
         bars.console.print(f"epoch {epoch + 1}/{loop.config.epochs}: {done_steps}/{steps} "
                            f"steps, loss {loss:.3f}, {rate:.0f} samples/s",
@@ -377,6 +394,21 @@ def _save_epoch(loop: _Loop, state: dict[str, Any], history: list[EpochRecord], 
         loop.bars.console.print(f"epoch {record.epoch}/{config.epochs}: loss {record.loss:.3f}, nll {record.nll:.3f}, "
                                 f"{record.samples_per_s:.0f} samples/s" + (f"; dev {figures}" if figures else ""),
                                 markup=False, highlight=False, soft_wrap=True)
+
+
+def default_loader_workers() -> int:
+    """Loader workers per GPU when none are asked for: the cores this process may use, shared by the GPUs
+    of this machine (torchrun's local world), one left for the training process itself."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    local = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
+    return max(1, cores // max(1, local) - 1)
+
+
+def _fast_cuda() -> None:
+    """TF32 matrix products and convolutions, cuDNN autotuning: the CUDA settings the paper presets train under."""
+    torch.backends.cuda.matmul.allow_tf32 = True
+    torch.backends.cudnn.allow_tf32 = True
+    torch.backends.cudnn.benchmark = True
 
 
 def selection_score(dev: dict[str, float], select_by: str, train_loss: float) -> float:
