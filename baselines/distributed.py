@@ -131,6 +131,34 @@ class RankSampler(Sampler[int]):
         return len(self.dataset) // self.global_batch * (self.global_batch // self.world_size)
 
 
+def mean_over_ranks(values: torch.Tensor) -> None:
+    """Average ``values`` over the ranks in place; it must be on the rank's device (NCCL takes no CPU tensor)."""
+    dist.all_reduce(values)
+    values /= dist.get_world_size()
+
+
+def broadcast_from_rank0(value: int, ctx: DistributedContext) -> int:
+    """Rank 0's ``value`` on every rank, sent as a tensor on ``ctx.device`` (NCCL takes no CPU tensor)."""
+    carrier = torch.tensor([value], dtype=torch.int64, device=ctx.device)
+    dist.broadcast(carrier, src=0)
+    return int(carrier.item())
+
+
+def default_loader_workers() -> int:
+    """Loader workers per GPU when none are asked for: the cores this process may use, shared by the GPUs
+    of this machine (torchrun's local world), one left for the training process itself."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    local = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
+    return max(1, cores // max(1, local) - 1)
+
+
+def fast_cuda() -> None:
+    """TF32 matrix products and convolutions, cuDNN autotuning: the CUDA settings the paper presets train under."""
+    torch.backends.cuda.matmul.allow_tf32 = True
+    torch.backends.cudnn.allow_tf32 = True
+    torch.backends.cudnn.benchmark = True
+
+
 def context(device: str | torch.device) -> DistributedContext:
     """This process's place in the process group already joined (rank 0 of 1 without one), on ``device``."""
     device = torch.device(device)

@@ -37,9 +37,12 @@ from torch.utils.data import DataLoader
 from baselines.augment import AugmentConfig, augment_batch
 from baselines.batch import model_inputs
 from baselines.checkpoint import make_checkpoint, resume_state, save_checkpoint
-from baselines.distributed import DistributedContext, RankSampler, context
+from baselines.distributed import (
+    DistributedContext, RankSampler, broadcast_from_rank0, context, default_loader_workers, fast_cuda, mean_over_ranks,
+)
 from baselines.losses import motion_loss
 from baselines.registry import config_to_dict
+from baselines.train_progress import progress_bars, show_step
 from benchmark.data.torch_dataset import collate
 from benchmark.errors import BenchmarkError
 
@@ -202,7 +205,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
     paths = (out_dir / "last.pt", out_dir / "best.pt")
     workers = config.num_workers if num_workers is None else num_workers
     if ctx.device.type == "cuda":
-        _fast_cuda()
+        fast_cuda()
         if num_workers is None and config.num_workers == 0:
             workers = default_loader_workers()
     sampler, loader = _loader(train_set, config, ctx, seed, workers)
@@ -221,7 +224,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         loop.optimizer.load_state_dict(state["optimizer"])
     history = [EpochRecord(**record) for record in state["history"]]
     resumed_epochs = state["epoch"]
-    loop.bars = _progress() if progress and ctx.rank == 0 else None
+    loop.bars = progress_bars() if progress and ctx.rank == 0 else None
 
     with loop.bars or contextlib.nullcontext():
         for epoch in range(state["epoch"], config.epochs):
@@ -239,10 +242,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
                 dist.barrier()
             if on_epoch_end is not None:
                 on_epoch_end(record)
-    if ctx.world_size > 1:  # every rank reports the best epoch rank 0 chose (NCCL takes device tensors only)
-        best = torch.tensor([state["best_epoch"]], device=ctx.device)
-        dist.broadcast(best, src=0)
-        state["best_epoch"] = int(best.item())
+    if ctx.world_size > 1:  # every rank reports the best epoch rank 0 chose
+        state["best_epoch"] = broadcast_from_rank0(state["best_epoch"], ctx)
     return TrainResult(paths[0], paths[1], state["best_epoch"], history, sum(r.seconds for r in history),
                        resumed_epochs)
 
@@ -313,10 +314,9 @@ def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float]:
         values, lr = _step(loop, batch, epoch)
         totals += values
         if bars:
-            _show_step(loop, task, epoch, done_steps, values, start)
+            show_step(loop, task, epoch, done_steps, values, start)
     if loop.ctx.world_size > 1:
-        dist.all_reduce(totals)
-        totals /= loop.ctx.world_size
+        mean_over_ranks(totals)
     seconds = time.perf_counter() - start
     return (totals / loop.steps_per_epoch).tolist(), lr, seconds
 
@@ -350,27 +350,6 @@ def _step(loop: _Loop, batch: dict[str, Any], epoch: int) -> tuple[torch.Tensor,
     return values, lr
 
 
-SHOW_EVERY = 20  # steps between two loss readings of the progress bar (each one waits for the device)
-
-
-def _show_step(loop: _Loop, task: Any, epoch: int, done_steps: int, values: torch.Tensor, start: float) -> None:
-    """Advances the epoch's bar, reading the loss every :data:`SHOW_EVERY` steps; without a live bar (a log
-    file), a line every tenth of an epoch instead."""
-    bars, steps = loop.bars, loop.steps_per_epoch
-    tenth = done_steps % max(1, steps // 10) == 0
-    if done_steps % SHOW_EVERY == 1 or tenth or done_steps == steps:
-        loss = float(values[0])
-        bars.update(task, advance=1, loss=loss)
-    else:
-        bars.update(task, advance=1)
-        return
-    if not bars.console.is_terminal and tenth:
-        rate = done_steps * loop.config.global_batch_size / (time.perf_counter() - start)
-        bars.console.print(f"epoch {epoch + 1}/{loop.config.epochs}: {done_steps}/{steps} "
-                           f"steps, loss {loss:.3f}, {rate:.0f} samples/s",
-                           markup=False, highlight=False, soft_wrap=True)
-
-
 def _save_epoch(loop: _Loop, state: dict[str, Any], history: list[EpochRecord], identity: dict[str, Any],
                 paths: tuple[Path, Path]) -> None:
     """Rank 0 after an epoch (the last of ``history``): the best epoch so far, ``best.pt`` when it is this
@@ -396,21 +375,6 @@ def _save_epoch(loop: _Loop, state: dict[str, Any], history: list[EpochRecord], 
                                 markup=False, highlight=False, soft_wrap=True)
 
 
-def default_loader_workers() -> int:
-    """Loader workers per GPU when none are asked for: the cores this process may use, shared by the GPUs
-    of this machine (torchrun's local world), one left for the training process itself."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    local = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
-    return max(1, cores // max(1, local) - 1)
-
-
-def _fast_cuda() -> None:
-    """TF32 matrix products and convolutions, cuDNN autotuning: the CUDA settings the paper presets train under."""
-    torch.backends.cuda.matmul.allow_tf32 = True
-    torch.backends.cudnn.allow_tf32 = True
-    torch.backends.cudnn.benchmark = True
-
-
 def selection_score(dev: dict[str, float], select_by: str, train_loss: float) -> float:
     """The figure best.pt is chosen by: ``dev[select_by]``; without a dev split (or when the figure is
     undefined, e.g. no shifted requests for an R-AUC of them all) the in-distribution cNLL, then the
@@ -420,11 +384,3 @@ def selection_score(dev: dict[str, float], select_by: str, train_loss: float) ->
         if value is not None and math.isfinite(value):
             return float(value)
     return train_loss
-
-
-def _progress():
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                    TextColumn("loss {task.fields[loss]:.3f}"), console=Console(stderr=True))

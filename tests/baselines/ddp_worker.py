@@ -1,7 +1,8 @@
-"""One rank of the DDP test: ``torchrun --standalone --nproc_per_node 2 ddp_worker.py OUT_DIR``.
+"""One rank of the DDP test: ``torchrun --standalone --nproc_per_node 2 ddp_worker.py OUT_DIR [STOP_AFTER]``.
 
 Trains the tiny ViT-transformer on a synthetic split through the same ``init_distributed`` + ``train``
-path as ``bench train-baseline`` under torchrun; rank 0 writes OUT_DIR/last.pt.
+path as ``bench train-baseline`` under torchrun; rank 0 writes OUT_DIR/last.pt. With STOP_AFTER, every
+rank stops after that many epochs (as a lost machine would), leaving a checkpoint to resume.
 """
 
 from __future__ import annotations
@@ -27,16 +28,27 @@ def job():
     return spec, config, split(64, "ddp")
 
 
-def main(out_dir: str) -> None:
+class Stop(Exception):
+    """Raised after the epoch a run is told to stop at."""
+
+
+def main(out_dir: str, stop_after: int | None = None) -> None:
     from baselines.distributed import init_distributed, shutdown_distributed
     from baselines.train import train
+
+    def stop(record):
+        if stop_after is not None and record.epoch >= stop_after:
+            raise Stop
 
     torch.set_num_threads(1)
     ctx = init_distributed("cpu")
     spec, config, data = job()
-    train(spec.factory(config, 0), config.train, data, out_dir=out_dir, seed=0, device=ctx.device)
+    try:
+        train(spec.factory(config, 0), config.train, data, out_dir=out_dir, seed=0, device=ctx.device, on_epoch_end=stop)
+    except Stop:
+        pass
     shutdown_distributed()
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else None)
