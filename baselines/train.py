@@ -123,6 +123,7 @@ class EpochRecord:
     seconds: float
     samples_per_s: float
     dev: dict[str, float] = field(default_factory=dict)
+    loader_wait_s: float = 0.0  # of ``seconds``, the time this rank waited for the loader's next batch
 
 
 @dataclass(frozen=True)
@@ -228,13 +229,13 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
 
     with loop.bars or contextlib.nullcontext():
         for epoch in range(state["epoch"], config.epochs):
-            means, lr, seconds = _train_epoch(loop, epoch)
+            means, lr, seconds, wait = _train_epoch(loop, epoch)
             dev = {}
             if dev_set is not None and ctx.rank == 0:
                 dev = evaluate_dev(model, dev_subset(dev_set, config.dev_requests), seed, config.eval_batch_size,
                                    ctx.device, workers)
             record = EpochRecord(epoch + 1, means[0], means[1], means[2], lr, seconds,
-                                 loop.steps_per_epoch * config.global_batch_size / seconds, dev)
+                                 loop.steps_per_epoch * config.global_batch_size / seconds, dev, wait)
             history.append(record)
             if ctx.rank == 0:
                 _save_epoch(loop, state, history, identity, paths)
@@ -295,12 +296,13 @@ def _autocast(config: TrainConfig, ctx: DistributedContext) -> Any:
             else contextlib.nullcontext())
 
 
-def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float]:
+def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float, float]:
     """One pass over this rank's share of epoch ``epoch`` (0-based).
 
     Returns:
-        ``(means, lr, seconds)``: the mean loss, NLL and uncertainty RMSE of the epoch's steps (averaged
-        over the ranks), the learning rate of its last step, and its wall time.
+        ``(means, lr, seconds, wait)``: the mean loss, NLL and uncertainty RMSE of the epoch's steps
+        (averaged over the ranks), the learning rate of its last step, its wall time, and the part of it
+        spent waiting for the loader.
     """
     bars = loop.bars
     loop.sampler.set_epoch(epoch)
@@ -310,7 +312,11 @@ def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float]:
     totals = torch.zeros(3, dtype=torch.float64, device=loop.ctx.device)  # collectives need ctx.device (NCCL)
     lr = math.nan
     start = time.perf_counter()
-    for done_steps, batch in enumerate(loop.loader, start=1):
+    batches, wait = iter(loop.loader), 0.0
+    for done_steps in range(1, loop.steps_per_epoch + 1):
+        asked = time.perf_counter()
+        batch = next(batches)
+        wait += time.perf_counter() - asked
         values, lr = _step(loop, batch, epoch)
         totals += values
         if bars:
@@ -318,7 +324,7 @@ def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float]:
     if loop.ctx.world_size > 1:
         mean_over_ranks(totals)
     seconds = time.perf_counter() - start
-    return (totals / loop.steps_per_epoch).tolist(), lr, seconds
+    return (totals / loop.steps_per_epoch).tolist(), lr, seconds, wait
 
 
 def _step(loop: _Loop, batch: dict[str, Any], epoch: int) -> tuple[torch.Tensor, float]:
