@@ -89,6 +89,9 @@ CANDIDATES: list[tuple[str, str, str, dict[str, Any]]] = [
     ("cnn", "no_kinematics", "without the velocity/acceleration input", {"model.use_kinematics": False}),
     ("vit_transformer", "dec_1", "1 decoder layer", {"model.dec_layer": 1}),
     ("cnn", "features_64", "64 features (GRU state)", {"model.feature_dim": 64}),
+    # the noise of the proxy itself: the preset again with another seed (initialisation, order, noise)
+    ("vit_transformer", "base_seed1", "cpu_small as it is, seed 1", {"seed": 1}),
+    ("cnn", "base_seed1", "cpu as it is, seed 1", {"seed": 1}),
 ]
 
 
@@ -98,6 +101,8 @@ def candidate_config(model: str, changes: dict[str, Any]) -> Any:
     config = spec.config(spec.default_preset)
     rooms: dict[str, dict[str, Any]] = {"model": {}, "train": {}}
     for key, value in changes.items():
+        if key == "seed":
+            continue
         room, name = key.split(".")
         if value == "stages_6":
             from baselines.cnn import MOBILENET_V2_STAGES
@@ -166,6 +171,7 @@ def cached_subset(train_set: RequestDataset, requests: int, cache: Path) -> Requ
 def run_candidate(entry: tuple, out: Path, splits: dict[str, Any], steps: int) -> dict[str, Any]:
     """Calibrate, train and score one candidate in ``out`` (resuming what an earlier run left)."""
     model_name, name, what, changes = entry
+    seed = changes.get("seed", SEED)
     spec = get_baseline(model_name)
     config = candidate_config(model_name, changes)
     out.mkdir(parents=True, exist_ok=True)
@@ -176,15 +182,15 @@ def run_candidate(entry: tuple, out: Path, splits: dict[str, Any], steps: int) -
         calibration = calibrate(spec, config, splits["subset"], steps)
         atomic_write_text(calibration_path, json.dumps(calibration, indent=1))
     subset = splits["subset"]
-    model = spec.factory(config, SEED)
+    model = spec.factory(config, seed)
     cpu = time.process_time()
-    result = train(model, config.train, subset, None, out_dir=out, seed=SEED, num_workers=1,
+    result = train(model, config.train, subset, None, out_dir=out, seed=seed, num_workers=1,
                    run_info={"study": name, "baseline": model_name})
     train_cpu = time.process_time() - cpu  # the main process only (the loader worker's CPU is not in it)
     model.load_state_dict(load_checkpoint(result.last_path, "cpu")["model"])
     start = time.perf_counter()
-    dev = evaluate_dev(model, splits["dev"], SEED, 256, torch.device("cpu"), num_workers=1)
-    row = {"model": model_name, "candidate": name, "what": what, "parameters": calibration["parameters"],
+    dev = evaluate_dev(model, splits["dev"], seed, 256, torch.device("cpu"), num_workers=1)
+    row = {"model": model_name, "candidate": name, "what": what, "seed": seed, "parameters": calibration["parameters"],
            "cpu_s_per_sample": calibration["cpu_s_per_sample"], "wall_s_per_sample": calibration["wall_s_per_sample"],
            "train_requests": len(subset), "train_samples": len(subset) * PROXY_EPOCHS,
            "train_seconds": result.train_seconds, "train_main_cpu_s": train_cpu if result.resumed_epochs == 0 else None,
