@@ -79,6 +79,9 @@ CANDIDATES: list[tuple[str, str, str, dict[str, Any]]] = [
      {"model.stem": (32, 64), "model.patch_size": 8}),
     ("cnn", "stages_6", "6 MobileNetV2 stages (adds the 160-channel stage, stride 32)",
      {"model.stages": "stages_6"}),
+    # the noise of the proxy itself: the preset again with another seed (initialisation, order, noise)
+    ("vit_transformer", "base_seed1", "cpu_small as it is, seed 1", {"seed": 1}),
+    ("cnn", "base_seed1", "cpu as it is, seed 1", {"seed": 1}),
     ("vit_transformer", "deep_narrow", "encoder 8 x 96 (about the step time of 4 x 128)",
      {"model.n_layer": 8, "model.n_embd": 96}),
     ("cnn", "features_256", "256 features (GRU state)", {"model.feature_dim": 256}),
@@ -89,9 +92,9 @@ CANDIDATES: list[tuple[str, str, str, dict[str, Any]]] = [
     ("cnn", "no_kinematics", "without the velocity/acceleration input", {"model.use_kinematics": False}),
     ("vit_transformer", "dec_1", "1 decoder layer", {"model.dec_layer": 1}),
     ("cnn", "features_64", "64 features (GRU state)", {"model.feature_dim": 64}),
-    # the noise of the proxy itself: the preset again with another seed (initialisation, order, noise)
-    ("vit_transformer", "base_seed1", "cpu_small as it is, seed 1", {"seed": 1}),
-    ("cnn", "base_seed1", "cpu as it is, seed 1", {"seed": 1}),
+    # the learning rate beyond the best point of the first pass
+    ("vit_transformer", "lr_x4", "AdamW lr 2e-3", {"train.adamw_lr": 2e-3}),
+    ("cnn", "lr_x4", "AdamW lr 4e-3", {"train.adamw_lr": 4e-3}),
 ]
 
 
