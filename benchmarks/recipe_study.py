@@ -16,7 +16,8 @@ wins only by costing more is seen as such. Rasters come from lossless caches in 
 (bitwise the drawn ones), so the study spends its time on the models.
 
 Resumable: each candidate has its folder under ``--out`` (``calibration.json``, the training loop's
-``last.pt``, ``result.json``); running the script again skips what is done and resumes the rest.
+``last.pt``) and its row goes to ``rows.jsonl`` when scored; running the script again skips the rows
+there and resumes the rest.
 ``--table`` prints the Markdown table of every finished row (the one in docs/training.md)::
 
     python benchmarks/recipe_study.py --out runs/recipe_study [--samples 18000] [--only vit_transformer/base]
