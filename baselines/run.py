@@ -305,17 +305,34 @@ def load_trained(name: str, checkpoint: str | os.PathLike[str], device: str = "c
     return TrainedBaseline(spec, run.get("preset"), config, seed, members, root if root.is_dir() else root.parent)
 
 
-def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str], *, data_dir: str | os.PathLike[str] | None = None,
-                       dataset: Any | None = None, split: str = "eval", out: str | os.PathLike[str] | None = None,
-                       pb: bool = False, device: str = "cpu", batch_size: int = 256) -> PredictResult:
-    """Inference only: predict one split with a trained checkpoint (and write its submission)."""
+def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str] | None = None, *,
+                       data_dir: str | os.PathLike[str] | None = None, dataset: Any | None = None, split: str = "eval",
+                       out: str | os.PathLike[str] | None = None, pb: bool = False, device: str = "cpu",
+                       batch_size: int = 256, preset: str | None = None) -> PredictResult:
+    """Inference only: predict one split with a trained checkpoint (and write its submission).
+
+    A baseline that does not train (``constant_velocity``) takes no checkpoint: its ``preset`` (the
+    default when None) predicts as it is.
+
+    Raises:
+        BenchmarkError: a learned baseline without a checkpoint, or a checkpoint for one that does not train.
+    """
     check_device(device)
-    trained = load_trained(name, checkpoint, device)
+    spec = get_baseline(name)
+    if not spec.trains:
+        if checkpoint is not None:
+            raise BenchmarkError(f"baseline {name!r} does not train and takes no checkpoint; leave --checkpoint out")
+        trained = train_baseline(name, preset)
+    elif checkpoint is None:
+        raise BenchmarkError(f"baseline {name!r} predicts from trained weights: give --checkpoint (a best.pt or a "
+                             "run folder, e.g. runs/<name>/<preset>-seed<seed>-<fingerprint>)")
+    else:
+        trained = load_trained(name, checkpoint, device)
     if dataset is None and data_dir is None:
         data_dir = default_data_dir()
     data = dataset if dataset is not None else open_split(data_dir, split, trained.spec.needs_raster)
     metadata = {"method": name, "preset": trained.preset, "seed": trained.seed, "package_version": package_version(),
-                "checkpoint": str(checkpoint)}
+                **({"checkpoint": str(checkpoint)} if checkpoint is not None else {})}
     prediction = predict_dataset(trained.predictor(device), data, batch_size=batch_size, metadata=metadata)
     path = write_submission(prediction, out, pb=pb) if out is not None else None
     return PredictResult(prediction, _score(prediction, data_dir if dataset is None else None, split), path)
