@@ -1,5 +1,5 @@
-"""Atomic file writes (a reader sees the old file or the complete new one, never a part), folder locks and
-file hashes."""
+"""Atomic file writes (a reader sees the old file or the complete new one, never a part), the rule every
+output path meets, folder locks and file hashes."""
 
 from __future__ import annotations
 
@@ -7,24 +7,38 @@ import contextlib
 import hashlib
 import os
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+
+from benchmark.errors import BenchmarkError
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success it is renamed onto ``path``.
+    """Yield a temporary path beside ``path``; on success it is renamed onto exactly ``path``.
 
-    On an exception the temporary file is removed and ``path`` is left as it was. The temporary name
-    keeps the final suffix so that writers which dispatch on it (``np.savez``, pandas) behave the same.
+    Missing parent folders are created. On an exception the temporary file is removed and ``path`` is
+    left as it was. The temporary name ends in the final suffix in lower case, so that writers which
+    dispatch on it or add their own (``np.savez`` appends ``.npz`` to any other ending) write the
+    temporary file itself, for ``out.NPZ`` as for ``out.npz``.
+
+    Raises:
+        BenchmarkError: ``path`` is a folder, or its folder cannot be made or written in (one line
+            naming the path and the reason).
 
     Example:
         >>> with atomic_path("out/result.json") as tmp:  # doctest: +SKIP
         ...     tmp.write_text("{}")
     """
     final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=f".tmp{final.suffix}", dir=final.parent)
+    if final.is_dir():
+        raise BenchmarkError(f"cannot write {os.fspath(final)}: it is a folder; expected a file")
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=f".tmp{final.suffix.lower()}",
+                                    dir=final.parent)
+    except OSError as error:
+        raise BenchmarkError(f"cannot write {os.fspath(final)}: {_reason(error)}") from None
     os.close(fd)
     tmp = Path(name)
     try:
@@ -33,11 +47,82 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, final)
+        try:
+            os.replace(tmp, final)
+        except OSError as error:  # made a folder meanwhile, or the folder's permissions changed
+            raise BenchmarkError(f"cannot write {os.fspath(final)}: {_reason(error)}") from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+def _reason(error: OSError) -> str:
+    """The reason of an OSError in words, without the path (the message names it once)."""
+    if isinstance(error, IsADirectoryError):
+        return "it is a folder; expected a file"
+    return (error.strerror or str(error)).lower()
+
+
+def check_output_file(path: str | os.PathLike[str], suffixes: Sequence[str] = (), *,
+                      make_parents: bool = False) -> Path:
+    """The absolute path of an output file, checked before any work is done.
+
+    The rule every command's output file meets: its suffix is one of ``suffixes`` (compared in lower
+    case; any when empty); it is not a folder; its folder exists (or, with ``make_parents``, the
+    nearest existing folder above it does) and this process may write in it.
+
+    Raises:
+        BenchmarkError: naming the path and each problem found.
+    """
+    given = os.fspath(path)
+    out = Path(os.path.abspath(given))
+    problems = []
+    suffix = out.suffix.lower()
+    if suffixes and suffix not in suffixes:
+        problems.append(f"must end in {' or '.join(suffixes)}; got {suffix or 'no suffix'!r}")
+    if out.is_dir():
+        problems.append("it is a folder; expected a file")
+    problems += _folder_problems(out.parent, make_parents)
+    if problems:
+        raise BenchmarkError(f"output {given}: {'; '.join(problems)}")
+    return out
+
+
+def check_output_folder(path: str | os.PathLike[str], *, make_parents: bool = False) -> Path:
+    """The absolute path of an output folder, checked before any work is done.
+
+    It is a folder this process may write in, or does not exist yet and its parent (or, with
+    ``make_parents``, the nearest existing folder above it) is one.
+
+    Raises:
+        BenchmarkError: naming the path and the problem found.
+    """
+    given = os.fspath(path)
+    out = Path(os.path.abspath(given))
+    if out.exists() and not out.is_dir():
+        problems = ["it is a file; expected a folder"]
+    elif out.is_dir():
+        problems = [] if os.access(out, os.W_OK | os.X_OK) else [f"permission denied: cannot write in {out}"]
+    else:
+        problems = _folder_problems(out.parent, make_parents)
+    if problems:
+        raise BenchmarkError(f"output folder {given}: {'; '.join(problems)}")
+    return out
+
+
+def _folder_problems(folder: Path, make_parents: bool) -> list[str]:
+    """Why files cannot be made in ``folder`` (made first when ``make_parents``); empty when they can."""
+    existing = folder
+    while make_parents and not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.exists():
+        return [f"folder {existing} does not exist"]
+    if not existing.is_dir():
+        return [f"{existing} is a file, not a folder"]
+    if not os.access(existing, os.W_OK | os.X_OK):
+        return [f"permission denied: cannot write in {existing}"]
+    return []
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:

@@ -125,7 +125,7 @@ def _check_options(dataset: Path, public_dir: Path, ground_truth_path: Path, kee
         raise BenchmarkError(
             f"the ground truth {str(ground_truth_path)!r} would be published inside {str(public_dir)!r}; "
             "write it outside the public folder")
-    if ground_truth_path.suffix != ".npz":
+    if ground_truth_path.suffix.lower() != ".npz":
         raise BenchmarkError(f"the ground truth of a challenge must be .npz (it keeps the tags and the key); "
                              f"got {str(ground_truth_path)!r}")
     if public_dir.exists() and any(public_dir.iterdir()):

@@ -6,13 +6,17 @@ app of :mod:`benchmark.cli.common`; this module registers them all and turns the
 A command that needs an optional module which is not installed says which extra to install (exit 2).
 
 Exit codes: 0 success; 2 invalid input or options, or a missing optional dependency; 3 a leaderboard or
-report that ranked the valid submissions and rejected others (listed in its output); 130 interrupted.
+report that ranked the valid submissions and rejected others (listed in its output); 130 interrupted
+(Ctrl-C), 143 terminated (SIGTERM), each with one line and, where a command resumes, how.
 """
 
 from __future__ import annotations
 
+import functools
 import inspect
 import sys
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import typer
 
@@ -21,6 +25,8 @@ from benchmark.cli.common import (  # noqa: F401  (re-exported: the app and what
     EXIT_INVALID_INPUT,
     EXIT_REJECTED,
     app,
+    interrupted,
+    sigterm_interrupts,
     data_app,
     err_console,
     list_app,
@@ -33,20 +39,43 @@ def _register_commands() -> None:
     # imported for their side effect of adding commands; none imports torch or SUMO at module level
     from benchmark.cli import baselines, challenge, data, leaderboard, pipeline, scoring, world  # noqa: F401
 
-    _reflow_help(app)
+    for command in _commands(app):
+        _reflow_help(command)
+        if command.callback is not None and not hasattr(command.callback, "ends_interrupts"):
+            command.callback = _one_line_on_interrupt(command.callback)
 
 
-def _reflow_help(group: typer.Typer) -> None:
-    """Give every command its docstring as help with the line breaks inside paragraphs removed: the
-    help renderer keeps them, so a paragraph wrapped at 100 columns in the source would break
-    mid-sentence on a terminal of any other width."""
-    for command in group.registered_commands:
-        if command.help is None and command.callback is not None and command.callback.__doc__:
-            paragraphs = inspect.cleandoc(command.callback.__doc__).split("\n\n")
-            command.help = "\n\n".join(" ".join(p.split()) for p in paragraphs)
+def _commands(group: typer.Typer) -> Iterator[Any]:
+    """Every registered command of ``group`` and of its sub-groups (typer's CommandInfo records)."""
+    yield from group.registered_commands
     for sub in group.registered_groups:
         if sub.typer_instance is not None:
-            _reflow_help(sub.typer_instance)
+            yield from _commands(sub.typer_instance)
+
+
+def _reflow_help(command: Any) -> None:
+    """Give a command its docstring as help with the line breaks inside paragraphs removed: the help
+    renderer keeps them, so a paragraph wrapped at 100 columns in the source would break mid-sentence on
+    a terminal of any other width."""
+    if command.help is None and command.callback is not None and command.callback.__doc__:
+        paragraphs = inspect.cleandoc(command.callback.__doc__).split("\n\n")
+        command.help = "\n\n".join(" ".join(p.split()) for p in paragraphs)
+
+
+def _one_line_on_interrupt(callback: Callable[..., Any]) -> Callable[..., Any]:
+    """``callback`` ending on Ctrl-C or SIGTERM with the line "interrupted" and exit 130 or 143 (typer
+    itself would exit 130 without a word); a command that can resume says how itself
+    (:func:`benchmark.cli.common.resumable`)."""
+
+    @functools.wraps(callback)
+    def run(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return callback(*args, **kwargs)
+        except KeyboardInterrupt as error:
+            raise interrupted(error) from None
+
+    run.ends_interrupts = True  # type: ignore[attr-defined]
+    return run
 
 
 def main() -> None:
@@ -55,7 +84,8 @@ def main() -> None:
 
     _register_commands()
     try:
-        app()
+        with sigterm_interrupts():
+            app()
     except BenchmarkError as error:
         err_console.print(f"error: {error}", markup=False, soft_wrap=True)
         sys.exit(EXIT_INVALID_INPUT)
@@ -65,6 +95,5 @@ def main() -> None:
             raise
         err_console.print(f"error: {advice}", markup=False, soft_wrap=True)
         sys.exit(EXIT_INVALID_INPUT)
-    except KeyboardInterrupt:
-        err_console.print("interrupted", markup=False)
-        sys.exit(130)
+    except KeyboardInterrupt as error:
+        sys.exit(interrupted(error).exit_code)

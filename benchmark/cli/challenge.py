@@ -9,11 +9,12 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from benchmark.cli.common import app
+from benchmark.cli.common import Output, app, check_outputs
 from benchmark.cli.render import print_whole, stdout_console
 
 challenge_app = typer.Typer(help="Run a challenge: publish scenes without futures or anything naming their shift, "
-                            "keep the ground truth, audit the public copy.", no_args_is_help=True)
+                            "keep the ground truth, audit the public copy.", no_args_is_help=True,
+                            rich_markup_mode=None)
 app.add_typer(challenge_app, name="challenge")
 
 
@@ -36,6 +37,8 @@ def challenge_prepare_command(
     renumbered and renamed under a secret key) and write its ground truth, kept private."""
     from benchmark.challenge import prepare_challenge
 
+    out, ground_truth = check_outputs(Output(out, "--out", folder=True),
+                                      Output(ground_truth, "--ground-truth", (".npz",)))
     summary = prepare_challenge(dataset, out, ground_truth, split=split, seed=seed, keep_tags=keep_tag or (),
                                 shard_size=shard_size)
     unturned = f", {summary.n_unturned} moved but not turned" if summary.n_unturned else ""
@@ -62,6 +65,7 @@ def challenge_audit_command(
     from benchmark.formats import load_ground_truth
     from benchmark.io import atomic_write_text
 
+    json_out, = check_outputs(Output(json_out, "--json", (".json",)))
     audit = audit_leaks(root, load_ground_truth(ground_truth), reference, folder=folder,
                         n_permutations=permutations, seed=seed)
     table = Table(title=f"{root} ({audit.folder}): {audit.n_scenes} scenes ({audit.n_shifted_scenes} shifted), "

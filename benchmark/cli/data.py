@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from benchmark.cli.common import data_app
+from benchmark.cli.common import Output, check_outputs, data_app, renamed
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError
 
@@ -90,6 +90,7 @@ def render(
 
     if out is None and raw is None:
         raise BenchmarkError("nothing to write: give --out x.png and/or --raw x.npy")
+    out, raw = check_outputs(Output(out, "--out", (".png",)), Output(raw, "--raw", (".npy",)))
     try:
         config = RasterConfig(height_px=size, width_px=size, resolution_m=resolution, history_steps=history)
     except ValueError as error:
@@ -109,18 +110,21 @@ def render(
 @data_app.command("ground-truth")
 def ground_truth(
     root: DirArg,
-    output: Annotated[Path, typer.Option("-o", "--output", help="ground-truth file to write (.pb or .npz)")],
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="ground-truth file to write (.pb or .npz)",
+                                                show_default=False)] = None,
     split: Annotated[str, typer.Option("--split", help="named split (eval, dev, dev_shifted, ...)")] = "eval",
     skip_invalid: SkipOpt = False,
     workers: WorkersOpt = None,
+    old_out: Annotated[Optional[Path], typer.Option("--output", hidden=True)] = None,
 ) -> None:
     """Write the ground truth of a split (the Shifts Submission format for .pb, or .npz)."""
     from benchmark.data.ground_truth import ground_truth_for
+    from benchmark.formats import save_ground_truth
 
-    try:
-        from benchmark.formats import save_ground_truth
-    except ImportError:
-        raise BenchmarkError("this install has no benchmark.formats.save_ground_truth to write ground truth") from None
+    output = renamed(out, old_out)
+    if output is None:
+        raise BenchmarkError("nothing to write: give --out FILE (.pb or .npz)")
+    output, = check_outputs(Output(output, "--out", (".npz", ".pb")))
     gt = ground_truth_for(root, split, skip_invalid=skip_invalid, workers=workers)
     save_ground_truth(gt, output)
     skipped = gt.metadata.get("skipped", {})

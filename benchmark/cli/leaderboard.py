@@ -14,7 +14,7 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from benchmark.cli.common import EXIT_REJECTED, app, err_console, resolve_ground_truth
+from benchmark.cli.common import EXIT_REJECTED, Output, app, check_outputs, err_console, renamed, resolve_ground_truth
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError
 
@@ -23,6 +23,10 @@ EXIT_STATUS_HELP = (
     "(each listed with its reasons, on stdout and in every written file); 2 on invalid input or options, when no "
     "submission could be scored, or with --strict when any was rejected (then nothing is written)."
 )
+
+
+LEADERBOARD_DIR = Path("reports/leaderboard")
+REPORT_DIR = Path("reports/latest")
 
 
 def _console() -> Console:
@@ -35,10 +39,13 @@ GroundTruthOption = Annotated[
     Path | None,
     typer.Option("--ground-truth", "-g", help="The ground-truth file to score against; default: the embedded benchmark's eval split."),
 ]
-Resamples = Annotated[int, typer.Option(help="Scene-bootstrap resamples of every interval and paired test.")]
+Resamples = Annotated[int, typer.Option("--resamples", min=1,
+                                        help="Scene-bootstrap resamples of every interval and paired test.")]
+OldResamples = Annotated[int | None, typer.Option("--n-resamples", min=1, hidden=True)]  # the old name, kept hidden
 Seed = Annotated[int, typer.Option(help="Seed of all resampling.")]
 MinTagCount = Annotated[int, typer.Option(help="Hide per-tag cells with fewer requests than this.")]
 CacheDir = Annotated[Path, typer.Option(help="Where scored submissions are cached.")]
+CACHE_DIR = Path(".bench-cache")
 NoCache = Annotated[bool, typer.Option("--no-cache", help="Score every submission again; write no cache.")]
 Strict = Annotated[bool, typer.Option("--strict", help="Rank nothing and exit 2 when any submission is rejected, "
                                       "listing every rejected one.")]
@@ -52,13 +59,19 @@ LadderSubmissions = Annotated[Path | None, typer.Option(
     "level for every entry.", show_default=False)]
 
 
+def _folders(out: Path, default_out: Path, cache_dir: Path, no_cache: bool) -> list[Path | None]:
+    """The checked output folder and cache folder (None with --no-cache): :func:`check_outputs`."""
+    return check_outputs(Output(out, "--out", folder=True, default=default_out),
+                         Output(None if no_cache else cache_dir, "--cache-dir", folder=True, default=CACHE_DIR))
+
+
 def _board(submissions: list[Path] | None, ground_truth: Path | None, n_resamples: int, seed: int, min_tag_count: int,
-           cache_dir: Path, no_cache: bool, strict: bool):  # noqa: ANN202  (the Leaderboard type is imported lazily)
+           cache_dir: Path | None, strict: bool):  # noqa: ANN202  (the Leaderboard type is imported lazily)
     from benchmark.leaderboard import LeaderboardConfig, leaderboard
 
     config = LeaderboardConfig(n_resamples=n_resamples, seed=seed, min_tag_count=min_tag_count)
     return leaderboard(submissions or (), ground_truth=resolve_ground_truth(ground_truth), config=config,
-                       cache_dir=None if no_cache else cache_dir, strict=strict)
+                       cache_dir=cache_dir, strict=strict)
 
 
 def print_rejected(console: Console, board: Any) -> None:
@@ -80,14 +93,15 @@ def print_rejected(console: Console, board: Any) -> None:
 def leaderboard_command(
     submissions: Submissions = None,
     ground_truth: GroundTruthOption = None,
-    out: Annotated[Path, typer.Option(help="Folder for leaderboard.csv/.json/.md.")] = Path("reports/leaderboard"),
-    n_resamples: Resamples = 1000,
+    out: Annotated[Path, typer.Option(help="Folder for leaderboard.csv/.json/.md.")] = LEADERBOARD_DIR,
+    resamples: Resamples = 1000,
     seed: Seed = 0,
     min_tag_count: MinTagCount = 30,
-    cache_dir: CacheDir = Path(".bench-cache"),
+    cache_dir: CacheDir = CACHE_DIR,
     no_cache: NoCache = False,
     strict: Strict = False,
     wide: Wide = False,
+    n_resamples: OldResamples = None,
 ) -> None:
     """Score and rank submissions by R-AUC of cNLL; print the tables and write CSV, JSON and Markdown.
 
@@ -96,10 +110,11 @@ def leaderboard_command(
     """
     from benchmark.report.writers import rich_tables, write_tables
 
-    board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache, strict)
+    out, cache_dir = _folders(out, LEADERBOARD_DIR, cache_dir, no_cache)
+    board = _board(submissions, ground_truth, renamed(resamples, n_resamples), seed, min_tag_count, cache_dir, strict)
+    paths = write_tables(board, out)  # before printing: the files are written even when stdout closes early
     console = _console()
     print_whole(console, rich_tables(board, wide=wide))
-    paths = write_tables(board, out)
     console.print(f"wrote {', '.join(str(p) for p in paths.values())}", markup=False, soft_wrap=True)
     print_rejected(console, board)
 
@@ -122,16 +137,17 @@ def _ladder(root: Path | None, submissions: Path | None, n_resamples: int, seed:
 def report_command(
     submissions: Submissions = None,
     ground_truth: GroundTruthOption = None,
-    out: Annotated[Path, typer.Option(help="Report folder (index.html and the tables).")] = Path("reports/latest"),
+    out: Annotated[Path, typer.Option(help="Report folder (index.html and the tables).")] = REPORT_DIR,
     title: Annotated[str, typer.Option(help="Page title.")] = "Shifts motion prediction leaderboard",
-    n_resamples: Resamples = 1000,
+    resamples: Resamples = 1000,
     seed: Seed = 0,
     min_tag_count: MinTagCount = 30,
-    cache_dir: CacheDir = Path(".bench-cache"),
+    cache_dir: CacheDir = CACHE_DIR,
     no_cache: NoCache = False,
     ladder: LadderRoot = None,
     ladder_submissions: LadderSubmissions = None,
     strict: Strict = False,
+    n_resamples: OldResamples = None,
 ) -> None:
     """Write the self-contained HTML report (and the tables) for the ranked submissions.
 
@@ -144,8 +160,10 @@ def report_command(
     from benchmark.report.writers import write_report
 
     require("report", purpose="bench report (the page's figures)", modules=("matplotlib",))  # before any scoring
-    scored_ladder = _ladder(ladder, ladder_submissions, n_resamples, seed)
-    board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache, strict)
+    out, cache_dir = _folders(out, REPORT_DIR, cache_dir, no_cache)
+    resamples = renamed(resamples, n_resamples)
+    scored_ladder = _ladder(ladder, ladder_submissions, resamples, seed)
+    board = _board(submissions, ground_truth, resamples, seed, min_tag_count, cache_dir, strict)
     paths = write_report(board, out, title=title, ladder=scored_ladder)
     extra = "" if scored_ladder is None else f"; ladder {paths['ladder_json']}"
     rejected = f", {len(board.rejected)} rejected" if board.rejected else ""

@@ -7,9 +7,14 @@ from typing import Annotated
 
 import typer
 
-from benchmark.cli.common import app
+from benchmark.cli.common import Output, app, check_outputs, resumable
 from benchmark.cli.leaderboard import print_rejected
 from benchmark.cli.render import print_whole, stdout_console
+
+
+SUBMISSIONS_DIR = Path("runs/reproduce/submissions")
+REPORT_DIR = Path("reports/default")
+RUNS_DIR = Path("runs")
 
 
 @app.command("reproduce")
@@ -17,9 +22,9 @@ def reproduce_command(
     preset: Annotated[str, typer.Option("--preset", help="Simulated benchmark preset: tiny, small or default.")] = "default",
     submissions_dir: Annotated[
         Path, typer.Option("--submissions-dir", help="Where the baselines' eval submissions are written.")
-    ] = Path("runs/reproduce/submissions"),
-    out: Annotated[Path, typer.Option("--out", help="Report folder (index.html and the tables).")] = Path("reports/default"),
-    runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Training runs and checkpoints (reused when they match).")] = Path("runs"),
+    ] = SUBMISSIONS_DIR,
+    out: Annotated[Path, typer.Option("--out", help="Report folder (index.html and the tables).")] = REPORT_DIR,
+    runs_dir: Annotated[Path, typer.Option("--runs-dir", help="Training runs and checkpoints (reused when they match).")] = RUNS_DIR,
     device: Annotated[str, typer.Option("--device", help="cpu or cuda.")] = "cpu",
     epochs: Annotated[
         int | None, typer.Option("--epochs", help="Training epochs of the learned baselines (default: their presets').")
@@ -40,6 +45,10 @@ def reproduce_command(
     require("torch", "sim", "report", purpose="bench reproduce (training, simulation and the report)")
     from baselines.reproduce import reproduce
 
+    submissions_dir, out, runs_dir = check_outputs(
+        Output(submissions_dir, "--submissions-dir", folder=True, default=SUBMISSIONS_DIR),
+        Output(out, "--out", folder=True, default=REPORT_DIR), Output(runs_dir, "--runs-dir", folder=True, default=RUNS_DIR))
+
     console = stdout_console()
 
     def announce(entry, result) -> None:  # noqa: ANN001 (typed in baselines.reproduce)
@@ -47,8 +56,9 @@ def reproduce_command(
         shown = ", ".join(f"{k} {v:.3f}" for k, v in figures.items() if k in ("r_auc_cnll_all", "cnll_all", "min_ade_all"))
         console.print(f"{entry.baseline}: wrote {result.submission_path} {shown}", markup=False)
 
-    result = reproduce(preset=preset, submissions_dir=submissions_dir, report_dir=out, runs_dir=runs_dir,
-                       device=device, epochs=epochs, seed=seed, on_entry=announce, ladder=ladder)
+    with resumable("run the same command again to resume (finished steps are reused)"):
+        result = reproduce(preset=preset, submissions_dir=submissions_dir, report_dir=out, runs_dir=runs_dir,
+                           device=device, epochs=epochs, seed=seed, on_entry=announce, ladder=ladder)
     from benchmark.report.writers import rich_tables
 
     print_whole(console, rich_tables(result.board, wide=wide))

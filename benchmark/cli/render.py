@@ -4,6 +4,9 @@ The width is ``COLUMNS`` when it is set, the terminal's width when stdout is a t
 :data:`DEFAULT_WIDTH` otherwise (a pipe, a log file, CI), so that piped output is neither 80 columns
 nor unbounded. A table is printed no narrower than it needs: when it is wider than the console, its
 lines run past the edge rather than fold a name or cut a number.
+
+When the reader of stdout goes away (``bench leaderboard ... | head -1``), what is printed after is
+dropped and the command goes on: it still writes its files and exits as it would have.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Iterable
+from typing import IO
 
 from rich.console import Console, RenderableType
 from rich.measure import Measurement
@@ -33,8 +37,54 @@ def output_width() -> int:
 
 
 def stdout_console() -> Console:
-    """A console on stdout of :func:`output_width` columns that reads no markup into values it prints."""
-    return Console(highlight=False, width=output_width())
+    """A console on stdout of :func:`output_width` columns that reads no markup into values it prints,
+    and that survives a closed pipe (:class:`ReaderMayLeave`)."""
+    return Console(file=ReaderMayLeave(sys.stdout), highlight=False, width=output_width())
+
+
+class ReaderMayLeave:
+    """A text stream written through to ``stream`` until its reader has gone (a closed pipe); then the
+    rest is dropped, and the descriptor is pointed at the null device, so that neither this command's
+    later output nor the interpreter's flush at exit fails."""
+
+    def __init__(self, stream: IO[str]) -> None:
+        self._stream = stream
+        self.reader_gone = False
+
+    def write(self, text: str) -> int:
+        if not self.reader_gone:
+            try:
+                self._stream.write(text)
+                self._stream.flush()  # a closed pipe shows here, not at some later write
+            except BrokenPipeError:
+                self._reader_left()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.reader_gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._reader_left()
+
+    def isatty(self) -> bool:
+        return self._stream.isatty()
+
+    def fileno(self) -> int:
+        return self._stream.fileno()
+
+    @property
+    def encoding(self) -> str:
+        return getattr(self._stream, "encoding", None) or "utf-8"
+
+    def _reader_left(self) -> None:
+        self.reader_gone = True
+        try:
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, self._stream.fileno())
+            os.close(null)
+        except (OSError, ValueError, AttributeError):  # a stream without a descriptor (captured output)
+            pass
 
 
 def needed_width(console: Console, renderable: RenderableType) -> int:

@@ -13,7 +13,16 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from benchmark.cli.common import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
+from benchmark.cli.common import (
+    DEFAULT_WORKERS,
+    EXIT_INVALID_INPUT,
+    Output,
+    app,
+    check_outputs,
+    err_console,
+    renamed,
+    resolve_ground_truth,
+)
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError, InvalidInputError
 
@@ -85,12 +94,13 @@ def convert(
     from benchmark.formats import convert as convert_file
 
     try:
-        report = convert_file(src, dst, kind=kind.value)
+        out, = check_outputs(Output(dst, "DST", (".npz", ".pb")))
+        report = convert_file(src, out, kind=kind.value)
     except BenchmarkError as error:
         _fail(error)
     for what in report.dropped:
-        _say(f"note: {what} dropped: the {dst.suffix} format has no place for it", to_stderr=True)
-    _say(f"wrote {dst} ({report.kind.replace('_', ' ')}, {report.n} requests)")
+        _say(f"note: {what} dropped: the {out.suffix.lower()} format has no place for it", to_stderr=True)
+    _say(f"wrote {out} ({report.kind.replace('_', ' ')}, {report.n} requests)")
 
 
 @app.command()
@@ -112,8 +122,10 @@ def evaluate(
         None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
     ),
     wide: bool = typer.Option(
-        False, "--wide", help="Print every metric with its R-AUC and F1-AUC; the JSON always has them all."
+        False, "--wide", help="Print every metric (the official ones and the extensions) with its R-AUC, and "
+        "F1-AUC where it has one; the JSON always has them all."
     ),
+    n_resamples: int | None = typer.Option(None, "--n-resamples", min=0, hidden=True),  # as leaderboard's old name
 ) -> None:
     """Score a submission: aggregates for full / in-distribution / shifted with 95% intervals.
 
@@ -122,14 +134,15 @@ def evaluate(
     from benchmark.evaluate import check_output_path, evaluate_files
 
     try:
-        for path, suffixes in ((json_out, (".json",)), (per_request, (".parquet", ".csv"))):
-            if path is not None:
-                check_output_path(path, suffixes)
+        json_out, per_request = check_outputs(Output(json_out, "--json", (".json",)),
+                                              Output(per_request, "--per-request", (".parquet", ".csv")))
+        if per_request is not None:
+            check_output_path(per_request, (".parquet", ".csv"))  # and pyarrow for .parquet
         result = evaluate_files(
             submission,
             resolve_ground_truth(ground_truth),
             normalize_weights=normalize_weights.value if normalize_weights else None,
-            n_resamples=resamples,
+            n_resamples=renamed(resamples, n_resamples),
             seed=seed,
             workers=workers,
         )
@@ -137,10 +150,13 @@ def evaluate(
         _fail(error)
     for warning in result.warnings:
         _say(f"warning: {warning}", to_stderr=True)
-    if json_out is not None:
-        result.save_json(json_out)
-    if per_request is not None:
-        result.save_per_request(per_request)
+    try:
+        if json_out is not None:
+            result.save_json(json_out)
+        if per_request is not None:
+            result.save_per_request(per_request)
+    except BenchmarkError as error:
+        _fail(error)
     console = stdout_console()
     console.print(f"{result.submission_source} vs {result.ground_truth_source}", markup=False, soft_wrap=True)
     print_whole(console, [_table(result) if wide else _compact_table(result)])
@@ -159,8 +175,9 @@ def _caption(result, wide: bool) -> str:  # noqa: ANN001 (an EvaluationResult)
     config = result.config
     f_auc = (f" F1-AUC: F-beta retention at {config.f_threshold:g} m, beta {config.f_beta:g} (higher is better)."
              if wide else "")
-    return (f"mean [{config.confidence:.0%} scene-bootstrap interval, {config.n_resamples} resamples, seed "
-            f"{config.seed}]. R-AUC: area under the retention curve by uncertainty (lower is better).{f_auc} "
+    interval = (f"mean [{config.confidence:.0%} scene-bootstrap interval, {config.n_resamples} resamples, seed "
+                f"{config.seed}]" if config.n_resamples else "mean (no intervals: 0 resamples)")
+    return (f"{interval}. R-AUC: area under the retention curve by uncertainty (lower is better).{f_auc} "
             f"OOD ROC-AUC of uncertainty: {_number(result.subsets['full'].ood_roc_auc)}.")
 
 
@@ -191,7 +208,8 @@ def _compact_table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
 
 
 def _table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
-    from benchmark.evaluate import CORE_METRICS
+    """Every metric of the result (the official ones, then the extensions, marked so), one row each."""
+    from benchmark.metrics.per_request import EXTENSION_METRICS
 
     subsets = list(result.subsets.values())
     config = result.config
@@ -202,8 +220,9 @@ def _table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
         table.add_column(f"{subset.name} (n={subset.n}) mean", justify="right", no_wrap=True)
         table.add_column("R-AUC", justify="right", no_wrap=True)
         table.add_column("F1-AUC", justify="right", no_wrap=True)
-    for name in CORE_METRICS:
-        cells = [name, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
+    for name in subsets[0].metrics:
+        label = f"{name} (extension)" if name in EXTENSION_METRICS else name
+        cells = [label, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
         for subset in subsets:
             m = subset.metrics[name]
             f_auc = _number(m.f_auc) if name in config.f_metrics else ""

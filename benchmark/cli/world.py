@@ -9,7 +9,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from benchmark.cli.common import data_app, interrupt_on_sigterm
+from benchmark.cli.common import Output, check_outputs, data_app, resumable
 from benchmark.cli.render import print_whole, stdout_console
 
 
@@ -19,7 +19,7 @@ def generate_command(
                                "training; on a cluster)."),
     out: Optional[Path] = typer.Option(None, help="Output folder; default ~/.cache/shifts-bench/<preset>-v<version>."),
     seed: int = typer.Option(0, help="Global seed; the same seed gives byte-identical scenes."),
-    workers: Optional[int] = typer.Option(None, help="Simulation processes; default the number of cores."),
+    workers: Optional[int] = typer.Option(None, min=1, help="Simulation processes; default the number of cores."),
     progress: bool = typer.Option(True, help="Show progress bars."),
     ladder: bool = typer.Option(False, help="Also write the shift-severity ladder under OUT/ladder (docs/world.md)."),
     cluster: Optional[str] = typer.Option(
@@ -38,20 +38,19 @@ def generate_command(
         require("sim", purpose="bench data generate (the SUMO simulation)")
     else:
         require("sim", "cluster", purpose="bench data generate --cluster (SUMO on a Dask cluster)")
-    from benchmark.world.generate import generate
+    from benchmark.world.generate import default_root, generate
+    from benchmark.world.presets import preset as get_preset
     from benchmark.world.progress import rich_progress
 
-    interrupt_on_sigterm()
-    try:
+    default = default_root(get_preset(preset).name)
+    out, = check_outputs(Output(out or default, "--out", folder=True, default=default))
+    with resumable():
         if progress:
             with rich_progress() as report:
                 root = generate(preset, out, seed=seed, workers=workers, progress=report, ladder=ladder,
                                 cluster=cluster)
         else:
             root = generate(preset, out, seed=seed, workers=workers, ladder=ladder, cluster=cluster)
-    except KeyboardInterrupt:
-        typer.echo("interrupted; run the same command again to resume", err=True)
-        raise typer.Exit(130) from None
     manifest = json.loads((root / "manifest.json").read_text(encoding="utf-8"))
     table = Table(title=f"{root} (preset {preset}, seed {seed})")
     for col in ("split", "scenes", "requests", "rejected windows"):
@@ -82,6 +81,7 @@ def stats_command(
     """
     from benchmark.world.stats import dataset_stats, district_stats
 
+    csv, = check_outputs(Output(csv, "--csv", (".csv",)))
     frame = dataset_stats(root)
     manifest_file = root / "manifest.json"
     listed = manifest_file.exists() and "districts" in json.loads(manifest_file.read_text(encoding="utf-8"))

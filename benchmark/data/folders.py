@@ -40,6 +40,8 @@ def tags_path(root: str | os.PathLike[str], folder: str) -> Path:
 def folder_names(root: str | os.PathLike[str]) -> list[str]:
     """Names of the scene folders under ``root`` (``development`` for ``development_pb``), sorted."""
     root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise BenchmarkError(f"{root} is a file; expected a dataset folder (<root>/<split>_pb/ and <split>_tags.txt)")
     if not root.is_dir():
         raise BenchmarkError(f"dataset folder {root} does not exist")
     return sorted(p.name[: -len(PB_SUFFIX)] for p in root.iterdir() if p.is_dir() and p.name.endswith(PB_SUFFIX))

@@ -18,7 +18,6 @@ import logging
 import os
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeVar
@@ -34,6 +33,7 @@ from benchmark.data.requests import FOUND, future_complete, latest_step, latest_
 from benchmark.data.scene_io import read_scene
 from benchmark.errors import InvalidInputError, Problem
 from benchmark.io import atomic_path
+from benchmark.pools import process_pool
 
 log = logging.getLogger(__name__)
 
@@ -108,7 +108,7 @@ def parallel_map(
         for c in chunks:
             yield from fn(c)
         return
-    with ProcessPoolExecutor(max_workers=min(workers, len(chunks))) as pool:
+    with process_pool(min(workers, len(chunks))) as pool:  # stopped at once on an error or Ctrl-C
         for result in pool.map(fn, chunks):
             yield from result
 

@@ -73,6 +73,8 @@ class RawArrays:
 def file_format(path: str | os.PathLike[str]) -> str:
     """``".npz"`` or ``".pb"`` from the file name; anything else raises a one-line error."""
     suffix = Path(path).suffix.lower()
+    if os.path.isdir(path):
+        raise BenchmarkError(f"{os.fspath(path)} is a folder; expected a .npz or .pb file")
     if suffix not in SUFFIXES:
         raise BenchmarkError(f"file type of {os.fspath(path)} must be .npz or .pb; got {suffix or 'no suffix'!r}")
     return suffix

@@ -14,7 +14,7 @@ class LeaderboardConfig:
     """How a leaderboard is scored and compared.
 
     Attributes:
-        n_resamples: scene-bootstrap resamples for every interval and every paired test.
+        n_resamples: scene-bootstrap resamples for every interval and every paired test (at least 1).
         seed: seed of all resampling; the same seed gives the same intervals and p-values.
         alpha: significance level of the paired test against the leader (two-sided).
         min_tag_count: per-tag cells with fewer requests than this are hidden (too noisy to read).
@@ -26,6 +26,14 @@ class LeaderboardConfig:
     alpha: float = 0.05
     min_tag_count: int = 30
     curve_points: int = 201
+
+    def __post_init__(self) -> None:
+        from benchmark.errors import BenchmarkError
+
+        # every cell of a leaderboard has an interval and every entry a paired test: both resample scenes
+        if self.n_resamples < 1:
+            raise BenchmarkError(f"n_resamples must be at least 1 (every interval and paired test of a leaderboard "
+                                 f"resamples scenes); got {self.n_resamples!r}")
 
     def scoring_config(self) -> dict[str, Any]:
         """The ``evaluate`` options of a leaderboard entry (they are part of its cache key).

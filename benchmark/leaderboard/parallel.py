@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any, TypeVar
+
+from benchmark.pools import process_pool
 
 R = TypeVar("R")
 
@@ -21,7 +22,7 @@ def parallel_map(fn: Callable[..., R], jobs: Sequence[tuple[Any, ...]], workers:
     workers = resolved_workers(workers)
     if workers <= 1 or len(jobs) <= 1:
         return [fn(*job) for job in jobs]
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+    with process_pool(min(workers, len(jobs))) as pool:  # stopped at once on an error or Ctrl-C
         return list(pool.map(fn, *zip(*jobs, strict=True)))
 
 

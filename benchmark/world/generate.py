@@ -10,8 +10,9 @@ Generation is resumable: districts and runs are committed one by one into ``<roo
 renames; a rerun skips what is committed and redoes what was partial. The split folders are assembled
 from the committed runs in sorted scene-id order, so an interrupted and resumed generation gives the
 same bytes as an uninterrupted one (the manifest's timings aside). Each run is one SUMO process;
-runs are spread over ``workers`` processes started with ``spawn``, or over the workers of a Dask
-cluster (``cluster``, :mod:`benchmark.world.cluster`) with the same tasks and the same bytes.
+runs are spread over ``workers`` processes started with ``spawn`` (:mod:`benchmark.pools`: a script that
+generates must do so under ``if __name__ == "__main__":``, else it is told so), or over the workers of a
+Dask cluster (``cluster``, :mod:`benchmark.world.cluster`) with the same tasks and the same bytes.
 """
 
 from __future__ import annotations
@@ -19,17 +20,17 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import multiprocessing
 import os
 import shutil
 import time
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, wait
 from dataclasses import asdict
 from pathlib import Path
 
 from benchmark.errors import BenchmarkError
 from benchmark.io import atomic_write_text, exclusive_lock
+from benchmark.pools import WorkersDidNotStart, process_pool, stop_reimported_main
 from benchmark.world.assemble import assemble_folder, assemble_ladder, assemble_splits, build_manifest, ladder_section
 from benchmark.world.ladder import LADDER_DIR, LADDER_FILE, ladder_plan
 from benchmark.world.presets import DATA_VERSION, SPLITS, Preset, preset as get_preset
@@ -71,28 +72,23 @@ def _check_plan(staging: Path, p: Preset, seed: int) -> None:
 
 def _run_all(tasks: list[tuple[Callable[..., object], tuple[object, ...]]], workers: int,
              on_done: Callable[[object], None], executor: Executor | None = None) -> None:
-    """Run ``tasks`` on ``executor`` (a cluster's), else in ``workers`` local processes."""
+    """Run ``tasks`` on ``executor`` (a cluster's), else in ``workers`` local processes; on an error or an
+    interrupt the runs still going are stopped, not waited for."""
     if executor is not None:
-        _drain(executor, tasks, on_done)
+        _drain(executor, tasks, on_done, cancel=True)
         return
     if workers <= 1:
         for fn, args in tasks:
             on_done(fn(*args))
         return
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        try:
-            _drain(pool, tasks, on_done)
-        except BaseException:  # interrupted or failed: the runs still going are not waited for
-            processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
-            pool.shutdown(wait=False, cancel_futures=True)
-            for process in processes:
-                process.terminate()
-            raise
+    with process_pool(workers, spawn=True) as pool:
+        _drain(pool, tasks, on_done)
 
 
 def _drain(pool: Executor, tasks: list[tuple[Callable[..., object], tuple[object, ...]]],
-           on_done: Callable[[object], None]) -> None:
+           on_done: Callable[[object], None], cancel: bool = False) -> None:
+    """Submit every task and hand each result to ``on_done`` as it comes; on an error, cancel the
+    pending ones when ``cancel`` (a local pool terminates its workers instead: :mod:`benchmark.pools`)."""
     pending = {pool.submit(fn, *args) for fn, args in tasks}
     try:
         while pending:
@@ -100,8 +96,9 @@ def _drain(pool: Executor, tasks: list[tuple[Callable[..., object], tuple[object
             for f in done:
                 on_done(f.result())
     except BaseException:
-        for f in pending:
-            f.cancel()
+        if cancel:
+            for f in pending:
+                f.cancel()
         raise
 
 
@@ -121,7 +118,7 @@ def generate(
         preset: a preset name (``tiny``, ``small``, ``default``, ``large``) or instance.
         root: output folder; default :func:`default_root` of the preset.
         seed: global seed; the same seed gives byte-identical scene and tags files.
-        workers: processes running simulations; default the number of CPU cores.
+        workers: processes running simulations (at least 1); default the number of CPU cores.
         progress: called as ``progress(stage, done, total)`` for stages ``districts``, ``runs``, ``assemble``.
         stop_after_runs: stop after committing this many new runs, raising
             :class:`GenerationInterrupted` (to test resumption); ``None`` runs to the end.
@@ -136,36 +133,54 @@ def generate(
         The root folder.
 
     Raises:
-        BenchmarkError: when the folder holds another preset's or seed's data, or SUMO fails; with
-            ``cluster``, when ``workers`` is given too, the scheduler cannot be reached, or a worker
-            cannot see the folder or runs other versions (:mod:`benchmark.world.cluster`).
+        BenchmarkError: when the folder holds another preset's or seed's data, ``workers`` is below 1, or
+            SUMO fails; with ``cluster``, when ``workers`` is given too, the scheduler cannot be reached, or
+            a worker cannot see the folder or runs other versions (:mod:`benchmark.world.cluster`).
+        WorkersDidNotStart: the calling script starts the generation outside its ``__main__`` block (or
+            was read from standard input); a folder this call made is removed again.
 
     Two processes may ask for the same folder at once: the folder is locked while it is generated,
     the second waits (and says so in the log) and then returns the finished folder.
     """
     p = get_preset(preset) if isinstance(preset, str) else preset
-    out = Path(root) if root is not None else default_root(p.name)
+    # absolute: the SUMO tools run in folders of their own and read the paths they are given
+    out = Path(root).absolute() if root is not None else default_root(p.name)
     if cluster is not None and workers is not None:
         raise BenchmarkError(f"workers={workers} and cluster={cluster!r} exclude each other: on a cluster its "
                              "workers run the simulations")
+    if workers is not None and workers < 1:
+        raise BenchmarkError(f"workers must be at least 1; got {workers}")
     if _finished(out, p, seed, ladder):
         return out
+    stop_reimported_main()  # before the lock, which the parent of a worker re-running the script holds
+    created = not out.exists()
 
     def waiting(holder: str) -> None:
         log.warning("%s is being generated by %s; waiting for it to finish", out, holder)
 
     # one generation per folder: a second process waits, then finds the folder finished (or resumes it)
     with exclusive_lock(out / LOCK_FILE, on_wait=waiting):
-        if _finished(out, p, seed, ladder):
-            return out
-        if cluster is None:
-            return _generate(p, out, seed, workers, progress, stop_after_runs, ladder)
-        from benchmark.world.cluster import connect
+        try:
+            return _generate_locked(p, out, seed, workers, progress, stop_after_runs, ladder, cluster)
+        except WorkersDidNotStart:
+            if created:  # nothing was simulated: leave no half-made folder
+                shutil.rmtree(out, ignore_errors=True)
+            raise
 
-        with connect(cluster, out / STAGING) as (executor, threads):
-            if not threads:
-                log.warning("no worker is connected to %s yet; the tasks wait for workers", cluster)
-            return _generate(p, out, seed, threads, progress, stop_after_runs, ladder, executor)
+
+def _generate_locked(p: Preset, out: Path, seed: int, workers: int | None, progress: ProgressFn | None,
+                     stop_after_runs: int | None, ladder: bool, cluster: str | None) -> Path:
+    """:func:`generate` under the folder's lock: locally, or on the cluster's workers."""
+    if _finished(out, p, seed, ladder):
+        return out
+    if cluster is None:
+        return _generate(p, out, seed, workers, progress, stop_after_runs, ladder)
+    from benchmark.world.cluster import connect
+
+    with connect(cluster, out / STAGING) as (executor, threads):
+        if not threads:
+            log.warning("no worker is connected to %s yet; the tasks wait for workers", cluster)
+        return _generate(p, out, seed, threads, progress, stop_after_runs, ladder, executor)
 
 
 def generate_split(
@@ -192,10 +207,11 @@ def generate_split(
     Returns:
         The root folder.
     """
+    stop_reimported_main()
     p = get_preset(preset) if isinstance(preset, str) else preset
     if split not in SPLITS:
         raise BenchmarkError(f"unknown split {split!r}; expected one of {', '.join(SPLITS)}")
-    out = Path(root)
+    out = Path(root).absolute()
     tags = out / f"{split}_tags.txt"
     with exclusive_lock(out / LOCK_FILE):
         if tags.exists() and (out / f"{split}_pb").is_dir():
@@ -306,10 +322,15 @@ def ensure_benchmark(
 
     Returns:
         The folder, holding ``manifest.json`` and the three splits (and ``ladder/``).
+
+    Raises:
+        WorkersDidNotStart: a generation is needed and the calling script asks for it outside its
+            ``if __name__ == "__main__":`` block (see :func:`generate`).
     """
-    out = Path(root) if root is not None else default_root(preset)
+    out = Path(root).absolute() if root is not None else default_root(preset)
     if (out / MANIFEST).exists() and (not ladder or (out / LADDER_DIR / LADDER_FILE).exists()):
         return out
+    stop_reimported_main()
     log.warning("generating the simulated benchmark %r%s into %s (first use)", preset,
                 " with its shift ladder" if ladder else "", out)
     if not progress:

@@ -114,7 +114,7 @@ class TestConvert:
     def test_unknown_suffix(self, capsys, monkeypatch, files):
         d, _, _ = files
         code, _, err = bench(capsys, monkeypatch, "convert", d / "sub.npz", d / "sub.json")
-        assert code == 2 and "must be .npz or .pb; got '.json'" in err
+        assert code == 2 and "must end in .npz or .pb; got '.json'" in err
 
 
 def test_no_traceback_from_the_real_command(files):
