@@ -217,6 +217,8 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         loop.optimizer.load_state_dict(state["optimizer"])
     history = [EpochRecord(**record) for record in state["history"]]
     resumed_epochs = state["epoch"]
+    if 0 < resumed_epochs < config.epochs and ctx.rank == 0:
+        log.warning("resuming %s after epoch %d of %d (its last.pt)", out_dir, resumed_epochs, config.epochs)
     loop.bars = _progress() if progress and ctx.rank == 0 else None
 
     with loop.bars or contextlib.nullcontext():

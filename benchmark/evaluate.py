@@ -98,9 +98,23 @@ def evaluate_files(
     return evaluate(sub, gt, **options)
 
 
+def _loaded(submission: Any, ground_truth: Any) -> tuple[Submission, GroundTruth]:
+    """The two inputs of :func:`evaluate`, each read from its file when a path was given."""
+    if isinstance(ground_truth, (str, os.PathLike)):
+        ground_truth = load_ground_truth(ground_truth)
+    if isinstance(submission, (str, os.PathLike)):
+        submission = load_submission(submission, ground_truth=ground_truth)
+    for value, name, kind, loader in ((submission, "submission", Submission, "load_submission"),
+                                      (ground_truth, "ground_truth", GroundTruth, "load_ground_truth")):
+        if not isinstance(value, kind):
+            raise BenchmarkError(f"{name} must be a {kind.__name__} (benchmark.formats.{loader}) or the path of "
+                                 f"its file; got {type(value).__name__}")
+    return submission, ground_truth
+
+
 def evaluate(
-    submission: Submission,
-    ground_truth: GroundTruth,
+    submission: Submission | str | os.PathLike[str],
+    ground_truth: GroundTruth | str | os.PathLike[str],
     *,
     n_resamples: int = 1000,
     seed: int = 0,
@@ -117,8 +131,10 @@ def evaluate(
     """Score a validated submission against ground truth.
 
     Args:
-        submission: a validated :class:`Submission` (rows in any order).
-        ground_truth: the :class:`GroundTruth`; its ``is_ood`` defines the subsets.
+        submission: a validated :class:`Submission` (rows in any order;
+            :func:`benchmark.formats.load_submission` reads one), or its ``.npz``/``.pb`` file.
+        ground_truth: the :class:`GroundTruth` (:func:`benchmark.formats.load_ground_truth`), or its file;
+            its ``is_ood`` defines the subsets.
         n_resamples, seed, confidence: the scene bootstrap (``n_resamples=0``: no intervals).
         f_threshold, f_beta, f_metrics: F-beta retention settings (metres; F1 at 1 m by default).
         r_auc_intervals: metrics whose R-AUC gets a bootstrap interval too.
@@ -131,9 +147,11 @@ def evaluate(
         An :class:`EvaluationResult`.
 
     Raises:
-        InvalidInputError: the submission's keys are not exactly the ground truth's (every key listed).
-        BenchmarkError: an option is out of range.
+        UnreadableFileError, InvalidInputError: a file given cannot be read or is invalid; the submission's
+            keys are not exactly the ground truth's (every key listed).
+        BenchmarkError: an option is out of range, or an input is neither a loaded object nor a path.
     """
+    submission, ground_truth = _loaded(submission, ground_truth)
     config = EvaluationConfig(
         n_resamples, seed, confidence, f_threshold, f_beta, tuple(f_metrics), tuple(r_auc_intervals), chunk_size,
         workers, submission.weight_normalization, tuple(f_auc_intervals), bool(ood_interval),

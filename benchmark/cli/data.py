@@ -90,7 +90,7 @@ def render(
 
     if out is None and raw is None:
         raise BenchmarkError("nothing to write: give --out x.png and/or --raw x.npy")
-    out, raw = check_outputs(Output(out, "--out", (".png",)), Output(raw, "--raw", (".npy",)))
+    out, raw = check_outputs(Output(out, "--out", (".png",)), Output(raw, "--raw"))  # the raster: any name
     try:
         config = RasterConfig(height_px=size, width_px=size, resolution_m=resolution, history_steps=history)
     except ValueError as error:

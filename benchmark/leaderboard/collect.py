@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -9,18 +10,21 @@ from typing import Any
 from benchmark.errors import BenchmarkError
 from benchmark.text import clean_text
 
+log = logging.getLogger(__name__)
+
 SUBMISSION_SUFFIXES = (".npz", ".pb")
 DEFAULT_SUBMISSIONS_DIR = Path("submissions")
 
 
 def collect_submissions(paths: Sequence[str | Path] = ()) -> list[Path]:
-    """The submission files named by ``paths``: files as given, folders searched (not recursively).
+    """The submission files named by ``paths``: files as given, folders searched (not recursively: a
+    folder's subfolders are named in a logged warning, to be given as paths of their own).
 
     Args:
         paths: files and folders; empty means the ``submissions/`` folder.
 
     Returns:
-        Unique files ending in ``.npz`` or ``.pb``, in the order given (a folder's files sorted).
+        Unique files ending in ``.npz`` or ``.pb`` (in any case), in the order given (a folder's files sorted).
 
     Raises:
         BenchmarkError: a path does not exist, or nothing was found.
@@ -30,7 +34,11 @@ def collect_submissions(paths: Sequence[str | Path] = ()) -> list[Path]:
     for raw in paths:
         path = Path(raw)
         if path.is_dir():
-            found += sorted(p for p in path.iterdir() if p.is_file() and p.suffix in SUBMISSION_SUFFIXES)
+            found += sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in SUBMISSION_SUFFIXES)
+            subfolders = sorted(p.name for p in path.iterdir() if p.is_dir() and not p.name.startswith("."))
+            if subfolders:
+                log.warning("%s: %d subfolder(s) not searched (%s); give them as paths to rank their files", path,
+                            len(subfolders), ", ".join(subfolders))
         elif path.is_file():
             found.append(path)
         else:
@@ -47,6 +55,13 @@ def display_name(metadata: Mapping[str, Any], path: Path) -> str:
     """"team / method" from the metadata when given, else the file stem."""
     parts = [str(metadata[k]).strip() for k in ("team", "method") if str(metadata.get(k, "")).strip()]
     return clean_text(" / ".join(parts) if parts else path.stem)
+
+
+def unique_names(names: Sequence[str], ids: Sequence[str]) -> list[str]:
+    """The display names, each followed by its entry id (the file name) where two entries share one: two
+    files with the same team and method are told apart in every table."""
+    shown = [n for n in names if n]
+    return [f"{n} ({i})" if n and shown.count(n) > 1 else n for n, i in zip(names, ids, strict=True)]
 
 
 def entry_ids(paths: Sequence[Path]) -> list[str]:

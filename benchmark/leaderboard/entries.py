@@ -20,7 +20,7 @@ from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.io import file_sha256
 from benchmark.json_values import json_safe
 from benchmark.leaderboard.cache import CachedScore, ScoreCache, cache_key
-from benchmark.leaderboard.collect import display_name, entry_ids
+from benchmark.leaderboard.collect import display_name, entry_ids, unique_names
 from benchmark.leaderboard.columns import RANKED_METRIC
 from benchmark.leaderboard.config import LeaderboardConfig
 from benchmark.leaderboard.parallel import parallel_map, resolved_workers
@@ -239,14 +239,17 @@ def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: 
         for i, score in zip(chunk, scored, strict=True):
             scores[i] = score
     entries, rejected = [], []
-    for entry_id, path, sha, score in zip(entry_ids(paths), paths, shas, scores, strict=True):
+    ids = entry_ids(paths)
+    names = dict(zip(ids, unique_names([display_name(s.metadata, p) if isinstance(s, CachedScore) else ""
+                                        for s, p in zip(scores, paths, strict=True)], ids), strict=True))
+    for entry_id, path, sha, score in zip(ids, paths, shas, scores, strict=True):
         if isinstance(score, _Rejection):
             rejected.append(RejectedEntry(entry_id, path, sha, score.reasons))
             continue
         per_request = gt_keys.merge(_flat_table(score.result), on=["scene_id", "track_id"], how="left",
                                     validate="1:1")
         result = replace(score.result, per_request=per_request.set_index(["scene_id", "track_id"]))  # one table, not two
-        entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
-                                   score.metadata, result, per_request, score.replicates))
+        entries.append(ScoredEntry(entry_id, names[entry_id], path, sha, score.metadata, result, per_request,
+                                   score.replicates))
     info = GroundTruthInfo(str(gt_path), gt_sha, int(ground_truth.n), int(np.sum(ground_truth.is_ood)))
     return entries, rejected, info

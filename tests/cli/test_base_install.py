@@ -158,3 +158,32 @@ def test_runtime_code_imports_no_test_only_dependency():
             offenders += [f"{path.relative_to(ROOT)}:{node.lineno}" for n in names if n.split(".")[0] in ("scipy",
                                                                                                          "pytest")]
     assert offenders == []
+
+
+def test_the_speed_scripts_run_on_the_all_install():
+    """Every module the scripts of benchmarks/ import comes with ``pip install 'shifts-bench[all]'``."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    extras = project["optional-dependencies"]
+
+    def distributions(requirements: list[str]) -> set[str]:
+        found = set()
+        for r in requirements:
+            name = r.split(";")[0].split("[")[0].split("=")[0].split(">")[0].split("<")[0].strip()
+            if name == "shifts-bench":  # an extra made of extras
+                found |= distributions([d for e in r.split("[")[1].rstrip("]").split(",") for d in extras[e]])
+            else:
+                found.add(name)
+        return found
+
+    installed = distributions(project["dependencies"] + extras["all"])
+    import_names = {d: d for d in installed} | {m: d for modules in EXTRAS.values() for m, d in modules}
+    missing = []
+    for path in sorted((ROOT / "benchmarks").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            for top in {n.split(".")[0] for n in names}:
+                if top and top not in sys.stdlib_module_names and top not in ("benchmark", "baselines") \
+                        and import_names.get(top) not in installed:
+                    missing.append(f"{path.name}: {top}")
+    assert missing == []

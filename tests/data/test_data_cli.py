@@ -89,4 +89,4 @@ def test_render_names_of_any_suffix_for_the_raw_raster_and_png_only_for_pictures
     assert np.load(tmp_path / "x.raw").shape == (17, 128, 128)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.raw"]  # no stray temporary or suffixed file
     out = bench("render", root, "--scene", "c0", "--out", tmp_path / "x.gif")
-    assert out.returncode == 2 and "error: the picture must be a .png file" in out.stderr
+    assert out.returncode == 2 and out.stderr.startswith("error: output ") and "must end in .png; got '.gif'" in out.stderr

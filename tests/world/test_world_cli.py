@@ -66,7 +66,7 @@ def test_sigterm_stops_a_generation_and_its_workers(tmp_path: Path):
     assert len(workers) == 2, "the simulation workers did not start"
     proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "interrupted" in stderr
+    assert proc.returncode == 143 and stderr.strip() == "interrupted; run the same command again to resume"
     time.sleep(1)
     assert not [w for w in workers if _alive(w)], "workers left running"
     assert not (out / "manifest.json").exists()  # nothing claims to be finished; a rerun resumes
