@@ -10,12 +10,12 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from benchmark.provenance import package_version
-
-__version__ = package_version()
-
 
 def __getattr__(name: str) -> Any:
     if name == "evaluate":
         return importlib.import_module("benchmark.evaluate")
+    if name == "__version__":  # read on first use: importlib.metadata is slow to import
+        from benchmark.provenance import package_version
+
+        return package_version()
     raise AttributeError(f"module 'benchmark' has no attribute {name!r}")

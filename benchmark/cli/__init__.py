@@ -82,10 +82,12 @@ def main() -> None:
     """Entry point of the ``bench`` console script."""
     from benchmark.optional import missing_module_error
 
-    _register_commands()
     try:
         with sigterm_interrupts():
-            app()
+            _register_commands()
+            # built here rather than inside app(), whose Ctrl-C handling would end it without a word
+            command = typer.main.get_command(app)
+            command()
     except BenchmarkError as error:
         err_console.print(f"error: {error}", markup=False, soft_wrap=True)
         sys.exit(EXIT_INVALID_INPUT)

@@ -84,12 +84,12 @@ def run_baseline(
 ) -> None:
     """Train (or reuse a matching checkpoint), predict dev and eval, write the eval submission, score it."""
     console = _console()
+    default_out = Path("submissions") / f"{name}.npz"
+    out, pb_out, runs_dir = _outputs(out or default_out, default_out, pb, runs_dir)
     _require_torch("run-baseline")
     _check_device(device)
     from baselines.run import run_baseline as run
 
-    default_out = Path("submissions") / f"{name}.npz"
-    out, pb_out, runs_dir = _outputs(out or default_out, default_out, pb, runs_dir)
     with resumable(RESUME_HINT):
         result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out, pb=pb, seed=seed,
                      runs_dir=runs_dir, team=team, progress=True, loader_workers=loader_workers)
@@ -174,11 +174,11 @@ def predict(
 ) -> None:
     """Inference only with a trained checkpoint; prints metrics and the speed."""
     console = _console()
+    out, pb_out, _ = _outputs(out, None, pb, None)
     _require_torch("predict")
     _check_device(device)
     from baselines.run import predict_checkpoint
 
-    out, pb_out, _ = _outputs(out, None, pb, None)
     result = predict_checkpoint(name, checkpoint, data_dir=data, split=split, out=out, pb=pb, device=device,
                                 batch_size=batch_size)
     print_whole(console, [_results_table({split: result.result}, f"{name} from {checkpoint}")])
