@@ -25,6 +25,9 @@ def _console() -> Console:
 
 def _require_torch(command: str) -> None:
     require("torch", purpose=f"bench {command} (the baselines)")
+    # NumPy first, on its own: torch imports it from C code that takes any error, a Ctrl-C included, for a
+    # missing NumPy and goes on with it half imported
+    import numpy  # noqa: F401
 
 Preset = Annotated[str | None, typer.Option("--preset", "-p", help="Preset name (the baseline's default if omitted).")]
 Data = Annotated[Path | None, typer.Option("--data", help="Dataset folder (default: the embedded default benchmark).")]

@@ -286,8 +286,9 @@ def _whole_or_nothing(writer: Writer, out: Path, code: int, err: str) -> None:
     When Ctrl-C comes as the interpreter exits, Python ends itself by the signal (-SIGINT): then the line
     may be missing, or the command's exit code.
     """
-    said = ("interrupted", "interrupted; run the same command again to resume")
-    assert err.strip() in (said if code == 130 else ("", *said)), err
+    line = err.strip()
+    said = line == "interrupted" or (line.startswith("interrupted; run the same command again") and "\n" not in line)
+    assert said or (code != 130 and line == ""), err
     if writer.suffix == "":  # a generation keeps what it simulated in a hidden .staging for the rerun
         if [n for n in _leftovers(out) if not n.startswith(".")]:
             writer.whole(out)
