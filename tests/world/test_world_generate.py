@@ -194,3 +194,20 @@ def test_a_failed_or_interrupted_batch_of_runs_does_not_wait_for_the_runs_still_
     assert time.monotonic() - started < 60  # the 120 s run was stopped, not waited for
     time.sleep(0.5)
     assert not multiprocessing.active_children()
+
+
+def test_a_failed_run_stops_the_others_without_a_thread_traceback():
+    """In a process of its own: pytest would catch what a thread of the pool prints."""
+    import subprocess
+    import sys
+
+    # more runs than the pool queues for its workers: some still wait when the error comes
+    code = ("import time\nfrom benchmark.world.generate import _run_all\n"
+            "if __name__ == '__main__':\n"
+            "    try:\n"
+            "        _run_all([(time.sleep, (120,)), (int, ('x',)), *[(time.sleep, (120,))] * 8], 2, lambda _: None)\n"
+            "    except ValueError as error:\n"
+            "        print('raised', error)\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0 and "raised invalid literal" in run.stdout, run.stderr
+    assert "Traceback" not in run.stderr and "InvalidStateError" not in run.stderr, run.stderr
