@@ -61,6 +61,8 @@ def _reason(error: OSError) -> str:
     """The reason of an OSError in words, without the path (the message names it once)."""
     if isinstance(error, IsADirectoryError):
         return "it is a folder; expected a file"
+    if isinstance(error, (FileExistsError, NotADirectoryError)):  # a file where its folder would be
+        return f"{error.filename} is a file, not a folder"
     return (error.strerror or str(error)).lower()
 
 
