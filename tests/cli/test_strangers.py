@@ -204,6 +204,33 @@ CASES = ["relative", "non-ascii", "upper-case", "existing-other", "read-only", "
          "sigint"]
 
 
+def _arrange(case: str, suffix: str, base: Path) -> tuple[Path, Path, str]:
+    """(working folder, output, the output as given on the command line) of a case, its folders made."""
+    out = base / f"out{suffix}"
+    if case == "relative":
+        cwd = base / "elsewhere"
+        (cwd / "into here").mkdir(parents=True)
+        out = cwd / "into here" / f"dossier é{suffix}"
+        return cwd, out, os.path.relpath(out, cwd)
+    if case == "non-ascii":
+        out = base / f"{NON_ASCII}{suffix}"
+        out.parent.mkdir(parents=True)
+    elif case == "upper-case":
+        out = base / f"OUT{suffix.upper()}"
+    elif case == "existing-other":  # a folder where a file is wanted, a file where a folder is
+        if suffix:
+            out.mkdir()
+            (out / "keep").write_text("keep me")
+        else:
+            out.write_text("keep me")
+    elif case == "read-only":
+        (base / "locked").mkdir()
+        out = base / "locked" / f"out{suffix}"
+    elif case == "missing-parent":
+        out = base / "no such folder" / f"out{suffix}"
+    return base, out, str(out)
+
+
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("writer", WRITERS, ids=[w.name.replace(" ", "-") for w in WRITERS])
 def test_a_stranger_gets_the_whole_output_or_one_line(writer, case, inputs, tmp_path, capsys, monkeypatch):
@@ -217,35 +244,9 @@ def test_a_stranger_gets_the_whole_output_or_one_line(writer, case, inputs, tmp_
                     "included), test_stdout_closed_on_a_finished_generation the other")
     base = tmp_path / "case"
     base.mkdir()
-    cwd, out = base, base / f"out{writer.suffix}"
-    given: str = str(out)
+    cwd, out, given = _arrange(case, writer.suffix, base)
     expect_ok = case in ("relative", "non-ascii", "upper-case", "stdout-closed", "sigint")
-    if case == "relative":
-        cwd = base / "elsewhere"
-        (cwd / "into here").mkdir(parents=True)
-        out = cwd / "into here" / f"dossier é{writer.suffix}"
-        given = os.path.relpath(out, cwd)
-    elif case == "non-ascii":
-        out = base / f"{NON_ASCII}{writer.suffix}"
-        out.parent.mkdir(parents=True)
-        given = str(out)
-    elif case == "upper-case":
-        out = base / f"OUT{writer.suffix.upper()}"
-        given = str(out)
-    elif case == "existing-other":  # a folder where a file is wanted, a file where a folder is
-        if folder_output:
-            out.write_text("keep me")
-        else:
-            out.mkdir()
-            (out / "keep").write_text("keep me")
-    elif case == "read-only":
-        locked = base / "locked"
-        locked.mkdir()
-        out = locked / f"out{writer.suffix}"
-        given = str(out)
-    elif case == "missing-parent":
-        out = base / "no such folder" / f"out{writer.suffix}"
-        given = str(out)
+    locked = base / "locked"
 
     args = writer.args(inputs, given, base)
     if case == "read-only":
