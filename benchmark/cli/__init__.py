@@ -25,12 +25,12 @@ from benchmark.cli.common import (  # noqa: F401  (re-exported: the app and what
     EXIT_INVALID_INPUT,
     EXIT_REJECTED,
     app,
-    interrupted,
-    sigterm_interrupts,
     data_app,
     err_console,
+    interrupted,
     list_app,
     resolve_ground_truth,
+    sigterm_interrupts,
 )
 from benchmark.errors import BenchmarkError
 

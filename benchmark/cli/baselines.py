@@ -117,7 +117,8 @@ def _outputs(out: Path | None, default_out: Path | None, pb: bool, runs_dir: Pat
 
         raise BenchmarkError("--pb needs --out: it writes the submission beside it, with the suffix .pb")
     return check_outputs(Output(out, "--out", (".npz", ".pb"), default=default_out),
-                         Output(twin, "--pb", (".pb",), default=default_out.with_suffix(".pb") if default_out else None),
+                         Output(twin, "--pb", (".pb",),
+                                default=default_out.with_suffix(".pb") if default_out is not None else None),
                          Output(runs_dir, "--runs-dir", folder=True, default=RUNS_DIR))
 
 
@@ -168,7 +169,8 @@ def predict(
     checkpoint: Annotated[Path, typer.Option("--checkpoint", help="A best.pt / last.pt file, or a run folder.")],
     data: Data = None,
     split: Annotated[str, typer.Option("--split", help="The split to predict: a named split (train, dev_in, "
-                                       "dev_shifted, dev, eval_in, eval_shifted, eval) or a scene folder's name.")] = "eval",
+                                       "dev_shifted, dev, eval_in, eval_shifted, eval) or a scene folder's "
+                                       "name.")] = "eval",
     out: Annotated[Path | None, typer.Option("--out", help="Write the submission here (.npz or .pb).",
                                              show_default=False)] = None,
     pb: Pb = False,

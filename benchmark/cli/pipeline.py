@@ -47,7 +47,8 @@ def reproduce_command(
 
     submissions_dir, out, runs_dir = check_outputs(
         Output(submissions_dir, "--submissions-dir", folder=True, default=SUBMISSIONS_DIR),
-        Output(out, "--out", folder=True, default=REPORT_DIR), Output(runs_dir, "--runs-dir", folder=True, default=RUNS_DIR))
+        Output(out, "--out", folder=True, default=REPORT_DIR),
+        Output(runs_dir, "--runs-dir", folder=True, default=RUNS_DIR))
 
     console = stdout_console()
 
