@@ -46,3 +46,33 @@ def ood_roc_auc(uncertainty: np.ndarray, is_ood: np.ndarray, *, order: Uncertain
     # Average ranks are multiples of 1/2 below 2**52, so this sum is exact.
     rank_sum = float(order.average_ranks()[labels].sum())
     return (rank_sum - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg)
+
+
+def ood_pr_auc(uncertainty: np.ndarray, is_ood: np.ndarray, *, order: UncertaintyOrder | None = None) -> float:
+    """Area under the precision-recall curve of U as a detector of shifted requests, shifted positive (an extension).
+
+    Every distinct U is a threshold (requests with U at or above it are flagged shifted), and the area is
+    the step sum ``sum_n (R_n - R_(n-1)) P_n`` over thresholds in descending order, the value
+    ``sklearn.metrics.average_precision_score(is_ood, U)`` gives. Higher is better; an uninformative U
+    scores about the share of shifted requests.
+
+    Args:
+        uncertainty: (N,) finite U. is_ood: (N,) bool, True for shifted requests. order: a precomputed sort.
+
+    Returns:
+        The area in [0, 1]; NaN when either class is empty.
+    """
+    labels = as_vector(is_ood, "is_ood").astype(bool)
+    if order is None:
+        order = sort_uncertainty(uncertainty)
+    if order.n != labels.shape[0]:
+        raise MetricInputError(
+            f"uncertainty and is_ood must have the same length N; got {order.n} and {labels.shape[0]}"
+        )
+    n_pos = int(labels.sum())
+    if n_pos == 0 or n_pos == labels.shape[0]:
+        return float("nan")
+    positives = np.add.reduceat(labels[order.order].astype(np.int64), order.group_starts)[::-1]  # highest U first
+    flagged = np.cumsum(order.group_sizes[::-1])
+    true_flagged = np.cumsum(positives)
+    return float(np.sum(positives * (true_flagged / flagged)) / n_pos)

@@ -16,6 +16,12 @@ scorer:
     miss_rate_2m                1.0 where min_fde > 2.0 m, else 0.0 (its mean is the miss rate)
     brier_min_fde               min_fde + (1 - w_j)^2, j the valid mode of least FDE (lowest index on a tie)
     min_ade_{h}s, min_fde_{h}s  minADE over the first 5h steps and minFDE at step 5h, h = 1 .. 5 seconds
+    waymo_miss_rate_{h}s        1.0 where no valid mode matches at h = 3, 5 s by Waymo's speed-scaled rule
+                                (:mod:`benchmark.metrics.waymo`)
+    energy_score                sum_k w_k ||x_k - y|| - sum_{a<b} w_a w_b ||x_a - x_b||, flattened T x 2
+                                (:mod:`benchmark.metrics.energy`), metres
+    mode_brier                  sum_k (w_k - [k = hit])^2, the hit the valid mode of least ADE (lowest
+                                index on a tie) (:mod:`benchmark.metrics.calibration`)
 
 Weights are used exactly as given: no softmax, no renormalisation. A weight of zero is legal; its mode then
 adds ``log 0 = -inf`` inside the logsumexp, which is handled without floating-point warnings.
@@ -25,12 +31,15 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
 
 from benchmark.metrics._checks import MetricInputError
 from benchmark.metrics.displacement import HORIZONS_S, check_shapes, horizon_steps
+from benchmark.metrics.energy import mode_spread
+from benchmark.metrics.waymo import WAYMO, horizons_for, mode_matches
 
 OFFICIAL_METRICS = (
     "min_ade",
@@ -50,6 +59,9 @@ EXTENSION_METRICS = (
     "brier_min_fde",
     *(f"min_ade_{h}s" for h in HORIZONS_S),
     *(f"min_fde_{h}s" for h in HORIZONS_S),
+    *(f"waymo_miss_rate_{h.horizon_s}s" for h in WAYMO.horizons),
+    "energy_score",
+    "mode_brier",
 )
 LOWER_IS_BETTER = MappingProxyType({name: name != "log_likelihood" for name in OFFICIAL_METRICS + EXTENSION_METRICS})
 """Direction of every metric: True where a smaller value is better (all but ``log_likelihood``)."""
@@ -60,8 +72,8 @@ LOG_2PI = math.log(2.0 * math.pi)  # log(2 pi sigma^2) with sigma = 1: one 2-D G
 def metric_names(num_steps: int) -> tuple[str, ...]:
     """The keys :func:`per_request_metrics` returns for trajectories of ``num_steps`` steps.
 
-    All official metrics, ``miss_rate_2m``, ``brier_min_fde``, and the per-horizon metrics of the
-    horizons that fit (all five for T = 25).
+    All official metrics, ``miss_rate_2m``, ``brier_min_fde``, the per-horizon metrics and the Waymo miss
+    rates of the horizons that fit (all of them for T = 25), ``energy_score`` and ``mode_brier``.
     """
     hs = horizon_steps(num_steps)
     return (
@@ -69,7 +81,25 @@ def metric_names(num_steps: int) -> tuple[str, ...]:
         + ("miss_rate_2m", "brier_min_fde")
         + tuple(f"min_ade_{h}s" for h in hs)
         + tuple(f"min_fde_{h}s" for h in hs)
+        + tuple(f"waymo_miss_rate_{h.horizon_s}s" for h in horizons_for(num_steps))
+        + ("energy_score", "mode_brier")
     )
+
+
+@dataclass(frozen=True, eq=False)
+class RequestScores:
+    """What :func:`score_requests` computes: the per-request metrics and what the subset figures need.
+
+    Attributes:
+        values: every per-request metric, (N,) float64 each, keyed by :func:`metric_names`.
+        hit_mode: (N,) int64, each request's valid mode of least ADE (the lowest index on a tie).
+        waymo_matches: horizon (s) -> (N, K) bool, the modes that match by Waymo's rule
+            (:func:`benchmark.metrics.waymo.mode_matches`), for the horizons that fit.
+    """
+
+    values: dict[str, np.ndarray]
+    hit_mode: np.ndarray
+    waymo_matches: dict[int, np.ndarray]
 
 
 def per_request_metrics(
@@ -86,7 +116,8 @@ def per_request_metrics(
     Requests are processed ``chunk_size`` at a time in float64 (inputs may be float32), laid out with the
     requests innermost so that every sum or minimum over steps and modes is one vectorised operation
     across the chunk; no Python loop runs per request. Every sum runs left to right (over steps, then
-    over modes), so results are bitwise the same for every ``chunk_size`` and ``workers``.
+    over modes), or over one request's own modes, so results are bitwise the same for every
+    ``chunk_size`` and ``workers``.
 
     Args:
         trajectories: (N, K, T, 2) predicted positions, metres, agent frame. Padded modes may hold anything.
@@ -108,28 +139,34 @@ def per_request_metrics(
     Raises:
         MetricInputError: shapes disagree, ``chunk_size``/``workers`` < 1, or a request has no valid mode.
     """
+    return score_requests(trajectories, weights, ground_truth, mode_mask, chunk_size=chunk_size,
+                          workers=workers).values
+
+
+def score_requests(
+    trajectories: np.ndarray,
+    weights: np.ndarray,
+    ground_truth: np.ndarray,
+    mode_mask: np.ndarray | None = None,
+    *,
+    chunk_size: int = 8192,
+    workers: int = 1,
+) -> RequestScores:
+    """:func:`per_request_metrics` with each request's hit mode and the Waymo matches of every mode.
+
+    Arguments and errors as :func:`per_request_metrics`.
+    """
     traj = np.asarray(trajectories)
     w = np.asarray(weights)
     gt = np.asarray(ground_truth)
     mask = None if mode_mask is None else np.asarray(mode_mask)
     n, k, t = check_shapes(traj, gt, w, mask)
-    for name, value in (("chunk_size", chunk_size), ("workers", workers)):
-        if int(value) != value or value < 1:
-            raise MetricInputError(f"{name} must be a positive integer; got {value!r}")
-    if mask is not None:
-        empty = ~mask.any(axis=1)
-        if empty.any():
-            rows = np.flatnonzero(empty)
-            shown = ", ".join(str(i) for i in rows[:5]) + (", ..." if rows.size > 5 else "")
-            raise MetricInputError(
-                f"every request needs at least one valid mode; {rows.size} have none (index {shown})"
-            )
-        if mask.all():
-            mask = None
-
+    mask = _checked_options(mask, chunk_size, workers)
     hsteps = horizon_steps(t)
     steps = sorted(set(hsteps.values()) | {t})  # step counts whose ADE and FDE are needed, ending with T
-    out = {name: np.empty(n, dtype=np.float64) for name in metric_names(t)}
+    scores = RequestScores({name: np.empty(n, dtype=np.float64) for name in metric_names(t)},
+                           np.empty(n, dtype=np.int64),
+                           {h.horizon_s: np.empty((n, k), dtype=bool) for h in horizons_for(t)})
     starts = list(range(0, n, chunk_size))
     workers = min(int(workers), max(1, len(starts)))
 
@@ -138,16 +175,37 @@ def per_request_metrics(
         for s in starts[first::workers]:
             e = s + chunk_size
             chunk_mask = None if mask is None else mask[s:e]
-            values = _score_chunk(traj[s:e], w[s:e], gt[s:e], chunk_mask, bufs, steps, hsteps)
-            for name, arr in out.items():
-                arr[s:e] = values[name]
+            values, hit = _score_chunk(traj[s:e], w[s:e], gt[s:e], chunk_mask, bufs, steps, hsteps)
+            for name, arr in scores.values.items():
+                if name in values:
+                    arr[s:e] = values[name]
+            scores.hit_mode[s:e] = hit
+            for h in horizons_for(t):
+                matches = mode_matches(traj[s:e], gt[s:e], h, chunk_mask)
+                scores.waymo_matches[h.horizon_s][s:e] = matches
+                scores.values[f"waymo_miss_rate_{h.horizon_s}s"][s:e] = ~matches.any(axis=1)
 
     if workers == 1:
         work(0)
     else:
         with ThreadPoolExecutor(max_workers=workers) as pool:
             list(pool.map(work, range(workers)))
-    return out
+    return scores
+
+
+def _checked_options(mask: np.ndarray | None, chunk_size: int, workers: int) -> np.ndarray | None:
+    """The mode mask to use (None when every mode is real), after checking the options and the mask."""
+    for name, value in (("chunk_size", chunk_size), ("workers", workers)):
+        if int(value) != value or value < 1:
+            raise MetricInputError(f"{name} must be a positive integer; got {value!r}")
+    if mask is None:
+        return None
+    empty = ~mask.any(axis=1)
+    if empty.any():
+        rows = np.flatnonzero(empty)
+        shown = ", ".join(str(i) for i in rows[:5]) + (", ..." if rows.size > 5 else "")
+        raise MetricInputError(f"every request needs at least one valid mode; {rows.size} have none (index {shown})")
+    return None if mask.all() else mask
 
 
 _BLOCK = 256  # requests per staged block: its float64 working set stays inside L2
@@ -223,8 +281,9 @@ def _score_chunk(
     bufs: _Buffers,
     steps: list[int],
     horizons: dict[int, int],
-) -> dict[str, np.ndarray]:
-    """All metrics of one chunk of c requests; see :func:`per_request_metrics`.
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """All metrics of one chunk of c requests but the Waymo miss rates, and the (c,) hit modes; see
+    :func:`score_requests`.
 
     ``steps`` are the step counts, ending with T, at which ADE and FDE are taken; ``horizons`` maps each
     per-horizon extension (seconds) to its entry of ``steps``.
@@ -270,7 +329,12 @@ def _score_chunk(
     for h, step in horizons.items():
         values[f"min_ade_{h}s"] = min_ade_steps[steps.index(step)]
         values[f"min_fde_{h}s"] = min_fde_steps[steps.index(step)]
-    return values
+    hit = _first_extreme(ade_t if invalid is None else np.where(invalid, np.inf, ade_t), largest=False)
+    values["energy_score"] = _sum_rows(wt * np.sqrt(sq_sum)) - mode_spread(p, w, invalid_rows)
+    off = wt.copy()
+    off[hit, cols] -= 1.0  # w_k - [k = hit]
+    values["mode_brier"] = _sum_rows(off * off)
+    return values, hit
 
 
 def _mode_errors(dist: np.ndarray, steps: list[int], ade: np.ndarray, fde: np.ndarray, sq_sum: np.ndarray) -> None:

@@ -58,7 +58,57 @@ def reference_request(traj, weights, truth, valid=None) -> dict[str, float]:
         if steps <= t_steps:
             out[f"min_ade_{h}s"] = min(sum(dist[k][:steps]) / steps for k in modes)
             out[f"min_fde_{h}s"] = min(dist[k][steps - 1] for k in modes)
+    for horizon_s, steps, lateral, longitudinal in WAYMO_HORIZONS:
+        if steps <= t_steps:
+            hits = [reference_waymo_match(traj[k], truth, steps, lateral, longitudinal) for k in modes]
+            out[f"waymo_miss_rate_{horizon_s}s"] = 0.0 if any(hits) else 1.0
+    out["energy_score"] = reference_energy_score([traj[k] for k in modes], [w[k] for k in modes], truth)
+    hit = min(modes, key=lambda k: (ade[k], k))
+    out["mode_brier"] = sum((w[k] - (1.0 if k == hit else 0.0)) ** 2 for k in modes)
     return out
+
+
+# (horizon s, step count, lateral m, longitudinal m): Waymo's challenge thresholds at 3 s and 5 s
+WAYMO_HORIZONS = ((3, 15, 1.0, 2.0), (5, 25, 1.8, 3.6))
+
+
+def reference_speed_scale(speed, lower=1.4, upper=11.0, scale_lower=0.5, scale_upper=1.0) -> float:
+    if speed < lower:
+        return scale_lower
+    if speed > upper:
+        return scale_upper
+    return scale_lower + (scale_upper - scale_lower) * (speed - lower) / (upper - lower)
+
+
+def reference_heading(truth, index, baseline=0.5) -> float:
+    """Direction from the latest earlier position (the origin first) at least ``baseline`` metres away."""
+    points = [(0.0, 0.0)] + [(float(x), float(y)) for x, y in truth[:index]]
+    x, y = float(truth[index][0]), float(truth[index][1])
+    for px, py in reversed(points):
+        if math.hypot(x - px, y - py) >= baseline:
+            return math.atan2(y - py, x - px)
+    return 0.0
+
+
+def reference_waymo_match(mode, truth, steps, lateral, longitudinal, **scale) -> bool:
+    """One mode (T, 2) against the truth (T, 2) at a step count, by Waymo's rotated, speed-scaled box."""
+    s = steps - 1
+    speed = math.hypot(float(truth[0][0]), float(truth[0][1])) / 0.2
+    factor = reference_speed_scale(speed, **scale)
+    h = reference_heading(truth, s)
+    dx, dy = float(mode[s][0]) - float(truth[s][0]), float(mode[s][1]) - float(truth[s][1])
+    along = dx * math.cos(h) + dy * math.sin(h)
+    across = -dx * math.sin(h) + dy * math.cos(h)
+    return abs(across) / factor <= lateral and abs(along) / factor <= longitudinal
+
+
+def reference_energy_score(modes, weights, truth) -> float:
+    """E||X - y|| - 1/2 E||X - X'|| over all ordered pairs of modes, norms over the flattened T x 2."""
+    def norm(a, b):
+        return math.sqrt(sum((float(p) - float(q)) ** 2 for p, q in zip(np.ravel(a), np.ravel(b))))
+    first = sum(w * norm(m, truth) for m, w in zip(modes, weights))
+    second = sum(wa * wb * norm(a, b) for a, wa in zip(modes, weights) for b, wb in zip(modes, weights))
+    return first - second / 2.0
 
 
 def reference_metrics(trajectories, weights, ground_truth, mode_mask=None) -> dict[str, np.ndarray]:

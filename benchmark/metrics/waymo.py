@@ -1,0 +1,235 @@
+"""Waymo Open Motion's speed-scaled miss rate and (soft) mAP at the Shifts horizons (an extension).
+
+The definitions are those of the Waymo Open Dataset's motion metrics (waymo-research/waymo-open-dataset,
+``src/waymo_open_dataset/metrics/motion_metrics.cc``, ``motion_metrics_utils.cc``,
+``protos/motion_metrics.proto``), applied to what a Shifts ground truth holds: positions only, so the
+speed and headings Waymo reads from its tracks are taken from the positions here. ``docs/metrics.md``,
+"Waymo-style miss rate and mAP", states every rule and each difference from Waymo's scorer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from benchmark.formats.types import STEP_S
+from benchmark.metrics.mode_samples import RankedModes, first_true_positive
+
+
+@dataclass(frozen=True)
+class WaymoHorizon:
+    """One measurement horizon of the miss rate and mAP.
+
+    Attributes:
+        horizon_s: seconds after the current time.
+        steps: its 1-based step count at 5 Hz (the position compared is ``trajectory[:, steps - 1]``).
+        lateral_m, longitudinal_m: the match thresholds at a speed scale of 1, metres.
+    """
+
+    horizon_s: int
+    steps: int
+    lateral_m: float
+    longitudinal_m: float
+
+
+@dataclass(frozen=True)
+class WaymoConfig:
+    """Waymo's challenge settings (``GetChallengeConfig``) at the Shifts horizons, and the harness's heading rule.
+
+    Attributes:
+        horizons: Waymo's 3 s and 5 s thresholds (its 8 s lies beyond the Shifts horizon).
+        speed_lower_mps, speed_upper_mps: below the lower speed the thresholds are scaled by ``scale_lower``,
+            above the upper by ``scale_upper``, linearly in between.
+        heading_baseline_m: a heading is the direction from the latest earlier position at least this far
+            away; a shorter baseline would read a standing vehicle's tracking jitter as a heading.
+    """
+
+    horizons: tuple[WaymoHorizon, ...] = (WaymoHorizon(3, 15, 1.0, 2.0), WaymoHorizon(5, 25, 1.8, 3.6))
+    speed_lower_mps: float = 1.4
+    speed_upper_mps: float = 11.0
+    scale_lower: float = 0.5
+    scale_upper: float = 1.0
+    heading_baseline_m: float = 0.5
+
+
+WAYMO = WaymoConfig()
+# Waymo's TrajectoryType, in its enum order; the mAP bins right U-turns with right turns
+TRAJECTORY_TYPES = ("stationary", "straight", "straight_left", "straight_right", "left_u_turn", "left_turn",
+                    "right_u_turn", "right_turn")
+MAP_BUCKETS = tuple(t for t in TRAJECTORY_TYPES if t != "right_u_turn")
+# ClassifyTrack's parameters (motion_metrics_utils.cc)
+_STATIONARY_SPEED_MPS = 2.0
+_STATIONARY_DISPLACEMENT_M = 3.0
+_STRAIGHT_LATERAL_M = 2.5
+_STRAIGHT_HEADING_RAD = math.pi / 6.0
+
+
+def horizons_for(num_steps: int, config: WaymoConfig = WAYMO) -> tuple[WaymoHorizon, ...]:
+    """The horizons of ``config`` that fit in trajectories of ``num_steps`` steps."""
+    return tuple(h for h in config.horizons if h.steps <= num_steps)
+
+
+def speed_scale(speed_mps: np.ndarray, config: WaymoConfig = WAYMO) -> np.ndarray:
+    """Waymo's ``SpeedScaleFactor``: ``scale_lower`` below the lower speed, ``scale_upper`` above the upper,
+    linear in between (0.5 at 0 and 1.4 m/s, 0.75 at 6.2 m/s, 1.0 at 11 m/s by default). (N,) -> (N,)."""
+    fraction = (np.asarray(speed_mps, dtype=np.float64) - config.speed_lower_mps) / (
+        config.speed_upper_mps - config.speed_lower_mps)
+    return config.scale_lower + (config.scale_upper - config.scale_lower) * np.clip(fraction, 0.0, 1.0)
+
+
+def initial_speed(ground_truth: np.ndarray) -> np.ndarray:
+    """(N,) speed at the current time, m/s: the first future step's distance from the agent (the origin) over
+    0.2 s. Waymo reads the track's velocity; a Shifts ground truth has only positions."""
+    first = np.asarray(ground_truth, dtype=np.float64)[:, 0]
+    return np.hypot(first[:, 0], first[:, 1]) / STEP_S
+
+
+def path_heading(ground_truth: np.ndarray, index: int, baseline_m: float = WAYMO.heading_baseline_m) -> np.ndarray:
+    """(N,) heading (radians, agent frame) of the ground truth at 0-based step ``index``.
+
+    The direction from the latest earlier position (the agent's current position, the origin, included)
+    at least ``baseline_m`` away; 0 (the agent's current heading) when there is none.
+    """
+    gt = np.asarray(ground_truth, dtype=np.float64)
+    n = gt.shape[0]
+    earlier = np.concatenate([np.zeros((n, 1, 2)), gt[:, :index]], axis=1)  # (N, index + 1, 2)
+    delta = gt[:, index, None] - earlier
+    far = np.hypot(delta[..., 0], delta[..., 1]) >= baseline_m
+    latest = index - np.argmax(far[:, ::-1], axis=1)
+    chosen = delta[np.arange(n), latest]
+    return np.where(far.any(axis=1), np.arctan2(chosen[:, 1], chosen[:, 0]), 0.0)
+
+
+def mode_matches(trajectories: np.ndarray, ground_truth: np.ndarray, horizon: WaymoHorizon,
+                 mode_mask: np.ndarray | None = None, config: WaymoConfig = WAYMO) -> np.ndarray:
+    """Whether each mode matches the ground truth at ``horizon`` (Waymo's ``IsTruePositive``).
+
+    The displacement at the horizon is rotated into the ground truth's heading there; each component,
+    divided by the speed scale of :func:`speed_scale` at :func:`initial_speed`, must be within its
+    threshold (lateral along y, longitudinal along x; equal counts as within).
+
+    Args:
+        trajectories: (N, K, T, 2) predicted positions, metres. ground_truth: (N, T, 2).
+        horizon: one of ``config.horizons``; ``horizon.steps <= T``.
+        mode_mask: (N, K) bool, True for real modes; padded modes never match.
+
+    Returns:
+        (N, K) bool.
+    """
+    gt = np.asarray(ground_truth, dtype=np.float64)
+    s = horizon.steps - 1
+    scale = speed_scale(initial_speed(gt), config)[:, None]
+    heading = path_heading(gt, s, config.heading_baseline_m)
+    d = np.asarray(trajectories)[:, :, s].astype(np.float64) - gt[:, None, s]  # (N, K, 2)
+    cos, sin = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    longitudinal = d[..., 0] * cos + d[..., 1] * sin
+    lateral = d[..., 1] * cos - d[..., 0] * sin
+    match = (np.abs(lateral) / scale <= horizon.lateral_m) & (np.abs(longitudinal) / scale <= horizon.longitudinal_m)
+    return match if mode_mask is None else match & np.asarray(mode_mask, dtype=bool)
+
+
+def trajectory_types(ground_truth: np.ndarray, config: WaymoConfig = WAYMO) -> np.ndarray:
+    """(N,) int8 index into :data:`TRAJECTORY_TYPES`: Waymo's ``ClassifyTrack`` of each ground truth.
+
+    The start state is the agent's current one (the origin, heading 0, :func:`initial_speed`); the end
+    state is the last step, with :func:`path_heading` and the speed of its last step. Stationary when both
+    speeds are below 2 m/s and the end is within 3 m; straight when the heading changed by less than
+    30 degrees and the end is within 2.5 m laterally (else straight left or right); otherwise a left or
+    right turn by the side of the end, a U-turn when the end is behind the start.
+    """
+    gt = np.asarray(ground_truth, dtype=np.float64)
+    end = gt[:, -1]
+    last_step = end - gt[:, -2] if gt.shape[1] > 1 else end
+    max_speed = np.maximum(initial_speed(gt), np.hypot(last_step[:, 0], last_step[:, 1]) / STEP_S)
+    turned = path_heading(gt, gt.shape[1] - 1, config.heading_baseline_m)
+    turned = (turned + math.pi) % (2 * math.pi) - math.pi  # Waymo's NormalizeAngle, [-pi, pi)
+    dx, dy = end[:, 0], end[:, 1]
+    straight = np.abs(turned) < _STRAIGHT_HEADING_RAD
+    choices = [
+        (max_speed < _STATIONARY_SPEED_MPS) & (np.hypot(dx, dy) < _STATIONARY_DISPLACEMENT_M),
+        straight & (np.abs(dy) < _STRAIGHT_LATERAL_M),
+        straight & (dy >= 0),
+        straight,
+        (dy >= 0) & (dx < 0),
+        dy >= 0,
+        dx < 0,
+    ]
+    names = ("stationary", "straight", "straight_left", "straight_right", "left_u_turn", "left_turn", "right_u_turn")
+    codes = [TRAJECTORY_TYPES.index(name) for name in names]
+    return np.select(choices, codes, TRAJECTORY_TYPES.index("right_turn")).astype(np.int8)
+
+
+@dataclass(frozen=True)
+class MeanAveragePrecision:
+    """mAP over the trajectory-type buckets present, with each bucket's AP and request count."""
+
+    value: float
+    buckets: dict[str, tuple[int, float]]
+
+
+def average_precision(true_positive: np.ndarray, confidence: np.ndarray, n_truth: int) -> float:
+    """Waymo's AP of samples in non-increasing order of ``confidence`` (``ComputeMeanAveragePrecision``).
+
+    Among equal confidences the false positives count first. Precision is interpolated as Waymo does (and
+    PASCAL VOC since 2010): at each recall, the largest precision at that recall or above; AP is the area
+    under that curve, up to the last recall reached.
+
+    Args:
+        true_positive: (M,) bool. confidence: (M,) non-increasing.
+        n_truth: requests whose true positive could be found (the recall's denominator), > 0.
+    """
+    m = true_positive.shape[0]
+    if m == 0:
+        return 0.0
+    starts = np.flatnonzero(np.concatenate([[True], confidence[1:] != confidence[:-1]]))
+    tp_per_group = np.add.reduceat(true_positive.astype(np.int64), starts)
+    fp_per_group = np.diff(np.append(starts, m)) - tp_per_group
+    total = int(tp_per_group.sum())
+    if total == 0:
+        return 0.0
+    group = np.repeat(np.arange(starts.shape[0]), tp_per_group)  # group of each true positive, in order
+    before = np.cumsum(tp_per_group) - tp_per_group
+    within = np.arange(1, total + 1) - before[group]  # j = 1 .. tp of its group
+    # the j-th true positive of a group sits after all of the group's false positives
+    precision = np.arange(1, total + 1) / (starts[group] + fp_per_group[group] + within)
+    return float(np.maximum.accumulate(precision[::-1]).sum() / n_truth)
+
+
+def mean_average_precision(ranked: RankedModes, matches: np.ndarray, weights: np.ndarray, types: np.ndarray,
+                           rows: np.ndarray | None = None, soft: bool = False) -> MeanAveragePrecision:
+    """Waymo's mAP (``soft=True``: soft mAP) of the requests ``rows`` selects.
+
+    Every mode is a prediction ranked by its weight across requests. In each request the matching mode
+    of the largest weight is a true positive; every other mode is a false positive, except that soft mAP
+    leaves out the other matching modes instead. AP (:func:`average_precision`) is computed per bucket of
+    :data:`MAP_BUCKETS` over the requests of that trajectory type; mAP is the mean over the buckets that
+    hold a request.
+
+    Args:
+        ranked: :func:`~benchmark.metrics.mode_samples.rank_modes` of ``weights`` (and the mode mask).
+        matches: (N, K) bool, :func:`mode_matches`. weights: (N, K). types: (N,) :func:`trajectory_types`.
+        rows: (N,) bool selecting the requests (a subset); None for all.
+
+    Returns:
+        the mAP (NaN without requests) and ``buckets``: name -> (requests, AP).
+    """
+    tp, duplicate = first_true_positive(matches, weights)
+    sample_tp, sample_duplicate = tp[ranked.request, ranked.mode], duplicate[ranked.request, ranked.mode]
+    sample_type = types[ranked.request]
+    selected = np.ones(ranked.request.shape, dtype=bool) if rows is None else rows[ranked.request]
+    if soft:
+        selected &= ~sample_duplicate
+    type_counts = np.bincount(types if rows is None else types[rows], minlength=len(TRAJECTORY_TYPES))
+    buckets = {}
+    for name in MAP_BUCKETS:
+        code = TRAJECTORY_TYPES.index(name)
+        codes = (code, TRAJECTORY_TYPES.index("right_u_turn")) if name == "right_turn" else (code,)
+        n_truth = int(sum(type_counts[c] for c in codes))
+        if n_truth == 0:
+            continue
+        keep = selected & np.isin(sample_type, codes)
+        buckets[name] = (n_truth, average_precision(sample_tp[keep], ranked.confidence[keep], n_truth))
+    value = float(np.mean([ap for _, ap in buckets.values()])) if buckets else math.nan
+    return MeanAveragePrecision(value, buckets)
