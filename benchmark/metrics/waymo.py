@@ -163,10 +163,44 @@ def trajectory_types(ground_truth: np.ndarray, config: WaymoConfig = WAYMO) -> n
 
 @dataclass(frozen=True)
 class MeanAveragePrecision:
-    """mAP over the trajectory-type buckets present, with each bucket's AP and request count."""
+    """mAP over the trajectory-type buckets present, with each bucket's request count and AP."""
 
     value: float
     buckets: dict[str, tuple[int, float]]
+
+
+@dataclass(frozen=True, eq=False)
+class MapSamples:
+    """Every valid mode of every request as an mAP sample at one horizon; build with :func:`map_samples`.
+
+    Attributes:
+        ranked: the samples in non-increasing order of confidence.
+        true_positive, duplicate: (M,) bool per sample: the request's matching mode of largest weight,
+            and its other matching modes (see :func:`~benchmark.metrics.mode_samples.first_true_positive`).
+        bucket: (M,) int64 index into :data:`MAP_BUCKETS` of each sample's request.
+        request_bucket: (N,) int64, the same per request.
+    """
+
+    ranked: RankedModes
+    true_positive: np.ndarray
+    duplicate: np.ndarray
+    bucket: np.ndarray
+    request_bucket: np.ndarray
+
+
+def map_samples(ranked: RankedModes, matches: np.ndarray, weights: np.ndarray, types: np.ndarray) -> MapSamples:
+    """The mAP samples of one horizon.
+
+    Args:
+        ranked: :func:`~benchmark.metrics.mode_samples.rank_modes` of ``weights`` (and the mode mask).
+        matches: (N, K) bool, :func:`mode_matches` at the horizon. weights: (N, K) confidences.
+        types: (N,) :func:`trajectory_types` of the ground truth.
+    """
+    tp, duplicate = first_true_positive(matches, weights)
+    to_bucket = np.array([MAP_BUCKETS.index("right_turn" if t == "right_u_turn" else t) for t in TRAJECTORY_TYPES])
+    request_bucket = to_bucket[np.asarray(types, dtype=np.int64)]
+    r, k = ranked.request, ranked.mode
+    return MapSamples(ranked, tp[r, k], duplicate[r, k], request_bucket[r], request_bucket)
 
 
 def average_precision(true_positive: np.ndarray, confidence: np.ndarray, n_truth: int) -> float:
@@ -197,8 +231,8 @@ def average_precision(true_positive: np.ndarray, confidence: np.ndarray, n_truth
     return float(np.maximum.accumulate(precision[::-1]).sum() / n_truth)
 
 
-def mean_average_precision(ranked: RankedModes, matches: np.ndarray, weights: np.ndarray, types: np.ndarray,
-                           rows: np.ndarray | None = None, soft: bool = False) -> MeanAveragePrecision:
+def mean_average_precision(samples: MapSamples, rows: np.ndarray | None = None,
+                           soft: bool = False) -> MeanAveragePrecision:
     """Waymo's mAP (``soft=True``: soft mAP) of the requests ``rows`` selects.
 
     Every mode is a prediction ranked by its weight across requests. In each request the matching mode
@@ -208,28 +242,24 @@ def mean_average_precision(ranked: RankedModes, matches: np.ndarray, weights: np
     hold a request.
 
     Args:
-        ranked: :func:`~benchmark.metrics.mode_samples.rank_modes` of ``weights`` (and the mode mask).
-        matches: (N, K) bool, :func:`mode_matches`. weights: (N, K). types: (N,) :func:`trajectory_types`.
+        samples: :func:`map_samples` of the horizon.
         rows: (N,) bool selecting the requests (a subset); None for all.
 
     Returns:
-        the mAP (NaN without requests) and ``buckets``: name -> (requests, AP).
+        the mAP (NaN without requests) and ``buckets``: name -> (requests, AP) of each bucket present.
     """
-    tp, duplicate = first_true_positive(matches, weights)
-    sample_tp, sample_duplicate = tp[ranked.request, ranked.mode], duplicate[ranked.request, ranked.mode]
-    sample_type = types[ranked.request]
-    selected = np.ones(ranked.request.shape, dtype=bool) if rows is None else rows[ranked.request]
+    ranked = samples.ranked
+    selected = np.ones(ranked.request.shape, dtype=bool) if rows is None else np.asarray(rows, bool)[ranked.request]
     if soft:
-        selected &= ~sample_duplicate
-    type_counts = np.bincount(types if rows is None else types[rows], minlength=len(TRAJECTORY_TYPES))
+        selected &= ~samples.duplicate
+    counts = np.bincount(samples.request_bucket if rows is None else samples.request_bucket[rows],
+                         minlength=len(MAP_BUCKETS))
     buckets = {}
-    for name in MAP_BUCKETS:
-        code = TRAJECTORY_TYPES.index(name)
-        codes = (code, TRAJECTORY_TYPES.index("right_u_turn")) if name == "right_turn" else (code,)
-        n_truth = int(sum(type_counts[c] for c in codes))
-        if n_truth == 0:
+    for b, name in enumerate(MAP_BUCKETS):
+        if counts[b] == 0:
             continue
-        keep = selected & np.isin(sample_type, codes)
-        buckets[name] = (n_truth, average_precision(sample_tp[keep], ranked.confidence[keep], n_truth))
+        keep = selected & (samples.bucket == b)
+        ap = average_precision(samples.true_positive[keep], ranked.confidence[keep], int(counts[b]))
+        buckets[name] = (int(counts[b]), ap)
     value = float(np.mean([ap for _, ap in buckets.values()])) if buckets else math.nan
     return MeanAveragePrecision(value, buckets)
