@@ -13,7 +13,9 @@ subset scored on its own requests alone):
 - ``f_auc`` and ``f95`` (F-beta retention, Shifts order among equal U) for ``f_metrics``, and
   ``f_auc_ci95`` for those in ``EvaluationConfig.f_auc_intervals`` (none by default);
 - on the full set, the ROC-AUC of uncertainty for detecting shifted requests (``ood_roc_auc_ci95``
-  with ``EvaluationConfig.ood_interval``).
+  with ``EvaluationConfig.ood_interval``);
+- the subset-level extensions of :mod:`benchmark.subset_figures` (Waymo mAP and soft mAP, the ECE of the
+  mode weights with its reliability diagram, Spearman of U with cNLL and minADE, OOD PR-AUC).
 
 A value that is undefined (an empty subset, F-beta with nothing acceptable, ROC-AUC with one class)
 is None, and JSON null, never a number.
@@ -24,11 +26,14 @@ JSON document (``EvaluationResult.to_json_dict()``), stable core::
     submission{source, n, num_modes, metadata, weight_normalization}, ground_truth{source, n},
     warnings[...],
     subsets.{full,in_distribution,shifted}.{n, n_scenes, ood_roc_auc,
-        metrics.<name>.{mean, r_auc, r_auc_random, r_auc_optimal, prr, ci95{low, high}, lower_is_better}}
+        metrics.<name>.{mean, r_auc, r_auc_random, r_auc_optimal, prr, ci95{low, high}, lower_is_better},
+        set_metrics.<name>.{value, lower_is_better, buckets?, bins?, chance?}}
 
 with ``<name>`` one of min_ade, min_fde, avg_ade, avg_fde, top1_ade, top1_fde, weighted_ade,
 weighted_fde, cnll (official), log_likelihood, and the extensions under their own names (miss_rate_2m,
-brier_min_fde, min_ade_1s .. min_fde_5s); ``r_auc_ci95``, ``f_auc``, ``f95``, ``f_auc_ci95`` and
+brier_min_fde, min_ade_1s .. min_fde_5s, waymo_miss_rate_3s, waymo_miss_rate_5s, energy_score, mode_brier);
+``set_metrics`` names waymo_map_3s, waymo_soft_map_3s, waymo_map_5s, waymo_soft_map_5s, mode_ece,
+spearman_u_cnll, spearman_u_min_ade and, on the full set, ood_pr_auc (all extensions); ``r_auc_ci95``, ``f_auc``, ``f95``, ``f_auc_ci95`` and
 ``ood_roc_auc_ci95`` where computed, and
 ``breakdown.<tag>.<value>.{n, metrics.<name>.{mean, r_auc}}`` when the ground truth has tags (extension).
 
@@ -58,10 +63,12 @@ from benchmark.results import (
     EvaluationConfig,
     EvaluationResult,
     MetricSummary,
+    SetMetric,
     SubsetResult,
     check_output_path,
     subset_masks,
 )
+from benchmark.subset_figures import FigureInputs, figure_inputs, set_metric_names, subset_figures
 
 __all__ = [
     "CORE_METRICS",
@@ -70,6 +77,7 @@ __all__ = [
     "EvaluationConfig",
     "EvaluationResult",
     "MetricSummary",
+    "SetMetric",
     "SubsetResult",
     "check_output_path",
     "evaluate",
@@ -139,16 +147,17 @@ def evaluate(
         workers, submission.weight_normalization, tuple(f_auc_intervals), bool(ood_interval),
     )
     _check_config(config)
-    values, uncertainty = _per_request_values(submission, ground_truth, chunk_size, workers)
+    values, uncertainty, inputs, hit = _per_request_values(submission, ground_truth, chunk_size, workers)
     scenes, _ = metrics.scene_codes(ground_truth.scene_id)  # sorted order of the ids, as every resample codes them
     is_ood = np.asarray(ground_truth.is_ood, dtype=bool)
 
     subsets = {
-        name: _subset(name, mask, values, uncertainty, scenes, is_ood, config)
+        name: _subset(name, mask, values, uncertainty, scenes, is_ood, config, inputs)
         for name, mask in subset_masks(is_ood).items()
     }
     per_request = pd.DataFrame(
-        {"is_ood": is_ood, "uncertainty": uncertainty, **values}
+        {"is_ood": is_ood, "uncertainty": uncertainty, **values, "hit_mode": hit,
+         "waymo_trajectory_type": np.array(metrics.TRAJECTORY_TYPES)[inputs.trajectory_type]}
         | {f"tag_{tag}": np.asarray(column) for tag, column in ground_truth.tags.items()},
         index=pd.MultiIndex.from_arrays([ground_truth.scene_id, ground_truth.track_id], names=["scene_id", "track_id"]),
     )
@@ -170,9 +179,10 @@ def evaluate(
     )
 
 
-def _per_request_values(submission: Submission, ground_truth: GroundTruth, chunk_size: int,
-                        workers: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """The per-request metrics (name -> (N,)) and the (N,) float64 uncertainty, in ground-truth row order."""
+def _per_request_values(submission: Submission, ground_truth: GroundTruth, chunk_size: int, workers: int
+                        ) -> tuple[dict[str, np.ndarray], np.ndarray, FigureInputs, np.ndarray]:
+    """The per-request metrics (name -> (N,)), the (N,) float64 uncertainty, the inputs of the subset figures
+    and the (N,) hit modes, all in ground-truth row order."""
     sub_row = _rows_for_ground_truth(submission, ground_truth)
     identity = bool(np.array_equal(sub_row, np.arange(sub_row.size)))
     if identity:
@@ -182,10 +192,14 @@ def _per_request_values(submission: Submission, ground_truth: GroundTruth, chunk
         gt_row[sub_row] = np.arange(sub_row.size)
         truth = ground_truth.trajectory[gt_row]
     mask = None if submission.mode_mask.all() else submission.mode_mask
-    values = metrics.per_request_metrics(submission.trajectories, submission.weights, truth, mask,
-                                         chunk_size=chunk_size, workers=workers)
-    values = {name: v if identity else v[sub_row] for name, v in values.items()}
-    return values, submission.uncertainty[sub_row].astype(np.float64)
+    scores = metrics.score_requests(submission.trajectories, submission.weights, truth, mask,
+                                    chunk_size=chunk_size, workers=workers)
+    reorder = (lambda v: v) if identity else (lambda v: v[sub_row])  # noqa: E731
+    values = {name: reorder(v) for name, v in scores.values.items()}
+    hit = reorder(scores.hit_mode)
+    inputs = figure_inputs(reorder(submission.weights), None if mask is None else reorder(mask), hit,
+                           {h: reorder(m) for h, m in scores.waymo_matches.items()}, ground_truth.trajectory)
+    return values, submission.uncertainty[sub_row].astype(np.float64), inputs, hit
 
 
 def _check_config(config: EvaluationConfig) -> None:
@@ -219,12 +233,14 @@ def _rows_for_ground_truth(submission: Submission, ground_truth: GroundTruth) ->
     return row
 
 
-def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetResult:
+def _subset(name, mask, values, uncertainty, scenes, is_ood, config, inputs) -> SubsetResult:
     """Aggregates of every metric over the requests selected by ``mask`` (scored on them alone)."""
     n = int(mask.sum())
     if n == 0:
         empty = {m: MetricSummary(None, None, None, None, None, None, metrics.LOWER_IS_BETTER[m]) for m in values}
-        return SubsetResult(name, 0, 0, empty, None)
+        figures = {m: SetMetric(None, lower) for m, lower in set_metric_names(tuple(inputs.map_samples)).items()
+                   if m != "ood_pr_auc" or name == "full"}
+        return SubsetResult(name, 0, 0, empty, None, set_metrics=figures)
     u = uncertainty[mask]
     sub_values = {m: v[mask] for m, v in values.items()}
     scene_index, n_scenes = metrics.scene_codes(scenes[mask])
@@ -261,7 +277,10 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config) -> SubsetRe
             f_auc_ci95=intervals.get((m, "f_auc")),
         )
     ood = json_number(metrics.ood_roc_auc(u, is_ood[mask], order=order)) if with_ood else None
-    return SubsetResult(name, n, n_scenes, summaries, ood, intervals.get(("", "ood_roc_auc")), boot)
+    figures = subset_figures(inputs, mask, sub_values, u, order, is_ood[mask] if with_ood else None)
+    if name == "full" and not with_ood:
+        figures["ood_pr_auc"] = SetMetric(None, False)
+    return SubsetResult(name, n, n_scenes, summaries, ood, intervals.get(("", "ood_roc_auc")), boot, figures)
 
 
 def _bootstrap(values, u, order, scene_index, is_ood, config) -> metrics.SceneBootstrapResult | None:

@@ -98,6 +98,25 @@ class MetricSummary:
 
 
 @dataclass(frozen=True)
+class SetMetric:
+    """A figure of a whole subset that is not the mean of a per-request value (an extension).
+
+    Attributes:
+        value: the figure; None where undefined on the subset.
+        lower_is_better: its direction.
+        buckets: of a Waymo mAP, trajectory type -> (requests, AP) for each bucket present.
+        bins: of the mode ECE, its reliability diagram: (mean confidence, hit frequency, forecasts) per bin.
+        chance: what an uninformative predictor scores, where that is known (OOD PR-AUC: the share shifted).
+    """
+
+    value: float | None
+    lower_is_better: bool
+    buckets: Mapping[str, tuple[int, float]] | None = None
+    bins: tuple[tuple[float, float, int], ...] | None = None
+    chance: float | None = None
+
+
+@dataclass(frozen=True)
 class SubsetResult:
     """One subset: its size and the summary of every metric.
 
@@ -113,6 +132,7 @@ class SubsetResult:
     ood_roc_auc: float | None = None
     ood_roc_auc_ci95: metrics.Interval | None = None
     bootstrap: metrics.SceneBootstrapResult | None = field(default=None, compare=False, repr=False)
+    set_metrics: Mapping[str, SetMetric] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,6 +189,7 @@ class EvaluationResult:
                 "ood_roc_auc": s.ood_roc_auc,
                 **({"ood_roc_auc_ci95": _interval_json(s.ood_roc_auc_ci95)} if self.config.ood_interval else {}),
                 "metrics": {m: _summary_json(v, m, self.config) for m, v in s.metrics.items()},
+                "set_metrics": {m: _set_metric_json(v) for m, v in s.set_metrics.items()},
             }
             for name, s in self.subsets.items()
         }
@@ -199,7 +220,8 @@ class EvaluationResult:
         subsets = {
             name: SubsetResult(name, int(s["n"]), int(s["n_scenes"]),
                                {m: _summary_from_json(v) for m, v in s["metrics"].items()}, s["ood_roc_auc"],
-                               _interval_from_json(s.get("ood_roc_auc_ci95")))
+                               _interval_from_json(s.get("ood_roc_auc_ci95")),
+                               set_metrics={m: _set_metric_from_json(v) for m, v in s.get("set_metrics", {}).items()})
             for name, s in doc["subsets"].items()
         }
         return cls(
@@ -248,6 +270,28 @@ def _summary_json(m: MetricSummary, name: str, config: EvaluationConfig) -> dict
     if name in config.f_auc_intervals:
         out["f_auc_ci95"] = _interval_json(m.f_auc_ci95)
     return out
+
+
+def _set_metric_json(m: SetMetric) -> dict[str, Any]:
+    out: dict[str, Any] = {"value": json_number(m.value), "lower_is_better": m.lower_is_better}
+    if m.buckets is not None:
+        out["buckets"] = {name: {"n": n, "ap": json_number(ap)} for name, (n, ap) in m.buckets.items()}
+    if m.bins is not None:
+        out["bins"] = [{"confidence": json_number(c), "frequency": json_number(f), "n": n} for c, f, n in m.bins]
+    if m.chance is not None:
+        out["chance"] = json_number(m.chance)
+    return out
+
+
+def _set_metric_from_json(doc: Mapping[str, Any]) -> SetMetric:
+    buckets = doc.get("buckets")
+    bins = doc.get("bins")
+    return SetMetric(
+        value=doc["value"], lower_is_better=bool(doc["lower_is_better"]),
+        buckets=None if buckets is None else {name: (int(b["n"]), b["ap"]) for name, b in buckets.items()},
+        bins=None if bins is None else tuple((b["confidence"], b["frequency"], int(b["n"])) for b in bins),
+        chance=doc.get("chance"),
+    )
 
 
 def _interval_json(interval) -> dict[str, float | None] | None:
