@@ -68,7 +68,7 @@ from benchmark.results import (
     check_output_path,
     subset_masks,
 )
-from benchmark.subset_figures import FigureInputs, figure_inputs, set_metric_names, subset_figures
+from benchmark.subset_figures import SPEARMAN_METRICS, FigureInputs, figure_inputs, set_metric_names, subset_figures
 
 __all__ = [
     "CORE_METRICS",
@@ -252,6 +252,7 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config, inputs) -> 
                       config)
     intervals = _intervals(boot)
     retention = metrics.official_retention_order(u) if config.f_metrics else None  # shared by every F-beta
+    own = {m: metrics.sort_uncertainty(sub_values[m]) for m in SPEARMAN_METRICS}  # optimal R-AUC and Spearman
     summaries = {}
     for m, v in sub_values.items():
         lower = metrics.LOWER_IS_BETTER[m]
@@ -262,7 +263,8 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config, inputs) -> 
             f_auc, f95 = json_number(f.f_auc), json_number(f.f95)
         random = optimal = None
         if lower:  # each computed once: the PRR is made of these and of the R-AUC
-            random, optimal = metrics.r_auc_random(v), metrics.r_auc_optimal(v)
+            random = metrics.r_auc_random(v)
+            optimal = metrics.r_auc(v, order=own[m]) if m in own else metrics.r_auc_optimal(v)
         summaries[m] = MetricSummary(
             mean=json_number(v.mean()),
             r_auc=json_number(r_aucs[m]) if lower else None,
@@ -277,7 +279,7 @@ def _subset(name, mask, values, uncertainty, scenes, is_ood, config, inputs) -> 
             f_auc_ci95=intervals.get((m, "f_auc")),
         )
     ood = json_number(metrics.ood_roc_auc(u, is_ood[mask], order=order)) if with_ood else None
-    figures = subset_figures(inputs, mask, sub_values, u, order, is_ood[mask] if with_ood else None)
+    figures = subset_figures(inputs, mask, sub_values, u, order, is_ood[mask] if with_ood else None, own)
     if name == "full" and not with_ood:
         figures["ood_pr_auc"] = SetMetric(None, False)
     return SubsetResult(name, n, n_scenes, summaries, ood, intervals.get(("", "ood_roc_auc")), boot, figures)

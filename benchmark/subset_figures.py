@@ -64,7 +64,8 @@ def figure_inputs(weights: np.ndarray, mode_mask: np.ndarray | None, hit_mode: n
 
 
 def subset_figures(inputs: FigureInputs, rows: np.ndarray, values: Mapping[str, np.ndarray], uncertainty: np.ndarray,
-                   order: metrics.UncertaintyOrder, is_ood: np.ndarray | None) -> dict[str, SetMetric]:
+                   order: metrics.UncertaintyOrder, is_ood: np.ndarray | None,
+                   error_orders: Mapping[str, metrics.UncertaintyOrder] | None = None) -> dict[str, SetMetric]:
     """The subset-level extensions of the requests ``rows`` selects.
 
     Args:
@@ -74,6 +75,7 @@ def subset_figures(inputs: FigureInputs, rows: np.ndarray, values: Mapping[str, 
         uncertainty: the subset's (n,) U; order: its sort.
         is_ood: the subset's (n,) shifted flags where the OOD PR-AUC is reported (the full set with both
             classes), else None.
+        error_orders: sorts of the subset's ``values`` of :data:`SPEARMAN_METRICS` already at hand.
     """
     out: dict[str, SetMetric] = {}
     for h, samples in inputs.map_samples.items():
@@ -85,7 +87,7 @@ def subset_figures(inputs: FigureInputs, rows: np.ndarray, values: Mapping[str, 
     bins = tuple((float(c), float(f), int(n)) for c, f, n in zip(diagram.confidence, diagram.frequency, diagram.count))
     out["mode_ece"] = SetMetric(json_number(diagram.ece), True, bins=bins)
     for m in SPEARMAN_METRICS:
-        rho = metrics.spearman(uncertainty, values[m], x_order=order)
+        rho = metrics.spearman(uncertainty, values[m], x_order=order, y_order=(error_orders or {}).get(m))
         out[f"spearman_u_{m}"] = SetMetric(json_number(rho), False)
     if is_ood is not None:
         out["ood_pr_auc"] = SetMetric(json_number(metrics.ood_pr_auc(uncertainty, is_ood, order=order)), False,

@@ -80,15 +80,16 @@ def reliability(confidence: np.ndarray, outcome: np.ndarray, n_bins: int = ECE_B
     return Reliability(ece, mean_confidence, frequency, count)
 
 
-def spearman(x: np.ndarray, y: np.ndarray, *, x_order: UncertaintyOrder | None = None) -> float:
+def spearman(x: np.ndarray, y: np.ndarray, *, x_order: UncertaintyOrder | None = None,
+             y_order: UncertaintyOrder | None = None) -> float:
     """Spearman's rank correlation of ``x`` and ``y``: Pearson's correlation of their average ranks
     (ties share their mean rank), the value of ``scipy.stats.spearmanr``. NaN when either is constant.
 
     Args:
-        x, y: (N,) finite values (U and a per-request error). x_order: a precomputed sort of ``x``.
+        x, y: (N,) finite values (U and a per-request error). x_order, y_order: precomputed sorts of them.
     """
     rx = (x_order if x_order is not None else sort_uncertainty(x)).average_ranks()
-    ry = sort_uncertainty(y).average_ranks()
+    ry = (y_order if y_order is not None else sort_uncertainty(y)).average_ranks()
     if rx.shape != ry.shape:
         raise MetricInputError(f"x and y must have the same length; got {rx.shape[0]} and {ry.shape[0]}")
     dx, dy = rx - rx.mean(), ry - ry.mean()

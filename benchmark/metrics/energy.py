@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-_BLOCK = 256  # requests per block: the pairwise differences of a block stay in cache
+_BLOCK = 512  # requests per block: the pairwise differences of a block stay in cache
 
 
 def mode_spread(trajectories: np.ndarray, weights: np.ndarray, invalid: np.ndarray | None = None) -> np.ndarray:
@@ -32,8 +32,6 @@ def mode_spread(trajectories: np.ndarray, weights: np.ndarray, invalid: np.ndarr
     """
     c, k = trajectories.shape[:2]
     out = np.zeros(c)
-    if k < 2:
-        return out
     w = np.array(weights, dtype=np.float64)
     if invalid is not None:
         w[invalid] = 0.0
@@ -42,12 +40,16 @@ def mode_spread(trajectories: np.ndarray, weights: np.ndarray, invalid: np.ndarr
         x = trajectories[a:b].reshape(b - a, k, -1).astype(np.float64)  # (b, K, 2T)
         if invalid is not None:
             x[invalid[a:b]] = 0.0
-        total = np.zeros(b - a)
-        for first in range(k - 1):
-            diff = x[:, first + 1 :] - x[:, first, None]  # (b, K - first - 1, 2T)
-            np.square(diff, out=diff)
-            distance = np.sqrt(diff.sum(axis=2))
-            distance *= w[a:b, first + 1 :]
-            total += w[a:b, first] * distance.sum(axis=1)
-        out[a:b] = total
+        out[a:b] = spread_of_block(x, w[a:b])
     return out
+
+
+def spread_of_block(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """:func:`mode_spread` of a block: ``x`` (b, K, D) float64 positions, or positions less one vector per
+    request (the differences are the same), ``w`` (b, K) weights with 0 on padded modes. Returns (b,)."""
+    total = np.zeros(x.shape[0])
+    for first in range(x.shape[1] - 1):
+        diff = x[:, first + 1 :] - x[:, first, None]  # (b, K - first - 1, D)
+        distance = np.sqrt(np.einsum("bpt,bpt->bp", diff, diff))  # one dot product per pair
+        total += w[:, first] * np.einsum("bp,bp->b", distance, w[:, first + 1 :])
+    return total

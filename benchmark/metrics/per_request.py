@@ -38,8 +38,8 @@ import numpy as np
 
 from benchmark.metrics._checks import MetricInputError
 from benchmark.metrics.displacement import HORIZONS_S, check_shapes, horizon_steps
-from benchmark.metrics.energy import mode_spread
-from benchmark.metrics.waymo import WAYMO, horizons_for, mode_matches
+from benchmark.metrics.energy import spread_of_block
+from benchmark.metrics.waymo import WAYMO, horizons_for, matches_at
 
 OFFICIAL_METRICS = (
     "min_ade",
@@ -169,21 +169,22 @@ def score_requests(
                            {h.horizon_s: np.empty((n, k), dtype=bool) for h in horizons_for(t)})
     starts = list(range(0, n, chunk_size))
     workers = min(int(workers), max(1, len(starts)))
+    waymo_steps = [h.steps - 1 for h in horizons_for(t)]
 
     def work(first: int) -> None:
         bufs = _Buffers(min(chunk_size, n), k, t, len(steps))
         for s in starts[first::workers]:
             e = s + chunk_size
             chunk_mask = None if mask is None else mask[s:e]
-            values, hit = _score_chunk(traj[s:e], w[s:e], gt[s:e], chunk_mask, bufs, steps, hsteps)
+            values, hit, at_horizons = _score_chunk(traj[s:e], w[s:e], gt[s:e], chunk_mask, bufs, steps, hsteps,
+                                                    waymo_steps)
             for name, arr in scores.values.items():
                 if name in values:
                     arr[s:e] = values[name]
             scores.hit_mode[s:e] = hit
-            for h in horizons_for(t):
-                matches = mode_matches(traj[s:e], gt[s:e], h, chunk_mask)
-                scores.waymo_matches[h.horizon_s][s:e] = matches
-                scores.values[f"waymo_miss_rate_{h.horizon_s}s"][s:e] = ~matches.any(axis=1)
+            for h, matches in matches_at(None, gt[s:e], horizons_for(t), chunk_mask, displacement=at_horizons).items():
+                scores.waymo_matches[h][s:e] = matches
+                scores.values[f"waymo_miss_rate_{h}s"][s:e] = ~matches.any(axis=1)
 
     if workers == 1:
         work(0)
@@ -224,13 +225,16 @@ class _Buffers:
 
 
 def _squared_distances(dist: np.ndarray, p: np.ndarray, g: np.ndarray, invalid: np.ndarray | None,
-                       bufs: _Buffers) -> None:
-    """``dist[k, t, i] = ||p[i, k, t] - g[i, t]||^2`` in float64, block by block.
+                       bufs: _Buffers, weights: np.ndarray, spread: np.ndarray,
+                       capture: tuple[list[int], np.ndarray]) -> None:
+    """``dist[k, t, i] = ||p[i, k, t] - g[i, t]||^2`` in float64, block by block, ``spread`` (c,) the
+    weighted distances between modes of the energy score (:func:`benchmark.metrics.energy.spread_of_block`),
+    and ``capture = (steps, out)``: ``out[i, k, j] = p[i, k, steps[j]] - g[i, steps[j]]``.
 
     Each block is cast, subtracted and squared in the input layout, on same-shape contiguous arrays
     (NumPy's fastest loops), and only the squared distances are written transposed, requests
     innermost; the block stays in cache throughout. Padded modes (``invalid``, (c, K)) get a
-    distance of 0, so nothing they hold raises a warning.
+    distance of 0, so nothing they hold raises a warning; ``weights`` (c, K) are 0 there.
     """
     c, k, t, _ = p.shape
     for a in range(0, c, _BLOCK):
@@ -242,6 +246,8 @@ def _squared_distances(dist: np.ndarray, p: np.ndarray, g: np.ndarray, invalid: 
         diff -= truth
         if invalid is not None:
             diff[invalid[a : a + b]] = 0.0
+        spread[a : a + b] = spread_of_block(diff.reshape(b, k, t * 2), weights[a : a + b])
+        capture[1][a : a + b] = diff[:, :, capture[0]]
         np.square(diff, out=diff)
         d2 = bufs.stage_d2[: b * k * t].reshape(b, k, t)
         np.add(diff[..., 0], diff[..., 1], out=d2)  # dx*dx + dy*dy
@@ -281,8 +287,10 @@ def _score_chunk(
     bufs: _Buffers,
     steps: list[int],
     horizons: dict[int, int],
-) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """All metrics of one chunk of c requests but the Waymo miss rates, and the (c,) hit modes; see
+    waymo_steps: list[int],
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """All metrics of one chunk of c requests but the Waymo miss rates, the (c,) hit modes, and the
+    (c, K, len(waymo_steps), 2) displacements of the modes at the 0-based ``waymo_steps``; see
     :func:`score_requests`.
 
     ``steps`` are the step counts, ending with T, at which ADE and FDE are taken; ``horizons`` maps each
@@ -295,14 +303,15 @@ def _score_chunk(
     invalid_rows = None if mask is None else ~mask  # (c, K)
     invalid = None if mask is None else np.ascontiguousarray(invalid_rows.T)  # (K, c)
     dist = bufs.dist[: k * t * c].reshape(k, t, c)
-    _squared_distances(dist, p, g, invalid_rows, bufs)
-    pm = bufs.per_mode[: (2 * n_steps + 1) * k * c].reshape(2 * n_steps + 1, k, c)
-    ade, fde, sq_sum = pm[:n_steps], pm[n_steps : 2 * n_steps], pm[2 * n_steps]
-    _mode_errors(dist, steps, ade, fde, sq_sum)
-
     wt = np.array(w.T, dtype=np.float64)  # (K, c)
     if invalid is not None:
         wt[invalid] = 0.0  # padded modes then add exactly 0 to every sum below
+    spread = np.empty(c)
+    at_steps = np.empty((c, k, len(waymo_steps), 2))
+    _squared_distances(dist, p, g, invalid_rows, bufs, wt.T, spread, (waymo_steps, at_steps))
+    pm = bufs.per_mode[: (2 * n_steps + 1) * k * c].reshape(2 * n_steps + 1, k, c)
+    ade, fde, sq_sum = pm[:n_steps], pm[n_steps : 2 * n_steps], pm[2 * n_steps]
+    _mode_errors(dist, steps, ade, fde, sq_sum)
     n_valid, min_ade_steps, min_fde_steps, top1, best_fde = _chosen_modes(ade, fde, wt, invalid)
     ade_t, fde_t = ade[-1], fde[-1]  # whole horizon, (K, c)
     cols = np.arange(c)
@@ -330,11 +339,11 @@ def _score_chunk(
         values[f"min_ade_{h}s"] = min_ade_steps[steps.index(step)]
         values[f"min_fde_{h}s"] = min_fde_steps[steps.index(step)]
     hit = _first_extreme(ade_t if invalid is None else np.where(invalid, np.inf, ade_t), largest=False)
-    values["energy_score"] = _sum_rows(wt * np.sqrt(sq_sum)) - mode_spread(p, w, invalid_rows)
+    values["energy_score"] = _sum_rows(wt * np.sqrt(sq_sum)) - spread
     off = wt.copy()
     off[hit, cols] -= 1.0  # w_k - [k = hit]
     values["mode_brier"] = _sum_rows(off * off)
-    return values, hit
+    return values, hit, at_steps
 
 
 def _mode_errors(dist: np.ndarray, steps: list[int], ade: np.ndarray, fde: np.ndarray, sq_sum: np.ndarray) -> None:

@@ -93,13 +93,17 @@ def path_heading(ground_truth: np.ndarray, index: int, baseline_m: float = WAYMO
     at least ``baseline_m`` away; 0 (the agent's current heading) when there is none.
     """
     gt = np.asarray(ground_truth, dtype=np.float64)
-    n = gt.shape[0]
-    earlier = np.concatenate([np.zeros((n, 1, 2)), gt[:, :index]], axis=1)  # (N, index + 1, 2)
-    delta = gt[:, index, None] - earlier
-    far = np.hypot(delta[..., 0], delta[..., 1]) >= baseline_m
-    latest = index - np.argmax(far[:, ::-1], axis=1)
-    chosen = delta[np.arange(n), latest]
-    return np.where(far.any(axis=1), np.arctan2(chosen[:, 1], chosen[:, 0]), 0.0)
+    here = gt[:, index]
+    heading = np.zeros(gt.shape[0])
+    todo = np.arange(gt.shape[0])
+    for earlier in range(index - 1, -2, -1):  # -1: the origin; a moving agent stops at the first step back
+        delta = here[todo] - (gt[todo, earlier] if earlier >= 0 else 0.0)
+        far = delta[:, 0] ** 2 + delta[:, 1] ** 2 >= baseline_m**2
+        heading[todo[far]] = np.arctan2(delta[far, 1], delta[far, 0])
+        todo = todo[~far]
+        if not todo.size:
+            break
+    return heading
 
 
 def mode_matches(trajectories: np.ndarray, ground_truth: np.ndarray, horizon: WaymoHorizon,
@@ -118,16 +122,33 @@ def mode_matches(trajectories: np.ndarray, ground_truth: np.ndarray, horizon: Wa
     Returns:
         (N, K) bool.
     """
+    return matches_at(trajectories, ground_truth, (horizon,), mode_mask, config)[horizon.horizon_s]
+
+
+def matches_at(trajectories: np.ndarray | None, ground_truth: np.ndarray, horizons: tuple[WaymoHorizon, ...],
+               mode_mask: np.ndarray | None = None, config: WaymoConfig = WAYMO,
+               displacement: np.ndarray | None = None) -> dict[int, np.ndarray]:
+    """:func:`mode_matches` at each of ``horizons`` (keyed by ``horizon_s``), the speed scale computed once.
+
+    ``displacement`` (N, K, len(horizons), 2), the predicted less the observed positions at the horizons'
+    steps in float64, may be given instead of ``trajectories`` (the per-request pass has it at hand).
+    """
     gt = np.asarray(ground_truth, dtype=np.float64)
-    s = horizon.steps - 1
     scale = speed_scale(initial_speed(gt), config)[:, None]
-    heading = path_heading(gt, s, config.heading_baseline_m)
-    d = np.asarray(trajectories)[:, :, s].astype(np.float64) - gt[:, None, s]  # (N, K, 2)
-    cos, sin = np.cos(heading)[:, None], np.sin(heading)[:, None]
-    longitudinal = d[..., 0] * cos + d[..., 1] * sin
-    lateral = d[..., 1] * cos - d[..., 0] * sin
-    match = (np.abs(lateral) / scale <= horizon.lateral_m) & (np.abs(longitudinal) / scale <= horizon.longitudinal_m)
-    return match if mode_mask is None else match & np.asarray(mode_mask, dtype=bool)
+    out = {}
+    for j, horizon in enumerate(horizons):
+        s = horizon.steps - 1
+        heading = path_heading(gt, s, config.heading_baseline_m)
+        if displacement is not None:
+            d = displacement[:, :, j]
+        else:
+            d = np.asarray(trajectories)[:, :, s].astype(np.float64) - gt[:, None, s]  # (N, K, 2)
+        cos, sin = np.cos(heading)[:, None], np.sin(heading)[:, None]
+        longitudinal = np.abs(d[..., 0] * cos + d[..., 1] * sin) / scale
+        lateral = np.abs(d[..., 1] * cos - d[..., 0] * sin) / scale
+        match = (lateral <= horizon.lateral_m) & (longitudinal <= horizon.longitudinal_m)
+        out[horizon.horizon_s] = match if mode_mask is None else match & np.asarray(mode_mask, dtype=bool)
+    return out
 
 
 def trajectory_types(ground_truth: np.ndarray, config: WaymoConfig = WAYMO) -> np.ndarray:
@@ -173,18 +194,21 @@ class MeanAveragePrecision:
 class MapSamples:
     """Every valid mode of every request as an mAP sample at one horizon; build with :func:`map_samples`.
 
+    Samples are grouped by bucket (:data:`MAP_BUCKETS` order), each bucket's in non-increasing order of
+    confidence; bucket b holds samples ``starts[b]:starts[b + 1]``.
+
     Attributes:
-        ranked: the samples in non-increasing order of confidence.
-        true_positive, duplicate: (M,) bool per sample: the request's matching mode of largest weight,
-            and its other matching modes (see :func:`~benchmark.metrics.mode_samples.first_true_positive`).
-        bucket: (M,) int64 index into :data:`MAP_BUCKETS` of each sample's request.
-        request_bucket: (N,) int64, the same per request.
+        request: (M,) int64 request of each sample. confidence: (M,) its weight.
+        true_positive, duplicate: (M,) bool: the request's matching mode of largest weight, and its other
+            matching modes (see :func:`~benchmark.metrics.mode_samples.first_true_positive`).
+        starts: (B + 1,) int64 bucket boundaries. request_bucket: (N,) int64 bucket of each request.
     """
 
-    ranked: RankedModes
+    request: np.ndarray
+    confidence: np.ndarray
     true_positive: np.ndarray
     duplicate: np.ndarray
-    bucket: np.ndarray
+    starts: np.ndarray
     request_bucket: np.ndarray
 
 
@@ -197,10 +221,14 @@ def map_samples(ranked: RankedModes, matches: np.ndarray, weights: np.ndarray, t
         types: (N,) :func:`trajectory_types` of the ground truth.
     """
     tp, duplicate = first_true_positive(matches, weights)
-    to_bucket = np.array([MAP_BUCKETS.index("right_turn" if t == "right_u_turn" else t) for t in TRAJECTORY_TYPES])
+    to_bucket = np.array([MAP_BUCKETS.index("right_turn" if t == "right_u_turn" else t) for t in TRAJECTORY_TYPES],
+                         dtype=np.int8)
     request_bucket = to_bucket[np.asarray(types, dtype=np.int64)]
-    r, k = ranked.request, ranked.mode
-    return MapSamples(ranked, tp[r, k], duplicate[r, k], request_bucket[r], request_bucket)
+    by_bucket = np.argsort(request_bucket[ranked.request], kind="stable")  # keeps the confidence order inside
+    r, k = ranked.request[by_bucket], ranked.mode[by_bucket]
+    starts = np.searchsorted(request_bucket[r], np.arange(len(MAP_BUCKETS) + 1))
+    return MapSamples(r, ranked.confidence[by_bucket], tp[r, k], duplicate[r, k], starts,
+                      request_bucket.astype(np.int64))
 
 
 def average_precision(true_positive: np.ndarray, confidence: np.ndarray, n_truth: int) -> float:
@@ -248,18 +276,20 @@ def mean_average_precision(samples: MapSamples, rows: np.ndarray | None = None,
     Returns:
         the mAP (NaN without requests) and ``buckets``: name -> (requests, AP) of each bucket present.
     """
-    ranked = samples.ranked
-    selected = np.ones(ranked.request.shape, dtype=bool) if rows is None else np.asarray(rows, bool)[ranked.request]
+    selected = None if rows is None else np.asarray(rows, dtype=bool)[samples.request]
     if soft:
-        selected &= ~samples.duplicate
+        selected = ~samples.duplicate if selected is None else selected & ~samples.duplicate
     counts = np.bincount(samples.request_bucket if rows is None else samples.request_bucket[rows],
                          minlength=len(MAP_BUCKETS))
     buckets = {}
     for b, name in enumerate(MAP_BUCKETS):
         if counts[b] == 0:
             continue
-        keep = selected & (samples.bucket == b)
-        ap = average_precision(samples.true_positive[keep], ranked.confidence[keep], int(counts[b]))
-        buckets[name] = (int(counts[b]), ap)
+        part = slice(samples.starts[b], samples.starts[b + 1])
+        tp, confidence = samples.true_positive[part], samples.confidence[part]
+        if selected is not None:
+            keep = selected[part]
+            tp, confidence = tp[keep], confidence[keep]
+        buckets[name] = (int(counts[b]), average_precision(tp, confidence, int(counts[b])))
     value = float(np.mean([ap for _, ap in buckets.values()])) if buckets else math.nan
     return MeanAveragePrecision(value, buckets)
