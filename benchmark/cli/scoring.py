@@ -112,7 +112,8 @@ def evaluate(
         None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
     ),
     wide: bool = typer.Option(
-        False, "--wide", help="Print every metric with its R-AUC and F1-AUC; the JSON always has them all."
+        False, "--wide", help="Print every metric with its R-AUC and F1-AUC, then the extensions (Waymo miss rate and "
+        "mAP, calibration, energy score, OOD PR-AUC); the JSON always has them all."
     ),
 ) -> None:
     """Score a submission: aggregates for full / in-distribution / shifted with 95% intervals.
@@ -143,7 +144,7 @@ def evaluate(
         result.save_per_request(per_request)
     console = stdout_console()
     console.print(f"{result.submission_source} vs {result.ground_truth_source}", markup=False, soft_wrap=True)
-    print_whole(console, [_table(result) if wide else _compact_table(result)])
+    print_whole(console, [_table(result), _extension_table(result)] if wide else [_compact_table(result)])
     console.print(_caption(result, wide), markup=False)
 
 
@@ -208,5 +209,33 @@ def _table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
             m = subset.metrics[name]
             f_auc = _number(m.f_auc) if name in config.f_metrics else ""
             cells += [_with_interval(m.mean, m.ci95), _number(m.r_auc), f_auc]
+        table.add_row(*cells)
+    return table
+
+
+def _extension_table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
+    """Every extension, not in the Shifts scorer: per-request metrics (mean [interval], R-AUC) and the
+    subset figures (Waymo mAP, mode ECE, Spearman of U, OOD PR-AUC; a value, no interval)."""
+    from benchmark.metrics import EXTENSION_METRICS
+
+    subsets = list(result.subsets.values())
+    table = _plain_table()
+    table.title = "extensions (not in the Shifts scorer; docs/metrics.md)"
+    table.add_column("extension", no_wrap=True)
+    table.add_column("better", no_wrap=True)
+    for subset in subsets:
+        table.add_column(f"{subset.name} (n={subset.n})", justify="right", no_wrap=True)
+        table.add_column("R-AUC", justify="right", no_wrap=True)
+    for name in (m for m in EXTENSION_METRICS if m in subsets[0].metrics):
+        cells = [name, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
+        for subset in subsets:
+            m = subset.metrics[name]
+            cells += [_with_interval(m.mean, m.ci95), _number(m.r_auc)]
+        table.add_row(*cells)
+    for name, figure in subsets[0].set_metrics.items():
+        cells = [name, "lower" if figure.lower_is_better else "higher"]
+        for subset in subsets:
+            value = subset.set_metrics.get(name)
+            cells += [_number(value.value) if value is not None else "", ""]
         table.add_row(*cells)
     return table

@@ -40,8 +40,9 @@ DEFAULT_CACHE_DIR = Path(".bench-cache")
 TABLE_FILE = "per_request.npz"
 KEY_COLUMNS = ["scene_id", "track_id"]  # the per-request table's index, stored as its first columns
 # of an entry's layout and of how its numbers were computed; 2: scenes coded in sorted order in every
-# resample (the evaluation coded them in order of first appearance before)
-CACHE_VERSION = 2
+# resample (the evaluation coded them in order of first appearance before); 3: the Waymo, calibration,
+# energy-score and OOD PR-AUC extensions
+CACHE_VERSION = 3
 LOCK_FILE = ".lock"  # in an entry's folder: held while that entry is scored
 
 

@@ -203,6 +203,10 @@ def _fill(entry: ScoredEntry, subset: str, f_intervals: Mapping[str, metrics.Int
             if ood_interval is not None:
                 cells[c.key] = _with_interval(record.ood_roc_auc, ood_interval)
             continue
+        if c.statistic == "value":
+            figure = record.set_metrics.get(c.metric)
+            cells[c.key] = _with_interval(None if figure is None else figure.value, None)
+            continue
         summary = record.metrics.get(c.metric)
         if summary is None:
             continue

@@ -1,7 +1,8 @@
 """The columns of the leaderboard tables: the one description the scoring, the cells and the outputs follow.
 
 Each column is a statistic of one per-request metric on a subset: its mean, the R-AUC of its retention
-curve, the F1-AUC of its F-beta retention curve, or (for the uncertainty) the OOD ROC-AUC. What an
+curve, the F1-AUC of its F-beta retention curve, or (for the uncertainty) the OOD ROC-AUC; or a
+subset-level extension of the evaluation (``"value"``: Waymo mAP, mode ECE, Spearman, OOD PR-AUC). What an
 entry's evaluation computes (:meth:`benchmark.leaderboard.LeaderboardConfig.scoring_config`) and which
 per-request columns the cells read (:data:`CELL_INPUTS`) are derived from :data:`COLUMNS`.
 """
@@ -21,7 +22,8 @@ class Column:
         label: human-readable header.
         metric: the per-request column it is computed from (``uncertainty`` for OOD ROC-AUC).
         statistic: ``"mean"``, ``"r_auc"`` (area under the retention curve), ``"f_auc"`` (area under the
-            F1 retention curve) or ``"ood_roc_auc"`` (ROC-AUC of uncertainty for is_ood).
+            F1 retention curve), ``"ood_roc_auc"`` (ROC-AUC of uncertainty for is_ood) or ``"value"`` (the
+            subset figure ``metric`` of the evaluation's ``set_metrics``; no interval).
         lower_is_better: the direction in which the column is better.
         subset_only: the only subset on which the column is defined, None for all subsets
             (OOD ROC-AUC needs both in-distribution and shifted requests).
@@ -50,6 +52,15 @@ COLUMNS: tuple[Column, ...] = (
     Column("f1_auc_weighted_ade", "F1-AUC weightedADE", "weighted_ade", "f_auc", False),
     Column("ood_roc_auc", "OOD ROC-AUC", "uncertainty", "ood_roc_auc", False, subset_only="full"),
     Column("miss_rate_2m", "miss rate 2 m", "miss_rate_2m", "mean", True),
+    # extensions the other motion benchmarks rank by, and the calibration of weights and U
+    Column("waymo_miss_rate_5s", "Waymo miss rate 5 s", "waymo_miss_rate_5s", "mean", True),
+    Column("waymo_map_5s", "Waymo mAP 5 s", "waymo_map_5s", "value", False),
+    Column("waymo_soft_map_5s", "Waymo soft mAP 5 s", "waymo_soft_map_5s", "value", False),
+    Column("energy_score", "energy score (m)", "energy_score", "mean", True),
+    Column("mode_brier", "mode Brier", "mode_brier", "mean", True),
+    Column("mode_ece", "mode ECE", "mode_ece", "value", True),
+    Column("spearman_u_cnll", "Spearman U, cNLL", "spearman_u_cnll", "value", False),
+    Column("ood_pr_auc", "OOD PR-AUC", "ood_pr_auc", "value", False, subset_only="full"),
 )
 COLUMNS_BY_KEY = {c.key: c for c in COLUMNS}
 RANK_COLUMN = "r_auc_cnll"  # the Shifts challenge's headline metric

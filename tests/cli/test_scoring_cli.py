@@ -155,6 +155,10 @@ class TestEvaluate:
         assert (code, err) == (0, "")
         assert "full (n=60) mean" in out and "in_distribution" in out and "shifted" in out
         assert "weighted_fde" in out and "lower" in out and "F1-AUC" in out
+        assert "extensions (not in the Shifts scorer" in out
+        for name in ("waymo_miss_rate_3s", "energy_score", "mode_brier", "waymo_soft_map_5s", "mode_ece",
+                     "spearman_u_min_ade", "ood_pr_auc"):
+            assert name in out, name
 
     def test_invalid_submission_exits_2_and_writes_nothing(self, capsys, monkeypatch, files):
         d, sub, _ = files
