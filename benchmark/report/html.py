@@ -22,7 +22,7 @@ from benchmark.leaderboard.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS,
 from benchmark.report.display import SUBSET_LABELS, fmt
 from benchmark.report.html_cells import estimate_cell, header, img, sort_value
 from benchmark.report.ladder import ladder_section
-from benchmark.report.plots import horizon_figure, retention_figure, shifted_share_figure
+from benchmark.report.plots import horizon_figure, reliability_figure, retention_figure, shifted_share_figure
 from benchmark.report.text import esc
 from benchmark.text import clean_text
 
@@ -164,6 +164,37 @@ def _figures(board: Leaderboard, labels: Mapping[str, str]) -> tuple[str, str]:
     return retention + share, horizons
 
 
+# (figure, label) of the calibration table, all read from each entry's evaluation
+_CALIBRATION = (("mode_ece", "mode ECE", "lower"), ("mode_brier", "mode Brier", "lower"),
+                ("spearman_u_cnll", "Spearman U, cNLL", "higher"), ("spearman_u_min_ade", "Spearman U, minADE", "higher"))
+
+
+def _calibration_section(board: Leaderboard, labels: Mapping[str, str]) -> str:
+    """Reliability diagrams of the mode weights and a table of ECE, Brier and Spearman of U, by subset."""
+    diagrams = []
+    head = header("entry", numeric=False) + header("subset", numeric=False)
+    head += "".join(header(label, direction=direction) for _, label, direction in _CALIBRATION)
+    rows = []
+    for entry in board.entries:
+        subsets = {}
+        for name, subset in entry.result.subsets.items():
+            ece = subset.set_metrics.get("mode_ece")
+            if ece is None or not ece.bins:
+                continue
+            subsets[name] = (ece.value, ece.bins)
+            values = [subset.metrics["mode_brier"].mean if key == "mode_brier" else subset.set_metrics[key].value
+                      for key, _, _ in _CALIBRATION]
+            rows.append(f'<tr><td class="text">{esc(entry.name)}</td><td class="text">{esc(SUBSET_LABELS[name])}</td>'
+                        + "".join(f'<td data-sort="{sort_value(v)}">{fmt(v)}</td>' for v in values) + "</tr>")
+        if subsets:
+            diagrams.append((entry.entry_id, subsets))
+    if not diagrams:
+        return '<p class="note">The evaluations hold no calibration figures.</p>'
+    return (f'{img(reliability_figure(diagrams, labels), "reliability of the mode weights")}<div class="scroll">'
+            f'<table class="sortable" data-table="calibration"><thead><tr>{head}</tr></thead>'
+            f'<tbody>{"".join(rows)}</tbody></table></div>')
+
+
 def _footer(board: Leaderboard) -> str:
     config = json.dumps(board.to_json_dict()["config"], indent=2, sort_keys=True)
     gt = board.ground_truth
@@ -201,6 +232,12 @@ def render_html(board: Leaderboard, title: str = "Shifts motion prediction leade
         "retained: a useful uncertainty rejects shifted requests first.</p>",
         curves,
         '<h2 id="horizons">Error by horizon</h2>', horizons,
+        '<h2 id="calibration">Calibration</h2><p class="note">Extensions, not in the Shifts scorer. Each '
+        "request's hit is its mode of least ADE; a mode's weight is read as the probability that it is the "
+        "hit. The diagrams bin the weights of all modes into 15 bins of equal count (ties kept together): a "
+        "calibrated model lies on the diagonal. ECE is the count-weighted mean gap to it; mode Brier is the "
+        "mean over requests of sum_k (w_k - [k is the hit])^2. Spearman: rank correlation of U with each "
+        'request\'s error (higher: U orders errors better).</p>', _calibration_section(board, labels),
         *([] if ladder is None else [ladder_section(ladder)]),
         '<h2 id="tags">By tag</h2>', _tag_tables(board),
         '<h2 id="entries">Entries</h2>', _entries(board),

@@ -96,3 +96,35 @@ def horizon_figure(horizons: Sequence[HorizonErrors], labels: Mapping[str, str],
     if subsets:
         axes[0].legend(fontsize=8)
     return _png(figure)
+
+
+def reliability_figure(diagrams: Sequence[tuple[str, Mapping[str, tuple[float | None, Sequence]]]],
+                       labels: Mapping[str, str]) -> bytes:
+    """One panel per entry: the reliability diagram of its mode weights, one line per subset.
+
+    Args:
+        diagrams: (entry id, subset -> (ECE, bins)) in panel order; ``bins`` are the evaluation's
+            (mean confidence, hit frequency, forecasts) per equal-mass bin.
+        labels: entry id -> display label.
+    """
+    columns = min(len(diagrams), 3) or 1
+    rows = math.ceil(len(diagrams) / columns) or 1
+    figure = Figure(figsize=(4.0 * columns, 3.6 * rows), layout="constrained")
+    axes = figure.subplots(rows, columns, squeeze=False)
+    for ax, (entry_id, subsets) in zip(axes.flat, diagrams, strict=False):
+        ax.plot([0, 1], [0, 1], color="black", linewidth=0.8, linestyle="--", label="calibrated")
+        for subset, (ece, bins) in subsets.items():
+            if bins:
+                ece_text = "n/a" if ece is None else f"{ece:.3f}"
+                ax.plot([b[0] for b in bins], [b[1] for b in bins], marker="o", markersize=3,
+                        label=f"{SUBSET_LABELS.get(subset, subset)} (ECE {ece_text})")
+        ax.set_title(plot_label(labels[entry_id]), fontsize=9)
+        ax.set_xlim(0.0, 1.0)
+        ax.set_ylim(0.0, 1.0)
+        ax.set_xlabel("mode weight (bin mean)")
+        ax.set_ylabel("share of modes that were the hit")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    for ax in axes.flat[len(diagrams):]:
+        ax.set_visible(False)
+    return _png(figure)
