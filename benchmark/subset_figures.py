@@ -59,7 +59,7 @@ def figure_inputs(weights: np.ndarray, mode_mask: np.ndarray | None, hit_mode: n
     """
     ranked = metrics.rank_modes(weights, mode_mask)
     types = metrics.trajectory_types(ground_truth)
-    samples = {h: metrics.map_samples(ranked, m, weights, types) for h, m in matches.items()}
+    samples = metrics.map_samples(ranked, dict(matches), weights, types)
     return FigureInputs(ranked, ranked.mode == hit_mode[ranked.request], samples, types)
 
 

@@ -4,7 +4,10 @@
     PYTHONPATH=. python benchmarks/bench_metrics.py --n 200000      # smaller
 
 Scoring = every per-request metric (official and extensions) plus the R-AUC of each of them under one U,
-on float32 trajectories, weights and U (ground truth float64, as the loaders produce it). A plain loop
+on float32 trajectories, weights and U (ground truth float64, as the loaders produce it). The Waymo,
+calibration and energy-score extensions are also timed on their own: their share of the per-request pass
+(the mode spread of the energy score and the Waymo matches, as standalone functions) and the subset figures
+of one subset (Waymo mAP and soft mAP, mode ECE, Spearman, OOD PR-AUC). A plain loop
 over requests in the style of the Shifts devkit is timed on a subset for comparison. Timings are the best
 of ``--repeats`` runs. The machine's other load is not controlled, so the load average is printed, and
 so is the CPU time the run used (all its threads): requests per CPU-second is what one otherwise idle
@@ -20,7 +23,17 @@ import time
 import numpy as np
 from scipy.special import logsumexp
 
-from benchmark.metrics import per_request_metrics, r_auc_many, scene_bootstrap
+from benchmark.metrics import (
+    WAYMO,
+    mode_spread,
+    per_request_metrics,
+    r_auc_many,
+    scene_bootstrap,
+    score_requests,
+    sort_uncertainty,
+)
+from benchmark.metrics.waymo import matches_at
+from benchmark.subset_figures import figure_inputs, subset_figures
 
 
 def devkit_style_loop(trajectories, weights, ground_truth) -> dict[str, list[float]]:
@@ -43,6 +56,33 @@ def devkit_style_loop(trajectories, weights, ground_truth) -> dict[str, list[flo
         for name, value in row.items():
             out.setdefault(name, []).append(float(value))
     return out
+
+
+def extension_timings(trajectories, weights, truth, uncertainty, repeats: int, pass_s: float) -> None:
+    """Prints the time of the Waymo, calibration and energy-score extensions, against the per-request pass."""
+    n = len(truth)
+    is_ood = np.arange(n) % 3 == 0
+
+    def in_pass():  # what they add to the per-request pass, chunk by chunk as the pass runs them
+        for s in range(0, n, 8192):
+            mode_spread(trajectories[s : s + 8192], weights[s : s + 8192])
+            matches_at(trajectories[s : s + 8192], truth[s : s + 8192], WAYMO.horizons)
+
+    in_pass_s, in_pass_cpu, _ = best_of(repeats, in_pass)
+    scores = score_requests(trajectories, weights, truth)
+
+    def figures():  # one subset's figures, from the pass's output
+        inputs = figure_inputs(weights, None, scores.hit_mode, scores.waymo_matches, truth)
+        order = sort_uncertainty(uncertainty)
+        return subset_figures(inputs, np.ones(n, dtype=bool), scores.values, uncertainty.astype(np.float64), order,
+                              is_ood)
+
+    figures_s, figures_cpu, _ = best_of(repeats, figures)
+    print(
+        f"  extensions: mode spread + Waymo matches as standalone functions {in_pass_s:.2f} s "
+        f"({in_pass_cpu:.2f} CPU-s), {in_pass_s / pass_s:.2f}x the whole per-request pass ({pass_s:.2f} s, which "
+        f"includes them); subset figures of the full set {figures_s:.2f} s ({figures_cpu:.2f} CPU-s)"
+    )
 
 
 def best_of(repeats: int, fn) -> tuple[float, float, object]:
@@ -95,6 +135,7 @@ def main() -> None:
             f"({seconds:.2f} s wall, per-request metrics alone {per_request_s:.2f} s; "
             f"{n / cpu_s:,.0f} requests per CPU-second)"
         )
+    extension_timings(trajectories, weights, truth, uncertainty, args.repeats, per_request_s)
     sweep_n = min(n, 200_000)
     for chunk_size in args.chunk_sizes:
         for workers in sorted({1, args.workers[-1]}):

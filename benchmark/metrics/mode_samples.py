@@ -16,16 +16,17 @@ class RankedModes:
         mode: (M,) int64 mode index of each sample.
         confidence: (M,) float64 weight of each sample, non-increasing. Samples of equal weight come in
             NumPy's sort order; nothing computed from them depends on it.
+        index: (M,) int64 position of each sample in the flattened (N, K) arrays, ``request * K + mode``.
     """
 
     request: np.ndarray
     mode: np.ndarray
     confidence: np.ndarray
+    index: np.ndarray
 
-    def where(self, rows: np.ndarray) -> RankedModes:
-        """The samples of the requests that the (N,) bool ``rows`` selects, in the same order."""
-        keep = np.asarray(rows, dtype=bool)[self.request]
-        return RankedModes(self.request[keep], self.mode[keep], self.confidence[keep])
+    def of(self, per_mode: np.ndarray) -> np.ndarray:
+        """The (M,) values of an (N, K) array at the samples, in their order."""
+        return np.take(np.asarray(per_mode).ravel(), self.index)
 
 
 def rank_modes(weights: np.ndarray, mode_mask: np.ndarray | None = None) -> RankedModes:
@@ -35,12 +36,15 @@ def rank_modes(weights: np.ndarray, mode_mask: np.ndarray | None = None) -> Rank
         weights: (N, K) mode weights (confidences), as submitted.
         mode_mask: (N, K) bool, True for real modes; None: all are.
     """
-    w = np.asarray(weights, dtype=np.float64)
+    w = np.asarray(weights)
     k = w.shape[1]
-    flat = w.ravel()
-    valid = np.arange(flat.shape[0]) if mode_mask is None else np.flatnonzero(np.asarray(mode_mask, dtype=bool))
-    order = valid[np.argsort(-flat[valid])]
-    return RankedModes(order // k, order % k, flat[order])
+    flat = w.ravel()  # sorted in its own dtype: float32 weights sort faster and in the same order
+    if mode_mask is None:
+        order = np.argsort(flat)[::-1]
+    else:
+        valid = np.flatnonzero(np.asarray(mode_mask, dtype=bool))
+        order = valid[np.argsort(flat[valid])[::-1]]
+    return RankedModes(order // k, order % k, flat[order].astype(np.float64), order)
 
 
 def first_true_positive(matches: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ speed and headings Waymo reads from its tracks are taken from the positions here
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -212,23 +213,29 @@ class MapSamples:
     request_bucket: np.ndarray
 
 
-def map_samples(ranked: RankedModes, matches: np.ndarray, weights: np.ndarray, types: np.ndarray) -> MapSamples:
-    """The mAP samples of one horizon.
+def map_samples(ranked: RankedModes, matches: np.ndarray | Mapping[int, np.ndarray], weights: np.ndarray,
+                types: np.ndarray) -> MapSamples | dict[int, MapSamples]:
+    """The mAP samples of one horizon, or of each horizon of a mapping (grouped by bucket once for all).
 
     Args:
         ranked: :func:`~benchmark.metrics.mode_samples.rank_modes` of ``weights`` (and the mode mask).
-        matches: (N, K) bool, :func:`mode_matches` at the horizon. weights: (N, K) confidences.
-        types: (N,) :func:`trajectory_types` of the ground truth.
+        matches: (N, K) bool, :func:`mode_matches` at the horizon; or horizon (s) -> such an array.
+        weights: (N, K) confidences. types: (N,) :func:`trajectory_types` of the ground truth.
     """
-    tp, duplicate = first_true_positive(matches, weights)
     to_bucket = np.array([MAP_BUCKETS.index("right_turn" if t == "right_u_turn" else t) for t in TRAJECTORY_TYPES],
                          dtype=np.int8)
     request_bucket = to_bucket[np.asarray(types, dtype=np.int64)]
     by_bucket = np.argsort(request_bucket[ranked.request], kind="stable")  # keeps the confidence order inside
-    r, k = ranked.request[by_bucket], ranked.mode[by_bucket]
+    r, flat = ranked.request[by_bucket], ranked.index[by_bucket]
     starts = np.searchsorted(request_bucket[r], np.arange(len(MAP_BUCKETS) + 1))
-    return MapSamples(r, ranked.confidence[by_bucket], tp[r, k], duplicate[r, k], starts,
-                      request_bucket.astype(np.int64))
+    confidence, request_bucket = ranked.confidence[by_bucket], request_bucket.astype(np.int64)
+
+    def of(m: np.ndarray) -> MapSamples:
+        tp, duplicate = first_true_positive(m, weights)
+        return MapSamples(r, confidence, np.take(tp.ravel(), flat), np.take(duplicate.ravel(), flat), starts,
+                          request_bucket)
+
+    return {h: of(m) for h, m in matches.items()} if isinstance(matches, Mapping) else of(matches)
 
 
 def average_precision(true_positive: np.ndarray, confidence: np.ndarray, n_truth: int) -> float:
