@@ -157,7 +157,7 @@ def evaluate(
     }
     per_request = pd.DataFrame(
         {"is_ood": is_ood, "uncertainty": uncertainty, **values, "hit_mode": hit,
-         "waymo_trajectory_type": np.array(metrics.TRAJECTORY_TYPES)[inputs.trajectory_type]}
+         "waymo_trajectory_type": pd.Categorical.from_codes(inputs.trajectory_type, metrics.TRAJECTORY_TYPES)}
         | {f"tag_{tag}": np.asarray(column) for tag, column in ground_truth.tags.items()},
         index=pd.MultiIndex.from_arrays([ground_truth.scene_id, ground_truth.track_id], names=["scene_id", "track_id"]),
     )

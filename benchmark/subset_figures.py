@@ -78,10 +78,9 @@ def subset_figures(inputs: FigureInputs, rows: np.ndarray, values: Mapping[str, 
         error_orders: sorts of the subset's ``values`` of :data:`SPEARMAN_METRICS` already at hand.
     """
     out: dict[str, SetMetric] = {}
-    for h, samples in inputs.map_samples.items():
-        for kind, soft in (("map", False), ("soft_map", True)):
-            result = metrics.mean_average_precision(samples, rows, soft=soft)
-            out[f"waymo_{kind}_{h}s"] = SetMetric(json_number(result.value), False, buckets=result.buckets)
+    for (h, soft), result in metrics.mean_average_precisions(inputs.map_samples, rows).items():
+        out[f"waymo_{'soft_map' if soft else 'map'}_{h}s"] = SetMetric(json_number(result.value), False,
+                                                                        buckets=result.buckets)
     selected = rows[inputs.ranked.request]
     diagram = metrics.reliability(inputs.ranked.confidence[selected], inputs.is_hit[selected], descending=True)
     bins = tuple((float(c), float(f), int(n)) for c, f, n in zip(diagram.confidence, diagram.frequency, diagram.count))

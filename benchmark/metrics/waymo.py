@@ -249,10 +249,20 @@ def average_precision(true_positive: np.ndarray, confidence: np.ndarray, n_truth
         true_positive: (M,) bool. confidence: (M,) non-increasing.
         n_truth: requests whose true positive could be found (the recall's denominator), > 0.
     """
+    return _average_precision(true_positive, _tie_starts(confidence), n_truth)
+
+
+def _tie_starts(confidence: np.ndarray) -> np.ndarray:
+    """Where each run of equal values of the non-increasing ``confidence`` starts."""
+    return np.flatnonzero(np.concatenate([[True], confidence[1:] != confidence[:-1]])) if confidence.size else (
+        np.zeros(0, dtype=np.intp))
+
+
+def _average_precision(true_positive: np.ndarray, starts: np.ndarray, n_truth: int) -> float:
+    """:func:`average_precision` with the runs of equal confidence given by their ``starts``."""
     m = true_positive.shape[0]
     if m == 0:
         return 0.0
-    starts = np.flatnonzero(np.concatenate([[True], confidence[1:] != confidence[:-1]]))
     tp_per_group = np.add.reduceat(true_positive.astype(np.int64), starts)
     fp_per_group = np.diff(np.append(starts, m)) - tp_per_group
     total = int(tp_per_group.sum())
@@ -283,20 +293,32 @@ def mean_average_precision(samples: MapSamples, rows: np.ndarray | None = None,
     Returns:
         the mAP (NaN without requests) and ``buckets``: name -> (requests, AP) of each bucket present.
     """
-    selected = None if rows is None else np.asarray(rows, dtype=bool)[samples.request]
-    if soft:
-        selected = ~samples.duplicate if selected is None else selected & ~samples.duplicate
-    counts = np.bincount(samples.request_bucket if rows is None else samples.request_bucket[rows],
+    return mean_average_precisions({0: samples}, rows)[0, soft]
+
+
+def mean_average_precisions(samples: Mapping[int, MapSamples], rows: np.ndarray | None = None
+                            ) -> dict[tuple[int, bool], MeanAveragePrecision]:
+    """:func:`mean_average_precision` and its soft variant at every horizon of ``samples`` (the
+    :func:`map_samples` of one ranking), keyed ``(horizon, soft)``; the subset's samples are selected once."""
+    first = next(iter(samples.values()))
+    selected = None if rows is None else np.asarray(rows, dtype=bool)[first.request]
+    counts = np.bincount(first.request_bucket if rows is None else first.request_bucket[rows],
                          minlength=len(MAP_BUCKETS))
-    buckets = {}
+    aps: dict[tuple[int, bool], dict[str, tuple[int, float]]] = {(h, soft): {} for h in samples for soft in (0, 1)}
     for b, name in enumerate(MAP_BUCKETS):
         if counts[b] == 0:
             continue
-        part = slice(samples.starts[b], samples.starts[b + 1])
-        tp, confidence = samples.true_positive[part], samples.confidence[part]
-        if selected is not None:
-            keep = selected[part]
-            tp, confidence = tp[keep], confidence[keep]
-        buckets[name] = (int(counts[b]), average_precision(tp, confidence, int(counts[b])))
-    value = float(np.mean([ap for _, ap in buckets.values()])) if buckets else math.nan
-    return MeanAveragePrecision(value, buckets)
+        n_truth, part = int(counts[b]), slice(first.starts[b], first.starts[b + 1])
+        keep = None if selected is None else selected[part]
+        confidence = first.confidence[part] if keep is None else first.confidence[part][keep]
+        starts = _tie_starts(confidence)  # the same for every horizon's mAP
+        for h, s in samples.items():
+            tp, duplicate = s.true_positive[part], s.duplicate[part]
+            if keep is not None:
+                tp, duplicate = tp[keep], duplicate[keep]
+            aps[h, False][name] = (n_truth, _average_precision(tp, starts, n_truth))
+            unique = ~duplicate
+            aps[h, True][name] = (n_truth, average_precision(tp[unique], confidence[unique], n_truth))
+    return {(h, bool(soft)): MeanAveragePrecision(float(np.mean([ap for _, ap in buckets.values()])) if buckets
+                                                  else math.nan, buckets)
+            for (h, soft), buckets in aps.items()}
