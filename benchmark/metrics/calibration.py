@@ -93,5 +93,7 @@ def spearman(x: np.ndarray, y: np.ndarray, *, x_order: UncertaintyOrder | None =
     if rx.shape != ry.shape:
         raise MetricInputError(f"x and y must have the same length; got {rx.shape[0]} and {ry.shape[0]}")
     dx, dy = rx - rx.mean(), ry - ry.mean()
-    denominator = math.sqrt(float(dx @ dx) * float(dy @ dy))
-    return float(dx @ dy) / denominator if denominator > 0 else math.nan
+    # NumPy's own loops, not BLAS: its threaded dot products slow down badly on a loaded machine
+    sxx, syy, sxy = (float(np.einsum("i,i->", a, b)) for a, b in ((dx, dx), (dy, dy), (dx, dy)))
+    denominator = math.sqrt(sxx * syy)
+    return sxy / denominator if denominator > 0 else math.nan
