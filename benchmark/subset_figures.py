@@ -78,11 +78,15 @@ def subset_figures(inputs: FigureInputs, rows: np.ndarray, values: Mapping[str, 
         error_orders: sorts of the subset's ``values`` of :data:`SPEARMAN_METRICS` already at hand.
     """
     out: dict[str, SetMetric] = {}
-    for (h, soft), result in metrics.mean_average_precisions(inputs.map_samples, rows).items():
+    every = bool(rows.all())  # the full set: no selection to make
+    for (h, soft), result in metrics.mean_average_precisions(inputs.map_samples, None if every else rows).items():
         out[f"waymo_{'soft_map' if soft else 'map'}_{h}s"] = SetMetric(json_number(result.value), False,
                                                                         buckets=result.buckets)
-    selected = rows[inputs.ranked.request]
-    diagram = metrics.reliability(inputs.ranked.confidence[selected], inputs.is_hit[selected], descending=True)
+    confidence, is_hit = inputs.ranked.confidence, inputs.is_hit
+    if not every:
+        selected = rows[inputs.ranked.request]
+        confidence, is_hit = confidence[selected], is_hit[selected]
+    diagram = metrics.reliability(confidence, is_hit, descending=True)
     bins = tuple((float(c), float(f), int(n)) for c, f, n in zip(diagram.confidence, diagram.frequency, diagram.count))
     out["mode_ece"] = SetMetric(json_number(diagram.ece), True, bins=bins)
     for m in SPEARMAN_METRICS:
