@@ -142,7 +142,8 @@ class EvaluationResult:
     Attributes:
         subsets: ``full``, ``in_distribution``, ``shifted`` -> :class:`SubsetResult`.
         per_request: one row per ground-truth request, indexed by (scene_id, track_id), in ground-truth
-            order: is_ood, uncertainty, every per-request metric, and ``tag_<name>`` columns.
+            order: is_ood, uncertainty, every per-request metric, ``hit_mode`` (the mode of least ADE),
+            ``waymo_trajectory_type`` (Waymo's trajectory type of the ground truth), and ``tag_<name>`` columns.
         breakdown: rows (tag, value) with n and each core metric's mean and R-AUC; None without tags.
         config: the settings used. provenance: schema/package version, git commit, Python.
         submission_source, ground_truth_source: the files (or ``"<arrays>"``).
