@@ -93,18 +93,26 @@ def path_heading(ground_truth: np.ndarray, index: int, baseline_m: float = WAYMO
     The direction from the latest earlier position (the agent's current position, the origin, included)
     at least ``baseline_m`` away; 0 (the agent's current heading) when there is none.
     """
+    direction = path_direction(ground_truth, index, baseline_m)
+    return np.arctan2(direction[:, 1], direction[:, 0])
+
+
+def path_direction(ground_truth: np.ndarray, index: int, baseline_m: float = WAYMO.heading_baseline_m) -> np.ndarray:
+    """(N, 2) unit vector of :func:`path_heading`; (1, 0) where there is no earlier position far enough."""
     gt = np.asarray(ground_truth, dtype=np.float64)
     here = gt[:, index]
-    heading = np.zeros(gt.shape[0])
+    direction = np.zeros((gt.shape[0], 2))
+    direction[:, 0] = 1.0
     todo = np.arange(gt.shape[0])
     for earlier in range(index - 1, -2, -1):  # -1: the origin; a moving agent stops at the first step back
         delta = here[todo] - (gt[todo, earlier] if earlier >= 0 else 0.0)
-        far = delta[:, 0] ** 2 + delta[:, 1] ** 2 >= baseline_m**2
-        heading[todo[far]] = np.arctan2(delta[far, 1], delta[far, 0])
+        length_sq = delta[:, 0] ** 2 + delta[:, 1] ** 2
+        far = length_sq >= baseline_m**2
+        direction[todo[far]] = delta[far] / np.sqrt(length_sq[far])[:, None]
         todo = todo[~far]
         if not todo.size:
             break
-    return heading
+    return direction
 
 
 def mode_matches(trajectories: np.ndarray, ground_truth: np.ndarray, horizon: WaymoHorizon,
@@ -139,12 +147,12 @@ def matches_at(trajectories: np.ndarray | None, ground_truth: np.ndarray, horizo
     out = {}
     for j, horizon in enumerate(horizons):
         s = horizon.steps - 1
-        heading = path_heading(gt, s, config.heading_baseline_m)
+        direction = path_direction(gt, s, config.heading_baseline_m)
         if displacement is not None:
             d = displacement[:, :, j]
         else:
             d = np.asarray(trajectories)[:, :, s].astype(np.float64) - gt[:, None, s]  # (N, K, 2)
-        cos, sin = np.cos(heading)[:, None], np.sin(heading)[:, None]
+        cos, sin = direction[:, :1], direction[:, 1:]  # of the heading
         longitudinal = np.abs(d[..., 0] * cos + d[..., 1] * sin) / scale
         lateral = np.abs(d[..., 1] * cos - d[..., 0] * sin) / scale
         match = (lateral <= horizon.lateral_m) & (longitudinal <= horizon.longitudinal_m)
