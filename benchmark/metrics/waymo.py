@@ -257,30 +257,29 @@ def average_precision(true_positive: np.ndarray, confidence: np.ndarray, n_truth
         true_positive: (M,) bool. confidence: (M,) non-increasing.
         n_truth: requests whose true positive could be found (the recall's denominator), > 0.
     """
-    return _average_precision(true_positive, _tie_starts(confidence), n_truth)
+    if true_positive.shape[0] == 0:
+        return 0.0
+    starts = _tie_starts(confidence)
+    tp = np.add.reduceat(true_positive, starts, dtype=np.int64)
+    return _average_precision(tp, np.diff(np.append(starts, true_positive.shape[0])) - tp, n_truth)
 
 
 def _tie_starts(confidence: np.ndarray) -> np.ndarray:
-    """Where each run of equal values of the non-increasing ``confidence`` starts."""
-    return np.flatnonzero(np.concatenate([[True], confidence[1:] != confidence[:-1]])) if confidence.size else (
-        np.zeros(0, dtype=np.intp))
+    """Where each run of equal values of the non-empty, non-increasing ``confidence`` starts."""
+    return np.flatnonzero(np.concatenate([[True], confidence[1:] != confidence[:-1]]))
 
 
-def _average_precision(true_positive: np.ndarray, starts: np.ndarray, n_truth: int) -> float:
-    """:func:`average_precision` with the runs of equal confidence given by their ``starts``."""
-    m = true_positive.shape[0]
-    if m == 0:
-        return 0.0
-    tp_per_group = np.add.reduceat(true_positive.astype(np.int64), starts)
-    fp_per_group = np.diff(np.append(starts, m)) - tp_per_group
+def _average_precision(tp_per_group: np.ndarray, fp_per_group: np.ndarray, n_truth: int) -> float:
+    """:func:`average_precision` from the true and false positives of each run of equal confidence, in order."""
     total = int(tp_per_group.sum())
     if total == 0:
         return 0.0
-    group = np.repeat(np.arange(starts.shape[0]), tp_per_group)  # group of each true positive, in order
-    before = np.cumsum(tp_per_group) - tp_per_group
-    within = np.arange(1, total + 1) - before[group]  # j = 1 .. tp of its group
-    # the j-th true positive of a group sits after all of the group's false positives
-    precision = np.arange(1, total + 1) / (starts[group] + fp_per_group[group] + within)
+    size = tp_per_group + fp_per_group
+    before = np.cumsum(size) - size  # samples ranked above each run
+    group = np.repeat(np.arange(size.shape[0]), tp_per_group)  # run of each true positive, in order
+    within = np.arange(1, total + 1) - (np.cumsum(tp_per_group) - tp_per_group)[group]  # j = 1 .. tp of its run
+    # the j-th true positive of a run sits after all of the run's false positives
+    precision = np.arange(1, total + 1) / (before[group] + fp_per_group[group] + within)
     return float(np.maximum.accumulate(precision[::-1]).sum() / n_truth)
 
 
@@ -319,14 +318,18 @@ def mean_average_precisions(samples: Mapping[int, MapSamples], rows: np.ndarray 
         n_truth, part = int(counts[b]), slice(first.starts[b], first.starts[b + 1])
         keep = None if selected is None else selected[part]
         confidence = first.confidence[part] if keep is None else first.confidence[part][keep]
-        starts = _tie_starts(confidence)  # the same for every horizon's mAP
+        starts = _tie_starts(confidence)  # the same runs for every horizon
+        size = np.diff(np.append(starts, confidence.shape[0]))
         for h, s in samples.items():
             tp, duplicate = s.true_positive[part], s.duplicate[part]
             if keep is not None:
                 tp, duplicate = tp[keep], duplicate[keep]
-            aps[h, False][name] = (n_truth, _average_precision(tp, starts, n_truth))
-            unique = ~duplicate
-            aps[h, True][name] = (n_truth, average_precision(tp[unique], confidence[unique], n_truth))
+            tp_runs = np.add.reduceat(tp, starts, dtype=np.int64)
+            fp_runs = size - tp_runs
+            aps[h, False][name] = (n_truth, _average_precision(tp_runs, fp_runs, n_truth))
+            # soft mAP: the duplicates, false positives all, leave their runs
+            fp_runs -= np.add.reduceat(duplicate, starts, dtype=np.int64)
+            aps[h, True][name] = (n_truth, _average_precision(tp_runs, fp_runs, n_truth))
     return {(h, bool(soft)): MeanAveragePrecision(float(np.mean([ap for _, ap in buckets.values()])) if buckets
                                                   else math.nan, buckets)
             for (h, soft), buckets in aps.items()}
