@@ -307,6 +307,8 @@ def mean_average_precisions(samples: Mapping[int, MapSamples], rows: np.ndarray 
                             ) -> dict[tuple[int, bool], MeanAveragePrecision]:
     """:func:`mean_average_precision` and its soft variant at every horizon of ``samples`` (the
     :func:`map_samples` of one ranking), keyed ``(horizon, soft)``; the subset's samples are selected once."""
+    if not samples:
+        return {}
     first = next(iter(samples.values()))
     selected = None if rows is None else np.asarray(rows, dtype=bool)[first.request]
     counts = np.bincount(first.request_bucket if rows is None else first.request_bucket[rows],
