@@ -73,7 +73,7 @@ class RawArrays:
 def file_format(path: str | os.PathLike[str]) -> str:
     """``".npz"`` or ``".pb"`` from the file name; anything else raises a one-line error."""
     suffix = Path(path).suffix.lower()
-    if os.path.isdir(path):
+    if suffix not in SUFFIXES and os.path.isdir(path):  # a folder named x.npz is refused by its reader
         raise BenchmarkError(f"{os.fspath(path)} is a folder; expected a .npz or .pb file")
     if suffix not in SUFFIXES:
         raise BenchmarkError(f"file type of {os.fspath(path)} must be .npz or .pb; got {suffix or 'no suffix'!r}")
