@@ -134,6 +134,7 @@ def test_audit_command(leaky, tmp_path):
         return subprocess.run([sys.executable, "-m", "benchmark", *args], cwd=tmp_path, env=env, capture_output=True,
                               text=True, timeout=300)
 
+    (tmp_path / "private").mkdir()  # an output's folder is not made for it (a typo would make one)
     out = bench("challenge", "prepare", str(leaky), "--out", "public", "-g", "private/gt.npz", "--seed", "4")
     assert out.returncode == 0, out.stderr
     assert "keep it private" in out.stdout
