@@ -22,6 +22,7 @@ there and resumes the rest.
 
     python benchmarks/recipe_study.py --out runs/recipe_study [--samples 18000] [--only vit_transformer/base]
     python benchmarks/recipe_study.py --out runs/recipe_study --table
+    python benchmarks/recipe_study.py --out runs/recipe_study2 --round 2 --fraction 0.25 --rasters runs/recipe_study/rasters
 """
 
 from __future__ import annotations
@@ -97,6 +98,27 @@ CANDIDATES: list[tuple[str, str, str, dict[str, Any]]] = [
     ("vit_transformer", "lr_x4", "AdamW lr 2e-3", {"train.adamw_lr": 2e-3}),
     ("cnn", "lr_x4", "AdamW lr 4e-3", {"train.adamw_lr": 4e-3}),
 ]
+
+# round 2: the leading changes of round 1 confirmed on a proxy of 3 epochs over a quarter of the
+# training split (2.2x the samples of round 1), the preset again beside them; the same count for both
+# models, each probing past its best learning rate and combining it with the next best change
+ROUND2: list[tuple[str, str, str, dict[str, Any]]] = [
+    ("vit_transformer", "base", "cpu_small as it is", {}),
+    ("cnn", "base", "cpu as it is", {}),
+    ("vit_transformer", "lr_x2", "AdamW lr 1e-3", {"train.adamw_lr": 1e-3}),
+    ("cnn", "lr_x4", "AdamW lr 4e-3", {"train.adamw_lr": 4e-3}),
+    ("vit_transformer", "lr_x3", "AdamW lr 1.5e-3", {"train.adamw_lr": 1.5e-3}),
+    ("cnn", "lr_x8", "AdamW lr 8e-3", {"train.adamw_lr": 8e-3}),
+    ("vit_transformer", "lr_x2_adamw_only", "AdamW lr 1e-3, no switch to SGD",
+     {"train.adamw_lr": 1e-3, "train.sgd_epochs": 0}),
+    ("cnn", "lr_x4_features_256", "AdamW lr 4e-3, 256 features", {"train.adamw_lr": 4e-3, "model.feature_dim": 256}),
+    ("vit_transformer", "lr_x2_aug_rot_mirror", "AdamW lr 1e-3, rotation +-15 deg and mirroring",
+     {"train.adamw_lr": 1e-3, "train.augment": ROT_MIRROR}),
+    ("cnn", "lr_x4_aug_rot_mirror", "AdamW lr 4e-3, rotation +-15 deg and mirroring",
+     {"train.adamw_lr": 4e-3, "train.augment": ROT_MIRROR}),
+]
+
+ROUNDS = {"1": CANDIDATES, "2": ROUND2}
 
 
 def candidate_config(model: str, changes: dict[str, Any]) -> Any:
@@ -223,6 +245,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("runs/recipe_study"), help="the study's folder")
     parser.add_argument("--samples", type=int, default=18000, help="training samples per candidate")
+    parser.add_argument("--fraction", type=float, default=None,
+                        help="instead of --samples: the share of the training split's requests per proxy epoch")
+    parser.add_argument("--round", choices=sorted(ROUNDS), default="1", help="which list of candidates")
+    parser.add_argument("--rasters", type=Path, default=None,
+                        help="the folder of raster caches (default OUT/rasters; rounds can share one)")
     parser.add_argument("--calibration-steps", type=int, default=10, help="timed steps of the calibration")
     parser.add_argument("--only", action="append", default=[], help="MODEL/CANDIDATE to run (repeatable)")
     parser.add_argument("--table", action="store_true", help="print the table of the finished rows and stop")
@@ -234,11 +261,15 @@ def main() -> None:
         return
     done = {(r["model"], r["candidate"]) for r in rows}
     root = default_data_dir()
-    splits = {"train": open_split(root, "train"), "dev": open_split(root, "dev", raster_cache=args.out / "rasters")}
-    splits["subset"] = cached_subset(splits["train"], args.samples // PROXY_EPOCHS, args.out / "rasters")
+    rasters = args.rasters or args.out / "rasters"
+    splits = {"train": open_split(root, "train"), "dev": open_split(root, "dev", raster_cache=rasters)}
+    requests = args.samples // PROXY_EPOCHS
+    if args.fraction is not None:
+        requests = round(args.fraction * len(splits["train"]))
+    splits["subset"] = cached_subset(splits["train"], requests, rasters)
     print(f"{len(splits['subset'])} training requests x {PROXY_EPOCHS} epochs per candidate", flush=True)
     torch.set_num_threads(2)
-    for entry in CANDIDATES:
+    for entry in ROUNDS[args.round]:
         key = f"{entry[0]}/{entry[1]}"
         if (entry[0], entry[1]) in done or (args.only and key not in args.only):
             continue
