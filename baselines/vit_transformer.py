@@ -50,6 +50,9 @@ class ViTConfig:
     # convolutional stem (a hybrid, not the paper's ViT): one 3x3 stride-2 conv + BatchNorm + ReLU per entry,
     # with that many output channels, then a patchify of patch_size / 2**len(stem) pixels; () is pure patchify
     stem: tuple[int, ...] = ()
+    # a learned embedding per mode slot added to the mode tokens (DETR's object queries; not the seed's
+    # decoder, whose modes differ only by their noise): the slots need not be told apart by the noise alone
+    mode_queries: bool = False
 
     def __post_init__(self) -> None:
         if self.raster_size % self.patch_size:
@@ -180,6 +183,7 @@ class ViTTransformerModel(nn.Module):
         self.memory = nn.Linear(cfg.n_embd, d)  # all tokens -> cross-attention memory
         self.kinematics = nn.Linear(4, d) if cfg.use_kinematics else None
         self.mode_in = nn.Linear(d + cfg.noise_dim, d)
+        self.mode_query = nn.Parameter(torch.randn(cfg.num_modes, d) * 0.02) if cfg.mode_queries else None
         self.blocks = nn.ModuleList(DecoderBlock(d, cfg.dec_head, cfg.dec_ff, cfg.dropout)
                                     for _ in range(cfg.dec_layer))
         self.ln_f = nn.LayerNorm(d)
@@ -210,6 +214,8 @@ class ViTTransformerModel(nn.Module):
             noise = torch.randn(b, cfg.num_modes, cfg.noise_dim, device=latent.device)
         modes = torch.cat([latent[:, None].expand(b, cfg.num_modes, -1), noise.to(latent.dtype)], dim=-1)  # (B, K, D+8)
         x = self.mode_in(modes)  # (B, K, D)
+        if self.mode_query is not None:
+            x = x + self.mode_query
         memory = self.memory(tokens)  # (B, 1+P, D)
         for block in self.blocks:
             x = block(x, memory)

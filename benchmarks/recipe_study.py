@@ -116,6 +116,12 @@ ROUND2: list[tuple[str, str, str, dict[str, Any]]] = [
      {"train.adamw_lr": 1e-3, "train.augment": ROT_MIRROR}),
     ("cnn", "lr_x4_aug_rot_mirror", "AdamW lr 4e-3, rotation +-15 deg and mirroring",
      {"train.adamw_lr": 4e-3, "train.augment": ROT_MIRROR}),
+    # a change of the decoder (not the seed's architecture): a learned query per mode slot, so that the
+    # modes need not be told apart by their noise alone; against the CNN's next best head change
+    ("vit_transformer", "lr_x2_mode_queries", "AdamW lr 1e-3, a learned query per mode slot (DETR-like decoder)",
+     {"train.adamw_lr": 1e-3, "model.mode_queries": True}),
+    ("cnn", "lr_x4_head_512", "AdamW lr 4e-3, head convolution 512 channels",
+     {"train.adamw_lr": 4e-3, "model.head_channels": 512}),
 ]
 
 ROUNDS = {"1": CANDIDATES, "2": ROUND2}

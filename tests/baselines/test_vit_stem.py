@@ -54,3 +54,19 @@ def test_a_hybrid_trains_and_predicts(patch, stem, tmp_path):
 def test_a_stem_deeper_than_the_patch_allows_is_refused():
     with pytest.raises(BenchmarkError, match="a stem of 3 stride-2 convolutions needs a patch_size divisible by 8"):
         ViTConfig(patch_size=4, raster_size=64, stem=(8, 8, 8))
+
+
+@pytest.mark.parametrize("queries", [False, True])
+def test_learned_mode_queries_tell_the_modes_apart_without_the_noise(queries):
+    """The seed's decoder tells its modes apart by their noise alone: given one noise vector for every
+    mode, its five trajectories coincide. With learned mode queries they differ."""
+    spec = get_baseline("vit_transformer")
+    config = spec.config("tiny")
+    config = dataclasses.replace(config, model=dataclasses.replace(config.model, mode_queries=queries))
+    model = spec.factory(config, 0).eval()
+    raster = torch.rand(2, 17, 128, 128)
+    noise = torch.randn(2, 1, config.model.noise_dim).expand(2, config.model.num_modes, -1)
+    with torch.no_grad():
+        out = model(raster, torch.zeros(2, 4), noise)
+    spread = (out.trajectories - out.trajectories[:, :1]).abs().amax().item()
+    assert (spread > 1e-4) == queries
