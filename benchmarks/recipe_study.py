@@ -124,7 +124,23 @@ ROUND2: list[tuple[str, str, str, dict[str, Any]]] = [
      {"train.adamw_lr": 4e-3, "model.head_channels": 512}),
 ]
 
-ROUNDS = {"1": CANDIDATES, "2": ROUND2}
+# round 3, on round 2's proxy: each model's best learning rate with every change that beat its
+# learning-rate-only row of round 2 (all winners together), the same with another seed, and one more
+# point: the ViT's best rate and schedule without the other changes, the CNN's next rate past its best
+VIT_WINNERS = {"train.adamw_lr": 1.5e-3, "train.sgd_epochs": 0, "train.augment": ROT_MIRROR, "model.mode_queries": True}
+CNN_WINNERS = {"train.adamw_lr": 4e-3}  # no change of round 2 beat lr x4 alone
+ROUND3: list[tuple[str, str, str, dict[str, Any]]] = [
+    ("vit_transformer", "winners", "AdamW lr 1.5e-3 throughout (no SGD), rotation and mirroring, mode queries",
+     VIT_WINNERS),
+    ("cnn", "winners", "AdamW lr 4e-3 (the only change of round 2 that won)", CNN_WINNERS),
+    ("vit_transformer", "winners_seed1", "the same, seed 1", {**VIT_WINNERS, "seed": 1}),
+    ("cnn", "winners_seed1", "the same, seed 1", {**CNN_WINNERS, "seed": 1}),
+    ("vit_transformer", "lr_x3_adamw_only", "AdamW lr 1.5e-3 throughout (no SGD)",
+     {"train.adamw_lr": 1.5e-3, "train.sgd_epochs": 0}),
+    ("cnn", "lr_x6", "AdamW lr 6e-3", {"train.adamw_lr": 6e-3}),
+]
+
+ROUNDS = {"1": CANDIDATES, "2": ROUND2, "3": ROUND3}
 
 
 def candidate_config(model: str, changes: dict[str, Any]) -> Any:
@@ -133,7 +149,7 @@ def candidate_config(model: str, changes: dict[str, Any]) -> Any:
     config = spec.config(spec.default_preset)
     rooms: dict[str, dict[str, Any]] = {"model": {}, "train": {}}
     for key, value in changes.items():
-        if key == "seed":
+        if key in ("seed", "data.fraction"):
             continue
         room, name = key.split(".")
         if value == "stages_6":
@@ -214,6 +230,9 @@ def run_candidate(entry: tuple, out: Path, splits: dict[str, Any], steps: int) -
         calibration = calibrate(spec, config, splits["subset"], steps)
         atomic_write_text(calibration_path, json.dumps(calibration, indent=1))
     subset = splits["subset"]
+    if "data.fraction" in changes:  # a larger (or smaller) share of the same seeded scene order
+        subset = cached_subset(splits["train"], round(changes["data.fraction"] * len(splits["train"])),
+                               splits["rasters"])
     model = spec.factory(config, seed)
     cpu = time.process_time()
     result = train(model, config.train, subset, None, out_dir=out, seed=seed, num_workers=1,
@@ -273,6 +292,7 @@ def main() -> None:
     if args.fraction is not None:
         requests = round(args.fraction * len(splits["train"]))
     splits["subset"] = cached_subset(splits["train"], requests, rasters)
+    splits["rasters"] = rasters
     print(f"{len(splits['subset'])} training requests x {PROXY_EPOCHS} epochs per candidate", flush=True)
     torch.set_num_threads(2)
     for entry in ROUNDS[args.round]:
