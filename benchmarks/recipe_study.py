@@ -125,8 +125,8 @@ ROUND2: list[tuple[str, str, str, dict[str, Any]]] = [
 ]
 
 # round 3, on round 2's proxy: each model's best learning rate with every change that beat its
-# learning-rate-only row of round 2 (all winners together), the same with another seed, and one more
-# point: the ViT's best rate and schedule without the other changes, the CNN's next rate past its best
+# learning-rate-only row of round 2 (all winners together), the same with another seed, and two more
+# points each: the ViT's winners without some of the changes, the CNN's learning rate either side of its best
 VIT_WINNERS = {"train.adamw_lr": 1.5e-3, "train.sgd_epochs": 0, "train.augment": ROT_MIRROR, "model.mode_queries": True}
 CNN_WINNERS = {"train.adamw_lr": 4e-3}  # no change of round 2 beat lr x4 alone
 ROUND3: list[tuple[str, str, str, dict[str, Any]]] = [
@@ -138,6 +138,11 @@ ROUND3: list[tuple[str, str, str, dict[str, Any]]] = [
     ("vit_transformer", "lr_x3_adamw_only", "AdamW lr 1.5e-3 throughout (no SGD)",
      {"train.adamw_lr": 1.5e-3, "train.sgd_epochs": 0}),
     ("cnn", "lr_x6", "AdamW lr 6e-3", {"train.adamw_lr": 6e-3}),
+    # the winners without the one change of architecture (the seed's decoder kept), against one more
+    # point of the CNN's learning rate below its best
+    ("vit_transformer", "winners_no_queries", "the winners without mode queries (the seed's architecture)",
+     {k: v for k, v in VIT_WINNERS.items() if k != "model.mode_queries"}),
+    ("cnn", "lr_x3", "AdamW lr 3e-3", {"train.adamw_lr": 3e-3}),
 ]
 
 ROUNDS = {"1": CANDIDATES, "2": ROUND2, "3": ROUND3}
@@ -281,8 +286,9 @@ def main() -> None:
     args = parser.parse_args()
     rows_path = args.out / "rows.jsonl"
     rows = [json.loads(line) for line in rows_path.read_text().splitlines()] if rows_path.exists() else []
-    if args.table:
-        print(table(rows))
+    if args.table:  # the rows of --round (round 1's folder holds only round 1)
+        names = {(m, c) for m, c, _, _ in ROUNDS[args.round]}
+        print(table([r for r in rows if (r["model"], r["candidate"]) in names]))
         return
     done = {(r["model"], r["candidate"]) for r in rows}
     root = default_data_dir()
