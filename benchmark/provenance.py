@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import platform
 import subprocess
+from collections.abc import Sequence
 from functools import cache
 from importlib import metadata
 from pathlib import Path
@@ -32,6 +34,24 @@ def git_commit() -> str | None:
         return None
     commit = out.stdout.strip()
     return commit if out.returncode == 0 and commit else None
+
+
+def source_digest(root: Path, sources: Sequence[str]) -> str:
+    """Hex sha256 over the Python sources named by ``sources`` under ``root``, each path with its bytes.
+
+    Args:
+        root: the package folder.
+        sources: paths relative to ``root``: a ``.py`` file, or a folder (every ``.py`` file under it).
+    """
+    files = set()
+    for name in sources:
+        path = root / name
+        files |= set(path.rglob("*.py")) if path.is_dir() else {path} if path.is_file() else set()
+    digest = hashlib.sha256()
+    for path in sorted(files):
+        digest.update(f"{path.relative_to(root).as_posix()}|{path.stat().st_size}|".encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 def provenance() -> dict[str, object]:

@@ -1,10 +1,12 @@
 """A content-addressed cache of scored submissions.
 
-A submission is scored once per (submission bytes, ground-truth bytes, scoring config, harness
-version): the cache key is the sha256 of those four and of the cache's own version
-(:data:`CACHE_VERSION`), so editing either file, changing the seed or the number of resamples,
-upgrading the harness or changing what an entry holds gives a new key and the entry is scored again
-(an entry of another version is never read). An entry is a folder ``<cache>/<key>/`` with
+A submission is scored once per (submission bytes, ground-truth bytes, scoring config, scoring code):
+the cache key is the sha256 of both files' hashes, the config, the harness version, the cache's own
+version (:data:`CACHE_VERSION`) and a digest of the sources of every module that computes a number the
+entry keeps (:data:`SCORING_SOURCES`, :func:`scoring_code_digest`). Editing either file, changing the
+seed or the number of resamples, upgrading the harness, editing a metric or pulling a fix of the scorer
+on an editable install gives a new key, and the entry is scored again (an entry of other code is never
+read). An entry is a folder ``<cache>/<key>/`` with
 ``result.json`` (the evaluation, ``EvaluationResult.to_json_dict()``),
 ``per_request.npz`` (the per-request table, see :func:`table_arrays`) and, when the scoring kept them,
 ``replicates.npz`` (bootstrap replicates by subset); the record also keeps the submission's metadata so
@@ -24,6 +26,7 @@ import json
 import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.io import atomic_path, atomic_write_text, exclusive_lock
-from benchmark.provenance import SCHEMA_VERSION, package_version
+from benchmark.provenance import SCHEMA_VERSION, package_version, source_digest
 from benchmark.results import EvaluationResult
 
 log = logging.getLogger(__name__)
@@ -43,10 +46,23 @@ KEY_COLUMNS = ["scene_id", "track_id"]  # the per-request table's index, stored 
 # resample (the evaluation coded them in order of first appearance before)
 CACHE_VERSION = 2
 LOCK_FILE = ".lock"  # in an entry's folder: held while that entry is scored
+# the sources (under the benchmark package) of every module that computes a number an entry keeps: reading
+# and checking both files, the per-request metrics, aggregates, intervals and replicates, the result's JSON
+# form, and what the entry stores
+SCORING_SOURCES = ("formats", "metrics", "evaluate.py", "results.py", "json_values.py", "leaderboard/cache.py",
+                   "leaderboard/entries.py")
+
+
+@cache
+def scoring_code_digest() -> str:
+    """Hex sha256 of the :data:`SCORING_SOURCES` this process runs (read once: the code does not change
+    while it runs)."""
+    return source_digest(Path(__file__).resolve().parents[1], SCORING_SOURCES)
 
 
 def cache_key(submission_sha256: str, ground_truth_sha256: str, config: Mapping[str, Any]) -> str:
-    """The key of one scoring: sha256 over both content hashes, the config and the harness version.
+    """The key of one scoring: sha256 over both content hashes, the config, the harness version and the
+    digest of the scoring code.
 
     Args:
         submission_sha256: hex sha256 of the submission file.
@@ -61,6 +77,7 @@ def cache_key(submission_sha256: str, ground_truth_sha256: str, config: Mapping[
             "package_version": package_version(),
             "schema_version": SCHEMA_VERSION,
             "cache_version": CACHE_VERSION,
+            "scoring_code": scoring_code_digest(),
         },
         sort_keys=True,
     )

@@ -96,6 +96,38 @@ def test_entry_of_another_cache_version_is_scored_again(benchmark_files, tmp_pat
     assert len(counted) == 2 and len(list((tmp_path / "cache").glob("*/result.json"))) == 2
 
 
+def test_key_follows_the_scoring_code(tmp_path):
+    """Editing a metric module changes the digest in the key; editing the report does not."""
+    import shutil
+    from pathlib import Path
+
+    import benchmark.leaderboard.cache as cache
+    from benchmark.provenance import source_digest
+
+    copy = tmp_path / "benchmark"
+    shutil.copytree(Path(cache.__file__).resolve().parents[1], copy, ignore=shutil.ignore_patterns("__pycache__"))
+    assert source_digest(copy, cache.SCORING_SOURCES) == cache.scoring_code_digest()
+    with (copy / "report" / "html.py").open("a") as f:
+        f.write("\n# a rendering change\n")
+    assert source_digest(copy, cache.SCORING_SOURCES) == cache.scoring_code_digest()
+    retention = copy / "metrics" / "retention.py"
+    assert "np.mean(e)) / 2.0" in retention.read_text()
+    retention.write_text(retention.read_text().replace("np.mean(e)) / 2.0", "np.mean(e)) / 3.0", 1))
+    assert source_digest(copy, cache.SCORING_SOURCES) != cache.scoring_code_digest()
+
+
+def test_entry_scored_by_other_code_is_scored_again(benchmark_files, tmp_path, counted, monkeypatch):
+    import benchmark.leaderboard.cache as cache
+
+    gt_path, folder = benchmark_files({"a.npz": (0.2, {})})
+    digest = cache.scoring_code_digest()
+    monkeypatch.setattr(cache, "scoring_code_digest", lambda: "0" * 64)  # as the scorer before a fix scored it
+    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
+    monkeypatch.setattr(cache, "scoring_code_digest", lambda: digest)
+    leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
+    assert len(counted) == 2 and len(list((tmp_path / "cache").glob("*/result.json"))) == 2
+
+
 def test_cached_entry_reads_back_the_same_evaluation(benchmark_files, tmp_path):
     gt_path, folder = benchmark_files({"a.npz": (0.2, {})})
     first = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
