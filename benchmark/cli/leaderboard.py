@@ -133,7 +133,7 @@ def report_command(
     ladder_submissions: LadderSubmissions = None,
     strict: Strict = False,
 ) -> None:
-    """Write the self-contained HTML report (and the tables) for the ranked submissions.
+    """Write the self-contained HTML report (and the tables) for the ranked submissions; print the compact tables.
 
     With --ladder, every entry of --ladder-submissions is also scored on each shift-severity level, first:
     a bad ladder stops the command before the leaderboard is scored and before any file is written.
@@ -141,7 +141,7 @@ def report_command(
     matplotlib, in the report extra of shifts-bench.
     """
     from benchmark.optional import require
-    from benchmark.report.writers import write_report
+    from benchmark.report.writers import rich_tables, write_report
 
     require("report", purpose="bench report (the page's figures)", modules=("matplotlib",))  # before any scoring
     scored_ladder = _ladder(ladder, ladder_submissions, n_resamples, seed)
@@ -150,6 +150,7 @@ def report_command(
     extra = "" if scored_ladder is None else f"; ladder {paths['ladder_json']}"
     rejected = f", {len(board.rejected)} rejected" if board.rejected else ""
     console = _console()
+    print_whole(console, rich_tables(board))
     console.print(f"wrote {paths['html']} ({len(board.entries)} entries{rejected}){extra}", markup=False,
                   soft_wrap=True)
     print_rejected(console, board)

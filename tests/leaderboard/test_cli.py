@@ -29,6 +29,9 @@ def test_leaderboard_and_report_commands(benchmark_files, tmp_path):
     report = bench("report", str(folder), "-g", str(gt_path), "--n-resamples", "50", "--out",
                    str(tmp_path / "rep"), cwd=tmp_path)
     assert report.returncode == 0, report.stderr
+    table, wrote = report.stdout.split("wrote ")  # the ranked tables first, then where the page is
+    assert "full set" in table and "R-AUC cNLL" in table and "[red]alpha[/red]" in table
+    assert wrote.startswith(str(tmp_path / "rep" / "index.html"))
     assert (tmp_path / "rep" / "index.html").read_text().count('<tr data-entry="') == 3 * 2
 
 
