@@ -52,14 +52,20 @@ class SplitPart:
 PARTITION_TAGS = ("track", "precipitation")  # the scene tags the canonical partition reads
 _ZERO_NAMES = {f.name: f.enum_type.values_by_number[0].name for f in shifts_pb2.SceneTags.DESCRIPTOR.fields}
 
-_IN = frozenset({"Moscow"}), frozenset({"kNoPrecipitation"})
-_WET = frozenset({"kNoPrecipitation", "kRain", "kSnow"})
+# the canonical partition's tracks and precipitations (the simulated world plans its cities from these)
+IN_DISTRIBUTION_TRACK = "Moscow"
+IN_DISTRIBUTION_PRECIPITATION = "kNoPrecipitation"
+DEV_SHIFTED_TRACKS = ("Skolkovo", "Innopolis", "Modiin")
+EVAL_SHIFTED_TRACKS = ("AnnArbor", "TelAviv")
+SHIFTED_PRECIPITATIONS = ("kNoPrecipitation", "kRain", "kSnow")  # sleet is left out, as the official code does
+_IN = frozenset({IN_DISTRIBUTION_TRACK}), frozenset({IN_DISTRIBUTION_PRECIPITATION})
+_WET = frozenset(SHIFTED_PRECIPITATIONS)
 SPLITS: dict[str, tuple[SplitPart, ...]] = {
     "train": (SplitPart("train", *_IN, False),),
     "dev_in": (SplitPart("development", *_IN, False),),
-    "dev_shifted": (SplitPart("development", frozenset({"Skolkovo", "Modiin", "Innopolis"}), _WET, True),),
+    "dev_shifted": (SplitPart("development", frozenset(DEV_SHIFTED_TRACKS), _WET, True),),
     "eval_in": (SplitPart("evaluation", *_IN, False),),
-    "eval_shifted": (SplitPart("evaluation", frozenset({"AnnArbor", "TelAviv"}), _WET, True),),
+    "eval_shifted": (SplitPart("evaluation", frozenset(EVAL_SHIFTED_TRACKS), _WET, True),),
 }
 SPLITS["dev"] = SPLITS["dev_in"] + SPLITS["dev_shifted"]
 SPLITS["eval"] = SPLITS["eval_in"] + SPLITS["eval_shifted"]

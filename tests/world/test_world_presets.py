@@ -19,6 +19,20 @@ def test_plan_follows_the_canonical_partition(name):
     assert len({r.key for r in runs}) == len(runs)
 
 
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_every_planned_run_is_read_back_by_one_canonical_part(name):
+    """The world plans from the data layer's partition: each run's scenes land in exactly one part of
+    the splits open_split reads (none is simulated and then dropped), shifted exactly when planned so."""
+    from benchmark.data.splits import SPLITS
+
+    parts = {part for parts in SPLITS.values() for part in parts}
+    for run in plan_runs(preset(name), 0):
+        found = [p for p in parts if p.folder == run.split and run.track in p.tracks
+                 and run.precipitation in p.precipitation]
+        assert len(found) == 1, run
+        assert found[0].is_ood == (run.track != "Moscow"), run
+
+
 def test_every_track_has_a_style():
     assert set(CITIES) == {"Moscow", "Skolkovo", "Innopolis", "Modiin", "AnnArbor", "TelAviv"}
 
