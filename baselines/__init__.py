@@ -14,5 +14,4 @@ Modules (importing this package imports none of them, nor torch):
   ``score_split`` (through ``benchmark.evaluate``).
 - :mod:`baselines.run`: ``run_baseline``, ``train_baseline``, ``predict_checkpoint``, ``load_trained``:
   what ``bench run-baseline``, ``bench train-baseline`` and ``bench predict`` call.
-- :mod:`baselines.synthetic`: a synthetic dataset with the data layer's item contract, for tests.
 """

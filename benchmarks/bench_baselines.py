@@ -1,7 +1,7 @@
 """Speed and size of the baselines: parameters, training samples/s and inference requests/s.
 
 CPU (default): every preset of every registered baseline, on synthetic 17 x 128 x 128 requests
-(:mod:`baselines.synthetic`), batches made once beforehand so that only the model is timed::
+(:mod:`synthetic_requests`), batches made once beforehand so that only the model is timed::
 
     python benchmarks/bench_baselines.py [--threads 2] [--steps 5]
 
@@ -18,15 +18,19 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 import time
+from pathlib import Path
 
 import torch
 
 from baselines.batch import model_inputs
 from baselines.losses import motion_loss
 from baselines.registry import BASELINES, get_baseline
-from baselines.synthetic import SyntheticRequests
 from benchmark.data.torch_dataset import collate
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the synthetic requests are a test fixture
+from synthetic_requests import SyntheticRequests  # noqa: E402
 
 
 def count_parameters(spec, config) -> int:

@@ -7,7 +7,7 @@
 Run from the repository root with it on the path (``PYTHONPATH=.``) to measure this checkout.
 
 Prints figures only; nothing is asserted. Synthetic scenes have the sizes of real Shifts scenes
-(see ``benchmark.data.synthetic``).
+(see ``synthetic_scenes``).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import gc
 import os
 import resource
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -26,7 +27,9 @@ import numpy as np
 from benchmark.data import RasterConfig, load_folder_index, open_split, scene_to_arrays, write_dataset_split
 from benchmark.data.index import cache_path
 from benchmark.data.scene_io import parse_scene
-from benchmark.data.synthetic import random_scene
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the synthetic scenes are a test fixture
+from synthetic_scenes import random_scene  # noqa: E402
 
 
 def _scenes(n: int, seed: int, prefix: str, distinct: int | None = None):

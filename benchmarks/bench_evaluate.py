@@ -55,7 +55,8 @@ def make_files(folder: Path, n: int, k: int, n_scenes: int) -> tuple[Path, Path]
     Runs in a child process (``--make``): a child's peak RSS as the kernel reports it includes what
     its parent held when it forked, so the measuring process must stay small.
     """
-    from benchmark.formats.synthetic import synthetic_arrays
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the synthetic arrays are a test fixture
+    from synthetic_submissions import synthetic_arrays
 
     step = 50_000
     subs, gts = [], []

@@ -2,6 +2,8 @@
 
 import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -11,7 +13,7 @@ from benchmark import metrics
 from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.evaluate import CORE_METRICS, SUBSETS, evaluate, evaluate_files
 from benchmark.formats import convert, ground_truth_from_arrays, save_ground_truth, save_submission, validate_submission
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 
 FAST = {"n_resamples": 50}
 
@@ -260,12 +262,14 @@ def test_evaluate_from_python_without_torch():
         "import sys, benchmark\n"
         "from benchmark.evaluate import evaluate\n"
         "from benchmark.formats import validate_submission, ground_truth_from_arrays\n"
-        "from benchmark.formats.synthetic import synthetic_arrays\n"
+        "from synthetic_submissions import synthetic_arrays\n"
         "s, g = synthetic_arrays(24, 2)\n"
         "r = evaluate(validate_submission(s).raise_if_invalid(), ground_truth_from_arrays(g), n_resamples=5)\n"
         "print(r.subsets['full'].n, benchmark.evaluate.evaluate is evaluate, 'torch' in sys.modules)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    tests = str(Path(__file__).parent)  # where synthetic_submissions lives
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert out.stdout.split() == ["24", "True", "False"]
 
 

@@ -7,16 +7,29 @@ figure fails this test instead of passing silently.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
 from benchmark.data import ground_truth_for
-from benchmark.reference import differences, markdown_table, read_reference, reference_record
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORD = ROOT / "docs" / "reference_scores.json"
+
+
+def _script():
+    """``benchmarks/reference_scores.py``, whose functions write the record: the test checks with the same ones."""
+    spec = importlib.util.spec_from_file_location("reference_scores", ROOT / "benchmarks" / "reference_scores.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+reference = _script()
+differences, markdown_table = reference.differences, reference.markdown_table
+read_reference, reference_record = reference.read_reference, reference.reference_record
 
 
 @pytest.fixture(scope="module")

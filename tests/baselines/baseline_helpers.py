@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from baselines.synthetic import SyntheticRequests
+from synthetic_requests import SyntheticRequests
 
 RASTER = 64  # pixels per side in tests; presets use 128
 

@@ -10,7 +10,7 @@ import torch
 from baselines.augment import AugmentConfig, augment_batch, augment_raster, draw_transforms
 from benchmark.data import RasterConfig, SceneRenderer, channel_names, scene_to_arrays
 from benchmark.data.requests import extract_request, valid_request_mask
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.errors import BenchmarkError
 
 CHANNEL = {name: k for k, name in enumerate(channel_names(RasterConfig()))}

@@ -6,7 +6,7 @@ from typer.testing import CliRunner
 
 from baselines.run import open_split, predict_checkpoint, run_baseline
 from benchmark.data import ground_truth_for, write_dataset_split
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.errors import BenchmarkError
 from benchmark.formats import load_submission
 

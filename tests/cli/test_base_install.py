@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 from benchmark.optional import EXTRAS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,7 +31,7 @@ SITECUSTOMIZE = f"import sys\nfor name in {OPTIONAL!r}:\n    sys.modules[name] =
 def base(tmp_path_factory):
     """A folder with a ground truth, submissions, a small dataset, and a run of ``bench`` without the extras."""
     from benchmark.data import write_dataset_split
-    from benchmark.data.synthetic import random_scene
+    from synthetic_scenes import random_scene
 
     d = tmp_path_factory.mktemp("base")
     (d / "site").mkdir()

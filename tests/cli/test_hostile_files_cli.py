@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from benchmark.formats import save_submission, shifts_pb2, validate_submission
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 
 N, K = 60, 4
 HOSTILE_SHAPE = (400_000, 25, 25, 2)  # float32: 2.0 GB of zeros, about 1.9 MB deflated

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from benchmark.cli import main
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 from benchmark.leaderboard.columns import COLUMNS, COMPACT_COLUMNS
 from benchmark.report.display import fmt
 

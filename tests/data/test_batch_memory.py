@@ -12,7 +12,7 @@ from torch.utils.data import DataLoader
 
 from benchmark.data import write_dataset_split
 from benchmark.data.batch_memory import BLOCKS_SUPPORTED, BatchBlocks
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.data.torch_dataset import RequestDataset, collate, make_loader
 from data_batches import SMALL, assert_same_batch, per_item_batch
 

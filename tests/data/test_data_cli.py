@@ -7,7 +7,7 @@ import pytest
 
 from benchmark.data import RasterConfig, write_dataset_split
 from benchmark.data.preview import picture
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 
 
 def bench(*args):

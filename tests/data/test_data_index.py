@@ -11,7 +11,7 @@ from benchmark.data import (
 from benchmark.data import index as index_module
 from benchmark.data.folders import list_scene_files
 from benchmark.data.summary import summarize
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.formats import shifts_pb2 as pb
 from data_scenes import blank_scene, moving_vehicle, put_lane, put_pedestrian, put_polygon, set_light

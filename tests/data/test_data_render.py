@@ -8,7 +8,7 @@ import pytest
 from benchmark.data import RasterConfig, SceneRenderer, channel_names, float32_frame, latest_state, scene_to_arrays
 from benchmark.data.lights import lane_availability
 from benchmark.data.requests import valid_request_mask
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.formats import shifts_pb2 as pb
 from data_scenes import blank_scene, moving_vehicle, put_lane, put_pedestrian, put_polygon, set_light
 

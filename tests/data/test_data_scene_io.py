@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from benchmark.data import SceneError, read_scene, write_scene
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.formats import shifts_pb2
 
 

@@ -12,7 +12,7 @@ from benchmark.data import (
 )
 from benchmark.data.batch_memory import BLOCKS_SUPPORTED
 from benchmark.data.scene_io import read_scene
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.data.torch_dataset import RequestDataset, collate, make_loader, request_order
 from benchmark.errors import BenchmarkError
 from data_batches import SMALL, assert_same_batch, per_item_batch

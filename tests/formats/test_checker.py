@@ -7,7 +7,7 @@ import pytest
 
 from benchmark.errors import InvalidInputError
 from benchmark.formats import ground_truth_from_arrays, load_submission, validate_submission
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 
 N, K = 20, 5
 

@@ -18,7 +18,7 @@ from benchmark.formats import (
     shifts_pb2,
     validate_submission,
 )
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 
 
 @pytest.fixture

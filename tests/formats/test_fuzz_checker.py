@@ -31,7 +31,7 @@ from benchmark.formats import (
     validate_submission,
 )
 from benchmark.formats.ground_truth import ground_truth_from_arrays
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 from _wire import length_delimited as _field, varint as _varint
 
 hypothesis = pytest.importorskip("hypothesis")

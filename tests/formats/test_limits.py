@@ -23,7 +23,7 @@ from benchmark.formats import (
 )
 from benchmark.formats.limits import MAX_PB_BYTES, max_pb_bytes
 from benchmark.formats.pb import DecodeLimits, decode_predictions
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 from _wire import length_delimited as _field, varint as _varint
 
 N, K = 8, 3

@@ -19,7 +19,7 @@ from benchmark.data import (
 )
 from benchmark.data.arrays import NOW, PAST_STEPS
 from benchmark.data.lights import crosswalk_availability, lane_availability
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.errors import BenchmarkError
 from benchmark.evaluate import evaluate
 from benchmark.formats import GroundTruth, Submission, load_ground_truth, save_submission

@@ -16,7 +16,7 @@ from benchmark.challenge import prepare_challenge
 from benchmark.challenge.anonymize import SceneMotion, move_scene
 from benchmark.challenge.audit import CONTENT, METADATA, audit_leaks, lane_orientation
 from benchmark.data import ground_truth_for, scene_to_arrays, write_dataset_split
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.errors import BenchmarkError
 from benchmark.formats import load_ground_truth, shifts_pb2
 

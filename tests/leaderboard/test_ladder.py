@@ -15,7 +15,7 @@ from lb_constructed import make_ground_truth, noisy_submission
 
 from benchmark.data import write_dataset_split
 from benchmark.data.ground_truth import ground_truth_for
-from benchmark.data.synthetic import random_scene
+from synthetic_scenes import random_scene
 from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.formats import save_submission
 from benchmark.ladder import LADDER_COLUMNS, read_ladder, score_ladder
