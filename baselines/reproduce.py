@@ -43,7 +43,7 @@ REFERENCE_ENTRIES = (
 class ReproduceResult:
     """What :func:`reproduce` made: the benchmark folder, ground truth, submissions, the ranked
     leaderboard (:class:`benchmark.leaderboard.Leaderboard`), the report files and, with a ladder,
-    its scores (:class:`benchmark.ladder.LadderResult`)."""
+    its scores (:class:`benchmark.leaderboard.ladder.LadderResult`)."""
 
     data_dir: Path
     ground_truth: Path
@@ -111,9 +111,11 @@ def reproduce(
             _predict_ladder(result.trained, data_dir, Path(submissions_dir) / "ladder", entry, device)
     ladder_result = None
     if ladder:
-        from benchmark.ladder import read_ladder, score_ladder
+        from benchmark.leaderboard.ladder import score_ladder
+        from benchmark.world.ladder import read_ladder
 
-        ladder_result = score_ladder(read_ladder(data_dir), Path(submissions_dir) / "ladder", seed=seed)
+        ladder_result = score_ladder(read_ladder(data_dir), Path(submissions_dir) / "ladder",
+                                     config=LeaderboardConfig(seed=seed))
     board = leaderboard(paths, ground_truth=ground_truth, config=LeaderboardConfig(seed=seed))
     report = write_report(board, report_dir, title=f"Shifts motion prediction: simulated {preset} benchmark",
                           ladder=ladder_result)
@@ -124,7 +126,7 @@ def _predict_ladder(trained, data_dir: Path, out_dir: Path, entry: ReferenceEntr
     """Write ``entry``'s submission of every ladder level of ``data_dir`` under ``out_dir/<level folder>``."""
     from baselines.predict import predict_dataset
     from baselines.run import open_split, write_submission
-    from benchmark.ladder import read_ladder
+    from benchmark.world.ladder import read_ladder
 
     predictor = trained.predictor(device)
     metadata = {"team": entry.team, "method": entry.baseline, "preset": trained.preset}

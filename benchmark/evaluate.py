@@ -30,7 +30,8 @@ with ``<name>`` one of min_ade, min_fde, avg_ade, avg_fde, top1_ade, top1_fde, w
 weighted_fde, cnll (official), log_likelihood, and the extensions under their own names (miss_rate_2m,
 brier_min_fde, min_ade_1s .. min_fde_5s); ``r_auc_ci95``, ``f_auc``, ``f95``, ``f_auc_ci95`` and
 ``ood_roc_auc_ci95`` where computed, and
-``breakdown.<tag>.<value>.{n, metrics.<name>.{mean, r_auc}}`` when the ground truth has tags (extension).
+``breakdown.<tag>.<value>.{n, n_shifted, metrics.<name>.{mean, r_auc}}`` when the ground truth has tags
+(extension).
 
 The typed records and their JSON form are defined in :mod:`benchmark.results` and importable from here.
 """
@@ -152,7 +153,7 @@ def evaluate(
         | {f"tag_{tag}": np.asarray(column) for tag, column in ground_truth.tags.items()},
         index=pd.MultiIndex.from_arrays([ground_truth.scene_id, ground_truth.track_id], names=["scene_id", "track_id"]),
     )
-    breakdown = _breakdown(ground_truth.tags, values, uncertainty) if ground_truth.tags else None
+    breakdown = _breakdown(ground_truth.tags, values, uncertainty, is_ood) if ground_truth.tags else None
     warning = constant_uncertainty(submission.uncertainty, submission.source)
     warnings = (warning.message,) if warning else ()
     return EvaluationResult(
@@ -296,8 +297,8 @@ def _intervals(result: metrics.SceneBootstrapResult | None) -> dict[tuple[str, s
     return intervals
 
 
-def _breakdown(tags: Mapping[str, np.ndarray], values, uncertainty) -> pd.DataFrame:
-    """n, mean and R-AUC of each core metric for every tag value (trajectory tags: where True)."""
+def _breakdown(tags: Mapping[str, np.ndarray], values, uncertainty, is_ood) -> pd.DataFrame:
+    """n, n_shifted, mean and R-AUC of each core metric for every tag value (trajectory tags: where True)."""
     rows = []
     for tag, column in sorted(tags.items()):
         column = np.asarray(column)
@@ -307,7 +308,7 @@ def _breakdown(tags: Mapping[str, np.ndarray], values, uncertainty) -> pd.DataFr
                 continue
             order = metrics.sort_uncertainty(uncertainty[mask])
             r_aucs = metrics.r_auc_many({m: values[m][mask] for m in CORE_METRICS}, order=order)
-            row = {"tag": tag, "value": value, "n": int(mask.sum())}
+            row = {"tag": tag, "value": value, "n": int(mask.sum()), "n_shifted": int(is_ood[mask].sum())}
             for m in CORE_METRICS:
                 row[f"{m}_mean"] = float(values[m][mask].mean())
                 row[f"{m}_r_auc"] = r_aucs[m]

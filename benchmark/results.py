@@ -123,7 +123,8 @@ class EvaluationResult:
         subsets: ``full``, ``in_distribution``, ``shifted`` -> :class:`SubsetResult`.
         per_request: one row per ground-truth request, indexed by (scene_id, track_id), in ground-truth
             order: is_ood, uncertainty, every per-request metric, and ``tag_<name>`` columns.
-        breakdown: rows (tag, value) with n and each core metric's mean and R-AUC; None without tags.
+        breakdown: rows (tag, value) with n, n_shifted (its shifted requests) and each core metric's mean
+            and R-AUC; None without tags.
         config: the settings used. provenance: schema/package version, git commit, Python.
         submission_source, ground_truth_source: the files (or ``"<arrays>"``).
         submission_metadata: the submission's metadata. num_modes: its padded K.
@@ -175,6 +176,19 @@ class EvaluationResult:
         if self.breakdown is not None:
             doc["breakdown"] = _breakdown_json(self.breakdown)
         return doc
+
+    def retention_curves(self, subset: str, metric: str = "cnll") -> metrics.RetentionCurves:
+        """The (n + 1,) retention curves of a lower-is-better ``metric`` on ``subset`` (n requests), by the
+        submitted U, optimal and random (:func:`benchmark.metrics.retention_curves`)."""
+        rows = subset_masks(self.per_request["is_ood"].to_numpy(bool))[subset]
+        return metrics.retention_curves(self.per_request[metric].to_numpy(np.float64)[rows],
+                                        self.per_request["uncertainty"].to_numpy(np.float64)[rows])
+
+    def shifted_share(self) -> np.ndarray:
+        """(N + 1,) share of shifted requests among those retained, the most certain first, on the full set
+        (:func:`benchmark.metrics.shifted_share_curve`)."""
+        return metrics.shifted_share_curve(self.per_request["uncertainty"].to_numpy(np.float64),
+                                           self.per_request["is_ood"].to_numpy(bool))
 
     def without_replicates(self) -> EvaluationResult:
         """This result without its subsets' bootstrap replicates, as :meth:`from_json_dict` gives it back."""
@@ -275,7 +289,7 @@ def _breakdown_from_json(doc: Mapping[str, Any]) -> pd.DataFrame:
     rows = []
     for tag, values in doc.items():
         for value, cell in values.items():
-            row = {"tag": tag, "value": value, "n": int(cell["n"])}
+            row = {"tag": tag, "value": value, "n": int(cell["n"]), "n_shifted": int(cell["n_shifted"])}
             for m in CORE_METRICS:
                 for statistic in ("mean", "r_auc"):
                     number = cell["metrics"][m][statistic]
@@ -289,7 +303,8 @@ def _breakdown_json(table: pd.DataFrame) -> dict[str, Any]:
     for (tag, value), row in table.iterrows():
         metrics_doc = {m: {"mean": json_number(row[f"{m}_mean"]), "r_auc": json_number(row[f"{m}_r_auc"])}
                        for m in CORE_METRICS}
-        doc.setdefault(tag, {})[str(value)] = {"n": int(row["n"]), "metrics": metrics_doc}
+        doc.setdefault(tag, {})[str(value)] = {"n": int(row["n"]), "n_shifted": int(row["n_shifted"]),
+                                               "metrics": metrics_doc}
     return doc
 
 

@@ -15,7 +15,6 @@ silently.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
@@ -23,11 +22,9 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from benchmark.evaluate import EvaluationResult, evaluate
 from benchmark.formats import GroundTruth, load_ground_truth, load_submission
-from benchmark.formats.ground_truth import ground_truth_arrays
+from benchmark.formats.ground_truth import ground_truth_fingerprint
 from benchmark.io import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,20 +55,6 @@ def reference_figures(result: EvaluationResult) -> dict[str, float]:
         out[key] = float(summary.r_auc if what == "r_auc" else summary.mean)
     out["ood_roc_auc"] = float(result.subsets["full"].ood_roc_auc)
     return out
-
-
-def ground_truth_fingerprint(gt: GroundTruth) -> str:
-    """SHA-256 of the ground truth's arrays (names, dtypes, shapes, bytes) in name order; the free-form
-    metadata is left out."""
-    digest = hashlib.sha256()
-    arrays = ground_truth_arrays(gt)
-    for name in sorted(set(arrays) - {"metadata"}):
-        a = np.ascontiguousarray(arrays[name])
-        if a.dtype == object:
-            a = np.array([str(v) for v in a.ravel()], dtype=str).reshape(a.shape)
-        digest.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
-        digest.update(a.tobytes())
-    return digest.hexdigest()
 
 
 def reference_record(gt: GroundTruth, files: Mapping[str, Path], label: Callable[[str, dict], str]) -> dict[str, Any]:

@@ -151,9 +151,15 @@ class TestIntervals:
         assert m.ci95 is None and m.r_auc_ci95 is None and m.mean is not None
 
 
-def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
-    from benchmark.leaderboard.intervals import f_auc_interval, ood_roc_auc_interval
+def _explicit_resamples(groups, n_resamples, seed):
+    """Index arrays of each scene resample: every request of a drawn scene, once per draw, in input order."""
+    codes, n_scenes = metrics.scene_codes(groups)
+    for counts in metrics.iter_resample_counts(n_scenes, n_resamples, np.random.default_rng(seed)):
+        for row in counts:
+            yield np.repeat(np.arange(len(codes)), row[codes])
 
+
+def test_f_beta_and_ood_intervals_against_the_resamples_built_out():
     sub, gt = make(n=400, seed=3)
     plain = evaluate(sub, gt, **FAST).to_json_dict()
     assert "f_auc_ci95" not in plain["subsets"]["full"]["metrics"]["min_ade"]
@@ -161,12 +167,16 @@ def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
     result = evaluate(sub, gt, f_auc_intervals=("min_ade",), ood_interval=True, f_threshold=2.0, **FAST)
     doc = result.to_json_dict()
     table = result.per_request
-    scenes = table.index.get_level_values("scene_id").to_numpy()  # coded sorted, by evaluate and the intervals
-    u = table["uncertainty"].to_numpy()
-    f1 = f_auc_interval(table["min_ade"].to_numpy(), u, scenes, threshold=2.0, n_resamples=50, seed=0)
-    ood = ood_roc_auc_interval(u, table["is_ood"].to_numpy(), scenes, n_resamples=50, seed=0)
-    assert doc["subsets"]["full"]["metrics"]["min_ade"]["f_auc_ci95"] == {"low": f1.low, "high": f1.high}
-    assert doc["subsets"]["full"]["ood_roc_auc_ci95"] == {"low": ood.low, "high": ood.high}
+    scenes = table.index.get_level_values("scene_id").to_numpy()
+    errors, u, is_ood = table["min_ade"].to_numpy(), table["uncertainty"].to_numpy(), table["is_ood"].to_numpy()
+    resamples = list(_explicit_resamples(scenes, FAST["n_resamples"], 0))
+    f1 = np.quantile([metrics.f_beta_retention(errors[i], u[i], threshold=2.0).f_auc for i in resamples],
+                     [0.025, 0.975])
+    ood = np.quantile([metrics.ood_roc_auc(u[i], is_ood[i]) for i in resamples], [0.025, 0.975])
+    got = doc["subsets"]["full"]["metrics"]["min_ade"]["f_auc_ci95"]
+    assert (got["low"], got["high"]) == pytest.approx(tuple(f1), abs=1e-8)
+    got = doc["subsets"]["full"]["ood_roc_auc_ci95"]
+    assert (got["low"], got["high"]) == pytest.approx(tuple(ood), abs=1e-12)
     assert doc["subsets"]["shifted"]["ood_roc_auc_ci95"] is None
     assert doc["subsets"]["full"]["metrics"]["cnll"]["mean"] == plain["subsets"]["full"]["metrics"]["cnll"]["mean"]
     with pytest.raises(BenchmarkError, match="f_auc_intervals names 'cnll', which is not in f_metrics"):

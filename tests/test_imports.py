@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("benchmark", "baselines")
 # scoring a submission and ranking and reporting scores: needs neither torch nor a model (STYLE.md 1)
 SCORING_PATH = ("benchmark.formats", "benchmark.metrics", "benchmark.evaluate", "benchmark.results",
-                "benchmark.leaderboard", "benchmark.ladder", "benchmark.report")
+                "benchmark.leaderboard", "benchmark.report")
 # the rooms that render the records or sit on top of the library: the only ones that import benchmark.report
 ABOVE_THE_LIBRARY = ("benchmark.report", "benchmark.cli")
 

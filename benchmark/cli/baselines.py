@@ -76,6 +76,7 @@ def run_baseline(
     _check_device(device)
     _require_torch("run-baseline")
     from baselines.run import run_baseline as run
+    from benchmark.report.terminal import splits_table
 
     out = out or Path("submissions") / f"{name}.npz"
     result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out, pb=pb, seed=seed,
@@ -83,8 +84,8 @@ def run_baseline(
     if result is None:  # the other ranks of a torchrun job: rank 0 reports
         return
     trained = result.trained
-    print_whole(console, [_results_table({"dev": result.dev_result, "eval": result.eval_result},
-                                         f"{name} ({trained.preset}, seed {trained.seed})")])
+    print_whole(console, [splits_table({"dev": result.dev_result, "eval": result.eval_result},
+                                       f"{name} ({trained.preset}, seed {trained.seed})")])
     if trained.spec.trains:
         state = "reused the finished checkpoints in" if trained.reused else "trained into"
         console.print(f"{state} {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
@@ -139,30 +140,14 @@ def predict(
     _check_device(device)
     _require_torch("predict")
     from baselines.run import predict_checkpoint
+    from benchmark.report.terminal import splits_table
 
     result = predict_checkpoint(name, checkpoint, data_dir=data, split=split, out=out, pb=pb, device=device,
                                 batch_size=batch_size)
-    print_whole(console, [_results_table({split: result.result}, f"{name} from {checkpoint}")])
+    print_whole(console, [splits_table({split: result.result}, f"{name} from {checkpoint}")])
     if result.submission_path is not None:
         console.print(f"wrote {result.submission_path} ({result.prediction.submission.n} requests)")
     _speed(console, device, result.prediction)
-
-
-def _results_table(results: dict[str, Any], title: str) -> Table:
-    """One row per (split, subset) of EvaluationResults: size, cNLL and its R-AUC, minADE, minFDE."""
-    table = Table(title=title)
-    for header in ("split", "subset", "requests", "cNLL", "R-AUC cNLL", "minADE (m)", "minFDE (m)"):
-        table.add_column(header, no_wrap=True)
-    for split, result in results.items():
-        if result is None:
-            table.add_row(split, "-", "no ground truth", "", "", "", "")
-            continue
-        for subset in ("in_distribution", "shifted", "full"):
-            part = result.subsets[subset]
-            m = part.metrics
-            cells = (m["cnll"].mean, m["cnll"].r_auc, m["min_ade"].mean, m["min_fde"].mean)
-            table.add_row(split, subset, str(part.n), *("-" if v is None else f"{v:.3f}" for v in cells))
-    return table
 
 
 def _speed(console: Console, device: str, *predictions: Any) -> None:

@@ -63,7 +63,7 @@ def _board(submissions: list[Path] | None, ground_truth: Path | None, n_resample
 
 def print_rejected(console: Console, board: Any) -> None:
     """List the rejected submissions on ``console`` (one line per reason) and exit with EXIT_REJECTED, if any."""
-    from benchmark.report.writers import rejected_lines
+    from benchmark.report.terminal import rejected_lines
 
     lines = rejected_lines(board)
     if not lines:
@@ -94,7 +94,8 @@ def leaderboard_command(
     The tables printed are compact (rank, entry, R-AUC cNLL, cNLL, minADE, minFDE, each value over its 95%
     interval); --wide prints every column. Submissions that cannot be scored are listed, not ranked.
     """
-    from benchmark.report.writers import rich_tables, write_tables
+    from benchmark.report.terminal import rich_tables
+    from benchmark.report.writers import write_tables
 
     board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache, strict)
     console = _console()
@@ -104,7 +105,8 @@ def leaderboard_command(
     print_rejected(console, board)
 
 
-def _ladder(root: Path | None, submissions: Path | None, n_resamples: int, seed: int):  # noqa: ANN202
+def _ladder(root: Path | None, submissions: Path | None, n_resamples: int, seed: int,  # noqa: ANN202
+            cache_dir: Path | None):
     """The scored shift-severity ladder, or None without ``--ladder``."""
     if root is None and submissions is None:
         return None
@@ -112,10 +114,12 @@ def _ladder(root: Path | None, submissions: Path | None, n_resamples: int, seed:
         given = "--ladder" if submissions is None else "--ladder-submissions"
         missing = "--ladder-submissions" if submissions is None else "--ladder"
         raise BenchmarkError(f"{given} needs {missing} too: the ladder's dataset root and its submissions folder")
-    from benchmark.cli.common import DEFAULT_WORKERS
-    from benchmark.ladder import read_ladder, score_ladder
+    from benchmark.leaderboard import LeaderboardConfig
+    from benchmark.leaderboard.ladder import score_ladder
+    from benchmark.world.ladder import read_ladder
 
-    return score_ladder(read_ladder(root), submissions, n_resamples=n_resamples, seed=seed, workers=DEFAULT_WORKERS)
+    config = LeaderboardConfig(n_resamples=n_resamples, seed=seed)
+    return score_ladder(read_ladder(root), submissions, config=config, cache_dir=cache_dir)
 
 
 @app.command("report", epilog=EXIT_STATUS_HELP)
@@ -141,10 +145,11 @@ def report_command(
     matplotlib, in the report extra of shifts-bench.
     """
     from benchmark.optional import require
-    from benchmark.report.writers import rich_tables, write_report
+    from benchmark.report.terminal import rich_tables
+    from benchmark.report.writers import write_report
 
     require("report", purpose="bench report (the page's figures)", modules=("matplotlib",))  # before any scoring
-    scored_ladder = _ladder(ladder, ladder_submissions, n_resamples, seed)
+    scored_ladder = _ladder(ladder, ladder_submissions, n_resamples, seed, None if no_cache else cache_dir)
     board = _board(submissions, ground_truth, n_resamples, seed, min_tag_count, cache_dir, no_cache, strict)
     paths = write_report(board, out, title=title, ladder=scored_ladder)
     extra = "" if scored_ladder is None else f"; ladder {paths['ladder_json']}"

@@ -49,7 +49,7 @@ def reproduce_command(
 
     result = reproduce(preset=preset, submissions_dir=submissions_dir, report_dir=out, runs_dir=runs_dir,
                        device=device, epochs=epochs, seed=seed, on_entry=announce, ladder=ladder)
-    from benchmark.report.writers import rich_tables
+    from benchmark.report.terminal import rich_tables
 
     print_whole(console, rich_tables(result.board, wide=wide))
     console.print(f"wrote {result.report['html']}", markup=False, soft_wrap=True)

@@ -11,16 +11,12 @@ import enum
 from pathlib import Path
 
 import typer
-from rich.table import Table
 
 from benchmark.cli.common import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError, InvalidInputError
 
 MAX_LISTED = 1000  # problems printed in full before the report summarises the rest (counts stay exact)
-# rows of the compact table: (label, metric, statistic); the ranked metric and the three the Shifts paper reports
-COMPACT_ROWS = (("R-AUC cNLL", "cnll", "r_auc"), ("cNLL", "cnll", "mean"), ("minADE (m)", "min_ade", "mean"),
-                ("minFDE (m)", "min_fde", "mean"))
 
 
 class Normalization(str, enum.Enum):
@@ -141,72 +137,9 @@ def evaluate(
         result.save_json(json_out)
     if per_request is not None:
         result.save_per_request(per_request)
+    from benchmark.report.terminal import evaluation_caption, evaluation_table
+
     console = stdout_console()
     console.print(f"{result.submission_source} vs {result.ground_truth_source}", markup=False, soft_wrap=True)
-    print_whole(console, [_table(result) if wide else _compact_table(result)])
-    console.print(_caption(result, wide), markup=False)
-
-
-def _number(value: float | None, digits: int = 4) -> str:
-    return "-" if value is None else f"{value:.{digits}g}"
-
-
-def _with_interval(value: float | None, interval) -> str:  # noqa: ANN001 (a metrics.Interval or None)
-    return _number(value) + ("" if interval is None else f" [{_number(interval.low)}, {_number(interval.high)}]")
-
-
-def _caption(result, wide: bool) -> str:  # noqa: ANN001 (an EvaluationResult)
-    config = result.config
-    f_auc = (f" F1-AUC: F-beta retention at {config.f_threshold:g} m, beta {config.f_beta:g} (higher is better)."
-             if wide else "")
-    return (f"mean [{config.confidence:.0%} scene-bootstrap interval, {config.n_resamples} resamples, seed "
-            f"{config.seed}]. R-AUC: area under the retention curve by uncertainty (lower is better).{f_auc} "
-            f"OOD ROC-AUC of uncertainty: {_number(result.subsets['full'].ood_roc_auc)}.")
-
-
-def _plain_table() -> Table:
-    """A table as the leaderboard prints them: a rule under the header, no frame."""
-    from rich import box
-
-    return Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
-
-
-def _compact_table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
-    """One row per headline metric (lower is better), one column per subset: value [95% interval]."""
-    from benchmark.report.display import SUBSET_LABELS
-
-    table = _plain_table()
-    table.add_column("metric", no_wrap=True)
-    for subset in result.subsets.values():
-        table.add_column(f"{SUBSET_LABELS.get(subset.name, subset.name)} (n={subset.n})", justify="right",
-                         no_wrap=True)
-    for label, name, statistic in COMPACT_ROWS:
-        cells = []
-        for subset in result.subsets.values():
-            m = subset.metrics[name]
-            cells.append(_with_interval(m.r_auc, m.r_auc_ci95) if statistic == "r_auc" else
-                         _with_interval(m.mean, m.ci95))
-        table.add_row(f"{label} \u2193", *cells)
-    return table
-
-
-def _table(result) -> Table:  # noqa: ANN001 (an EvaluationResult)
-    from benchmark.evaluate import CORE_METRICS
-
-    subsets = list(result.subsets.values())
-    config = result.config
-    table = _plain_table()
-    table.add_column("metric", no_wrap=True)
-    table.add_column("better", no_wrap=True)
-    for subset in subsets:
-        table.add_column(f"{subset.name} (n={subset.n}) mean", justify="right", no_wrap=True)
-        table.add_column("R-AUC", justify="right", no_wrap=True)
-        table.add_column("F1-AUC", justify="right", no_wrap=True)
-    for name in CORE_METRICS:
-        cells = [name, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
-        for subset in subsets:
-            m = subset.metrics[name]
-            f_auc = _number(m.f_auc) if name in config.f_metrics else ""
-            cells += [_with_interval(m.mean, m.ci95), _number(m.r_auc), f_auc]
-        table.add_row(*cells)
-    return table
+    print_whole(console, [evaluation_table(result, wide)])
+    console.print(evaluation_caption(result, wide), markup=False)

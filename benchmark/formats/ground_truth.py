@@ -16,6 +16,7 @@ distances, and a position farther than that is not one a vehicle reaches in 5 s.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Mapping
@@ -217,3 +218,15 @@ def ground_truth_arrays(gt: GroundTruth) -> dict[str, np.ndarray]:
     if gt.metadata:
         arrays["metadata"] = np.array(json.dumps(dict(gt.metadata), sort_keys=True))
     return arrays
+
+
+def ground_truth_fingerprint(gt: GroundTruth) -> str:
+    """Hex sha256 of the ground truth's arrays (names, dtypes, shapes, bytes) in name order; the free-form
+    metadata is left out. Equal for the same requests, futures, subsets and tags, whatever file held them."""
+    digest = hashlib.sha256()
+    arrays = ground_truth_arrays(gt)
+    for name in sorted(set(arrays) - {"metadata"}):
+        a = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()

@@ -1,17 +1,21 @@
-"""The leaderboard: its records and statistics (rendering them is :mod:`benchmark.report`'s).
+"""The leaderboard: it selects, ranks and labels scored entries (rendering them is :mod:`benchmark.report`'s).
 
 ``leaderboard(submissions, ground_truth=...)`` collects the submission files, scores each once through
-the cache (:func:`benchmark.evaluate.evaluate`), ranks them on every subset and compares each entry with
-its table's leader, and returns one typed :class:`Leaderboard`. Rooms:
+the cache (:func:`benchmark.evaluate.evaluate`, which computes every value, interval, replicate and
+breakdown the tables show), ranks them on every subset, compares each entry with its table's leader,
+and returns one typed :class:`Leaderboard`. Rooms:
 
-- :mod:`~benchmark.leaderboard.columns`: the columns of the tables, the one description the rest follows;
+- :mod:`~benchmark.leaderboard.columns`: the columns of the tables and the headline ones, the one
+  description the rest follows;
 - :mod:`~benchmark.leaderboard.config`: :class:`LeaderboardConfig` and the evaluation it asks for;
 - :mod:`~benchmark.leaderboard.collect`, :mod:`~benchmark.leaderboard.cache`,
   :mod:`~benchmark.leaderboard.entries`: submission files, the score cache, scored and rejected entries;
-- :mod:`~benchmark.leaderboard.cells`, :mod:`~benchmark.leaderboard.intervals`: each cell's value and
-  interval, the paired tests;
-- :mod:`~benchmark.leaderboard.ranking`: the ranked tables; :mod:`~benchmark.leaderboard.shift`: the shift
-  analysis; :mod:`~benchmark.leaderboard.board`: the whole record and :func:`leaderboard`;
+- :mod:`~benchmark.leaderboard.cells`: each cell read from an entry's evaluation;
+- :mod:`~benchmark.leaderboard.ranking`: the ranked tables and the paired comparisons;
+  :mod:`~benchmark.leaderboard.shift`: the shift analysis; :mod:`~benchmark.leaderboard.board`: the whole
+  record and :func:`leaderboard`;
+- :mod:`~benchmark.leaderboard.ladder`: every entry on every level of a shift-severity ladder, scored and
+  ranked the same way;
 - :mod:`~benchmark.leaderboard.published`: the figures published for the real Shifts evaluation set.
 """
 

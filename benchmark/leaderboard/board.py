@@ -89,7 +89,7 @@ class Leaderboard:
                         "file": e.path.name,
                         "sha256": e.sha256,
                         "metadata": dict(e.metadata),
-                        "n_requests": int(len(e.per_request)),
+                        "n_requests": e.result.subsets["full"].n,
                     }
                     for e in self.entries
                 ],
@@ -108,15 +108,14 @@ class Leaderboard:
 
 
 def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthInfo,
-                      config: LeaderboardConfig = LeaderboardConfig(), workers: int | None = None,
+                      config: LeaderboardConfig = LeaderboardConfig(),
                       rejected: Sequence[RejectedEntry] = ()) -> Leaderboard:
-    """Rank scored entries and compute the shift analysis.
+    """Rank scored entries and select the shift analysis from their evaluations.
 
     Args:
-        entries: at least one, all scored against ``ground_truth``.
+        entries: at least one, all scored against ``ground_truth`` with ``config``'s scoring settings.
         ground_truth: identity of the ground truth.
         config: the leaderboard configuration.
-        workers: processes for the per-entry work (None: one per CPU).
         rejected: submissions that could not be scored, kept on the record to be listed.
 
     Raises:
@@ -129,7 +128,7 @@ def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthI
             raise RejectedSubmissionsError(f"no submission could be scored: all {len(rejected)} were rejected",
                                            rejected, len(rejected))
         raise BenchmarkError("a leaderboard needs at least one scored submission; got none")
-    tables = rank_entries(entries, config, workers)
+    tables = rank_entries(entries, config)
     by_id = {e.entry_id: e for e in entries}
     ranked = tuple(by_id[row.entry_id] for row in tables["full"].rows)
     return Leaderboard(ranked, tables, shift_analysis(ranked, tables, config), ground_truth, config, tuple(rejected))
@@ -149,7 +148,7 @@ def leaderboard(submissions: Sequence[str | Path] = (), *, ground_truth: str | P
         ground_truth: the ground-truth file.
         config: the leaderboard configuration.
         cache_dir: where scored entries are cached; None disables the cache.
-        workers: processes for scoring and intervals (None: one per CPU); results do not depend on it.
+        workers: processes for scoring (None: one per CPU); results do not depend on it.
         strict: raise instead of ranking when any submission is rejected.
 
     Raises:
@@ -163,4 +162,4 @@ def leaderboard(submissions: Sequence[str | Path] = (), *, ground_truth: str | P
     if strict and rejected:
         raise RejectedSubmissionsError(f"{len(rejected)} of {len(paths)} submissions rejected; nothing ranked (strict)",
                                        rejected, len(paths))
-    return build_leaderboard(entries, info, config, workers, rejected)
+    return build_leaderboard(entries, info, config, rejected)

@@ -162,6 +162,8 @@ class ScoreCache:
                 with np.load(folder / "replicates.npz", allow_pickle=False) as arrays:
                     replicates = {name: arrays[name] for name in arrays.files}
             result = EvaluationResult.from_json_dict(record["result"], per_request)
+            if replicates is None and result.config.n_resamples and result.config.r_auc_intervals:
+                raise ValueError("its bootstrap replicates are missing")
             return CachedScore(result=result, metadata=record["metadata"], replicates=replicates)
         except (OSError, ValueError, KeyError, TypeError) as error:  # a damaged entry is a miss
             log.warning("ignoring unreadable cache entry %s: %s", folder, error)

@@ -30,7 +30,7 @@ def collect_submissions(paths: Sequence[str | Path] = ()) -> list[Path]:
     for raw in paths:
         path = Path(raw)
         if path.is_dir():
-            found += sorted(p for p in path.iterdir() if p.is_file() and p.suffix in SUBMISSION_SUFFIXES)
+            found += folder_submissions(path)
         elif path.is_file():
             found.append(path)
         else:
@@ -41,6 +41,12 @@ def collect_submissions(paths: Sequence[str | Path] = ()) -> list[Path]:
             f"no submission files (*{', *'.join(SUBMISSION_SUFFIXES)}) found in {', '.join(map(str, paths))}"
         )
     return unique
+
+
+def folder_submissions(folder: Path) -> list[Path]:
+    """The submission files (``.npz``, ``.pb``) directly in ``folder``, sorted; hidden files left out."""
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix in SUBMISSION_SUFFIXES
+                  and not p.name.startswith("."))
 
 
 def display_name(metadata: Mapping[str, Any], path: Path) -> str:

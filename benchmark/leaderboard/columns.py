@@ -2,8 +2,10 @@
 
 Each column is a statistic of one per-request metric on a subset: its mean, the R-AUC of its retention
 curve, the F1-AUC of its F-beta retention curve, or (for the uncertainty) the OOD ROC-AUC. What an
-entry's evaluation computes (:meth:`benchmark.leaderboard.LeaderboardConfig.scoring_config`) and which
-per-request columns the cells read (:data:`CELL_INPUTS`) are derived from :data:`COLUMNS`.
+entry's evaluation computes (:meth:`benchmark.leaderboard.LeaderboardConfig.scoring_config`) is derived
+from :data:`COLUMNS`; :data:`HEADLINE_COLUMNS` are the few every short table shows (the compact terminal
+tables, ``bench evaluate``'s table, the shift-severity ladder). A new column is one line here: the
+evaluation is asked for what it needs, and every output shows it.
 """
 
 from __future__ import annotations
@@ -56,19 +58,13 @@ RANK_COLUMN = "r_auc_cnll"  # the Shifts challenge's headline metric
 RANKED_METRIC = COLUMNS_BY_KEY[RANK_COLUMN].metric  # whose R-AUC is ranked and compared with the leader's
 # the ranking: the ranked column, then the columns that break its ties (each lower is better)
 RANK_ORDER: tuple[str, ...] = (RANK_COLUMN, "cnll", "min_ade")
-# the columns of the compact terminal table: the ranked metric and the three the Shifts paper reports with it
-COMPACT_COLUMNS: tuple[Column, ...] = tuple(COLUMNS_BY_KEY[k] for k in ("r_auc_cnll", "cnll", "min_ade", "min_fde"))
+# the headline columns: the ranked metric and the three the Shifts paper reports with it
+HEADLINE_COLUMNS: tuple[Column, ...] = tuple(COLUMNS_BY_KEY[k] for k in ("r_auc_cnll", "cnll", "min_ade", "min_fde"))
 
 
 def metrics_of(statistic: str) -> tuple[str, ...]:
     """The metrics of the columns of one statistic, in column order (each once)."""
     return tuple(dict.fromkeys(c.metric for c in COLUMNS if c.statistic == statistic))
-
-
-# what the cells read from an entry's per-request table besides its evaluation: the scenes (resampling), the
-# subset flag and U, the ranked metric (its replicates for the paired tests) and each F1-AUC column's metric
-# (its interval, on the same resamples)
-CELL_INPUTS: tuple[str, ...] = ("scene_id", "is_ood", "uncertainty", RANKED_METRIC, *metrics_of("f_auc"))
 
 
 @dataclass(frozen=True)

@@ -8,15 +8,16 @@ ranking itself is :mod:`benchmark.leaderboard.ranking`'s.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from benchmark import evaluate as evaluation
 from benchmark.errors import BenchmarkError, InvalidInputError
+from benchmark.formats import GroundTruth
+from benchmark.formats.ground_truth import ground_truth_fingerprint
 from benchmark.io import file_sha256
 from benchmark.json_values import json_safe
 from benchmark.leaderboard.cache import CachedScore, ScoreCache, cache_key
@@ -40,13 +41,11 @@ class ScoredEntry:
         path: the submission file.
         sha256: hex sha256 of the submission file.
         metadata: the submission's own metadata, untrusted.
-        result: the submission's evaluation with the leaderboard's settings; its ``per_request`` is this
-            entry's table indexed by key, its subsets hold no bootstrap replicates (``replicates`` keeps
-            those the cells use).
-        per_request: one row per request in ground-truth order, with ``scene_id``, ``track_id``,
-            ``is_ood``, ``uncertainty``, every per-request metric and the tag columns.
-        replicates: subset -> (n_resamples,) R-AUC cNLL on each of the evaluation's scene resamples, or
-            None (not kept by the cache entry).
+        result: the submission's evaluation with the leaderboard's settings: every cell's value and
+            interval, the breakdowns, and its ``per_request`` table (one row per request in ground-truth
+            order, indexed by key) for the curves; its subsets hold no bootstrap replicates.
+        replicates: subset -> (n_resamples,) R-AUC cNLL on each of the evaluation's scene resamples (the
+            paired comparisons), or None (no resamples).
     """
 
     entry_id: str
@@ -55,7 +54,6 @@ class ScoredEntry:
     sha256: str
     metadata: Mapping[str, Any]
     result: EvaluationResult
-    per_request: pd.DataFrame
     replicates: Mapping[str, np.ndarray] | None = None
 
 
@@ -105,21 +103,13 @@ class _Rejection:
 
 @dataclass(frozen=True)
 class GroundTruthInfo:
-    """What identifies the ground truth every entry was scored against."""
+    """What identifies the ground truth every entry was scored against: its file (or source), the sha256 of
+    the file (or of its arrays, for one given in memory), its requests and shifted requests."""
 
     path: str
     sha256: str
     n_requests: int
     n_shifted: int
-
-
-def _flat_table(result: EvaluationResult) -> pd.DataFrame:
-    """The evaluation's per-request table with its key as columns."""
-    table = result.per_request.reset_index()
-    missing = {"scene_id", "track_id", "is_ood", "uncertainty", RANKED_METRIC} - set(table.columns)
-    if missing:
-        raise BenchmarkError(f"per-request table lacks columns {sorted(missing)}; has {list(table.columns)}")
-    return table
 
 
 def score_submission(path: Path, submission_sha256: str, ground_truth: Any, ground_truth_sha256: str,
@@ -200,7 +190,20 @@ def _hash_or_reject(path: Path) -> tuple[str | None, _Rejection | None]:
     return sha, None
 
 
-def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: LeaderboardConfig,
+def _ground_truth(given: str | Path | GroundTruth) -> tuple[GroundTruth, GroundTruthInfo]:
+    """The ground truth and its identity: a file's sha256, or for one in memory the sha256 of its arrays."""
+    from benchmark.formats import load_ground_truth
+
+    if isinstance(given, GroundTruth):
+        ground_truth, source, sha = given, given.source, ground_truth_fingerprint(given)
+    else:
+        if not Path(given).is_file():
+            raise BenchmarkError(f"ground truth {str(given)!r} does not exist")
+        ground_truth, source, sha = load_ground_truth(given), str(given), file_sha256(given)
+    return ground_truth, GroundTruthInfo(source, sha, int(ground_truth.n), int(np.sum(ground_truth.is_ood)))
+
+
+def score_entries(paths: Sequence[Path], ground_truth: str | Path | GroundTruth, config: LeaderboardConfig,
                   cache: ScoreCache | None, workers: int | None = None
                   ) -> tuple[list[ScoredEntry], list[RejectedEntry], GroundTruthInfo]:
     """Load the ground truth once and score every submission file (each once, cached), in ``workers`` processes.
@@ -209,6 +212,11 @@ def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: 
     that is empty, unreadable, or fails the checker is rejected with every reason; the others are
     scored all the same.
 
+    Args:
+        paths: the submission files.
+        ground_truth: a ground-truth file, or one in memory (keyed in the cache by its arrays).
+        config, cache, workers: the scoring settings, the cache (None: none), processes (None: one per CPU).
+
     Returns:
         The scored entries and the rejected ones, each in the order of ``paths``, and the ground truth's
         identity.
@@ -216,14 +224,8 @@ def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: 
     Raises:
         BenchmarkError: the ground truth is missing or invalid (nothing can be scored).
     """
-    from benchmark.formats import load_ground_truth
-
-    gt_path = Path(ground_truth_path)
-    if not gt_path.is_file():
-        raise BenchmarkError(f"ground truth {str(gt_path)!r} does not exist")
-    gt_sha = file_sha256(gt_path)
-    ground_truth = load_ground_truth(gt_path)
-    gt_keys = pd.DataFrame({"scene_id": ground_truth.scene_id.astype(str), "track_id": ground_truth.track_id})
+    ground_truth, info = _ground_truth(ground_truth)
+    gt_sha = info.sha256
     hashed = [_hash_or_reject(p) for p in paths]
     shas = [sha for sha, _ in hashed]
     scores: list[CachedScore | _Rejection | None] = [early for _, early in hashed]
@@ -243,10 +245,6 @@ def score_entries(paths: Sequence[Path], ground_truth_path: str | Path, config: 
         if isinstance(score, _Rejection):
             rejected.append(RejectedEntry(entry_id, path, sha, score.reasons))
             continue
-        per_request = gt_keys.merge(_flat_table(score.result), on=["scene_id", "track_id"], how="left",
-                                    validate="1:1")
-        result = replace(score.result, per_request=per_request.set_index(["scene_id", "track_id"]))  # one table, not two
-        entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha,
-                                   score.metadata, result, per_request, score.replicates))
-    info = GroundTruthInfo(str(gt_path), gt_sha, int(ground_truth.n), int(np.sum(ground_truth.is_ood)))
+        entries.append(ScoredEntry(entry_id, display_name(score.metadata, path), path, sha, score.metadata,
+                                   score.result, score.replicates))
     return entries, rejected, info

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from benchmark.leaderboard.columns import HEADLINE_COLUMNS
+
 PUBLISHED_CAVEAT = (
     "Reported on the real Shifts evaluation set; NOT comparable to the numbers of this benchmark, "
     "which are computed on other scenes."
@@ -48,12 +50,8 @@ PUBLISHED_RESULTS: tuple[PublishedResult, ...] = (
     PublishedResult("RIP-BC (MA, 5 models) baseline", 10.57, 65.20, 0.824, 1.765, PAPER_SOURCE),
 )
 
-PUBLISHED_COLUMNS: tuple[tuple[str, str], ...] = (
-    ("r_auc_cnll", "R-AUC cNLL"),
-    ("cnll", "cNLL"),
-    ("min_ade", "minADE (m)"),
-    ("min_fde", "minFDE (m)"),
-)
+# the headline columns: a published row has a figure for each, under the column's key
+PUBLISHED_COLUMNS: tuple[tuple[str, str], ...] = tuple((c.key, c.label) for c in HEADLINE_COLUMNS)
 
 
 def published_text(value: float) -> str:

@@ -1,13 +1,13 @@
 """Shift analysis: in-distribution vs shifted gaps, retention curves, shifted share, per-tag tables.
 
-All of it is computed from the per-request tables of scored entries (one row per request, the same
-requests in the same order for every entry) and from the ranked subset tables.
+Every figure comes from the entries' evaluations: the gaps from the ranked tables' cells, the curves from
+:meth:`~benchmark.results.EvaluationResult.retention_curves` and
+:meth:`~benchmark.results.EvaluationResult.shifted_share`, the per-tag means from the evaluation's
+breakdown and the errors by horizon from its per-horizon metrics. This module selects, samples and labels.
 """
 
 from __future__ import annotations
 
-import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -20,13 +20,12 @@ from benchmark.leaderboard.columns import COLUMNS
 from benchmark.leaderboard.config import LeaderboardConfig
 from benchmark.leaderboard.entries import ScoredEntry
 from benchmark.leaderboard.ranking import SubsetTable
-from benchmark.metrics import retention_curve
-from benchmark.results import subset_masks
+from benchmark.metrics import HORIZONS_S
+from benchmark.results import SUBSETS
 
 SCENE_TAGS = ("track", "precipitation", "day_time")  # the scene tags (of formats.tags.SCENE_TAG_FIELDS) shown
-TAG_METRICS = ("cnll", "min_ade")  # the per-request means shown in every per-tag table
-_HORIZON_COLUMN = re.compile(r"^(min_ade|min_fde)_(\d+(?:\.\d+)?)s$")
-
+TAG_METRICS = ("cnll", "min_ade")  # the per-request means shown in every per-tag table (of the breakdown's)
+HORIZON_FAMILIES = ("min_ade", "min_fde")  # the per-horizon metrics min_ade_{h}s, min_fde_{h}s
 
 @dataclass(frozen=True)
 class Curve:
@@ -139,113 +138,93 @@ def _sample(points: np.ndarray, n_keep: int) -> Curve:
     return Curve(tuple(((n - index) / max(n, 1)).tolist()), tuple(points[index].astype(float).tolist()))
 
 
-def retention_curves(entry: ScoredEntry, subset: str, mask: np.ndarray, n_keep: int) -> RetentionCurves:
-    """cNLL retention curve of ``entry`` on the requests selected by ``mask``, with references."""
-    errors = entry.per_request["cnll"].to_numpy(np.float64)[mask]
-    uncertainty = entry.per_request["uncertainty"].to_numpy(np.float64)[mask]
-    n = len(errors)
-    submitted = np.asarray(retention_curve(errors, uncertainty), dtype=np.float64)
-    optimal = np.asarray(retention_curve(errors, errors), dtype=np.float64)
-    random = errors.mean() * (n - np.arange(n + 1)) / max(n, 1) if n else np.zeros(1)
-    return RetentionCurves(entry.entry_id, subset, _sample(submitted, n_keep), _sample(random, n_keep),
-                           _sample(optimal, n_keep))
+def retention_curves(entry: ScoredEntry, subset: str, n_keep: int) -> RetentionCurves:
+    """The cNLL retention curves of ``entry`` on ``subset``, sampled at ``n_keep`` points."""
+    curves = entry.result.retention_curves(subset, "cnll")
+    return RetentionCurves(entry.entry_id, subset, _sample(curves.submitted, n_keep), _sample(curves.random, n_keep),
+                           _sample(curves.optimal, n_keep))
 
 
 def shifted_share(entry: ScoredEntry, n_keep: int) -> ShiftedShare:
-    """Share of shifted requests among the retained ones, most certain retained first (ties grouped)."""
-    uncertainty = entry.per_request["uncertainty"].to_numpy(np.float64)
-    is_ood = entry.per_request["is_ood"].to_numpy(np.float64)
-    order = np.argsort(uncertainty, kind="stable")
-    _, group, sizes = np.unique(uncertainty[order], return_inverse=True, return_counts=True)
-    grouped = (np.bincount(group, weights=is_ood[order]) / sizes)[group]
-    n = len(grouped)
-    retained = np.arange(n, 0, -1)  # point j: n - j most certain requests retained
-    share = np.append(np.cumsum(grouped)[retained - 1] / retained, np.nan)
+    """The share of shifted requests among the retained ones, sampled; the point with nothing retained left out."""
+    share = entry.result.shifted_share()
     curve = _sample(share, n_keep)
-    return ShiftedShare(entry.entry_id, float(is_ood.mean()) if n else math.nan,
+    return ShiftedShare(entry.entry_id, float(share[0]),
                         Curve(curve.retained[:-1], curve.value[:-1]) if curve.retained[-1] == 0 else curve)
 
 
 def shift_gaps(tables: Mapping[str, SubsetTable]) -> tuple[Gap, ...]:
     """Shifted minus in-distribution value of every column defined on both subsets."""
     inside = {row.entry_id: row.cells for row in tables["in_distribution"].rows}
+    shifted = {row.entry_id: row.cells for row in tables["shifted"].rows}
     gaps = []
     for row in tables["full"].rows:
-        shifted = {r.entry_id: r.cells for r in tables["shifted"].rows}[row.entry_id]
         for column in COLUMNS:
-            if column.subset_only is not None:
-                continue
-            a, b = inside[row.entry_id][column.key].value, shifted[column.key].value
-            gaps.append(Gap(row.entry_id, column.key, a, b, b - a))
+            if column.subset_only is None:
+                a, b = inside[row.entry_id][column.key].value, shifted[row.entry_id][column.key].value
+                gaps.append(Gap(row.entry_id, column.key, a, b, b - a))
     return tuple(gaps)
 
 
-def _tag_column(per_request: pd.DataFrame, tag: str) -> str | None:
-    """The column of ``tag``: ``tag_<tag>`` as :func:`benchmark.evaluate.evaluate` names it, or ``<tag>``."""
-    return next((c for c in (f"tag_{tag}", tag) if c in per_request.columns), None)
+def _by_text(breakdown: pd.DataFrame) -> pd.DataFrame:
+    """The breakdown indexed by (tag, value) as text: a fresh evaluation's values and a cached one's agree."""
+    return breakdown.set_axis(pd.MultiIndex.from_tuples([(str(t), str(v)) for t, v in breakdown.index]))
 
 
-def _tag_rows(per_request: pd.DataFrame) -> list[tuple[str, str, np.ndarray]]:
-    """(tag, value, mask) for every scene-tag value and every trajectory tag present."""
-    rows = []
+def _tag_rows(breakdown: pd.DataFrame) -> dict[str, list[tuple[str, tuple[str, str]]]]:
+    """Table tag -> (value shown, breakdown row) of every scene-tag value and trajectory tag present."""
+    rows: dict[str, list[tuple[str, tuple[str, str]]]] = {}
     for tag in SCENE_TAGS:
-        if (name := _tag_column(per_request, tag)) is not None:
-            column = per_request[name].astype(str).to_numpy()
-            rows += [(tag, value, column == value) for value in sorted(set(column))]
-    for tag in TRAJECTORY_TAGS:
-        if (name := _tag_column(per_request, tag)) is not None:
-            rows.append(("trajectory", tag, per_request[name].to_numpy(bool)))
+        values = sorted(value for t, value in breakdown.index if t == tag)
+        if values:
+            rows[tag] = [(value, (tag, value)) for value in values]
+    trajectory = [(tag, (tag, "True")) for tag in TRAJECTORY_TAGS if (tag, "True") in breakdown.index]
+    if trajectory:
+        rows["trajectory"] = trajectory
     return rows
 
 
 def tag_tables(entries: Sequence[ScoredEntry], min_count: int) -> tuple[TagTable, ...]:
-    """Per scene-tag value and per trajectory tag: counts and each entry's mean of ``TAG_METRICS``.
-
-    Cells of a row with fewer than ``min_count`` requests are hidden (None); the counts stay visible.
-    """
-    rows = _tag_rows(entries[0].per_request)
-    is_ood = entries[0].per_request["is_ood"].to_numpy(bool)
+    """Per scene-tag value and per trajectory tag: counts and each entry's mean of ``TAG_METRICS``, from
+    the evaluations' breakdowns. Cells of a row with fewer than ``min_count`` requests are hidden (None);
+    the counts stay visible."""
+    if entries[0].result.breakdown is None:
+        return ()
+    frames = {e.entry_id: _by_text(e.result.breakdown) for e in entries}
+    first = frames[entries[0].entry_id]
     tables = []
-    for tag in dict.fromkeys(tag for tag, _, _ in rows):
-        selected = [(value, mask) for t, value, mask in rows if t == tag]
-        counts = tuple(int(mask.sum()) for _, mask in selected)
-        shifted = tuple(int((mask & is_ood).sum()) for _, mask in selected)
+    for tag, rows in _tag_rows(first).items():
+        counts = tuple(int(first.loc[key, "n"]) for _, key in rows)
+        shifted = tuple(int(first.loc[key, "n_shifted"]) for _, key in rows)
         for metric in TAG_METRICS:
-            cells = {}
-            for entry in entries:
-                values = entry.per_request[metric].to_numpy(np.float64)
-                cells[entry.entry_id] = tuple(
-                    float(values[mask].mean()) if count >= min_count else None
-                    for (_, mask), count in zip(selected, counts, strict=True)
-                )
-            tables.append(TagTable(tag, metric, tuple(v for v, _ in selected), counts, shifted, cells, min_count))
+            cells = {entry_id: tuple(float(frame.loc[key, f"{metric}_mean"]) if count >= min_count else None
+                                     for (_, key), count in zip(rows, counts, strict=True))
+                     for entry_id, frame in frames.items()}
+            tables.append(TagTable(tag, metric, tuple(v for v, _ in rows), counts, shifted, cells, min_count))
     return tuple(tables)
 
 
-def horizon_errors(entry: ScoredEntry, subset: str, mask: np.ndarray) -> tuple[HorizonErrors, ...]:
-    """Mean of each ``min_ade_{h}s`` / ``min_fde_{h}s`` column family present, by horizon."""
-    families: dict[str, list[tuple[float, str]]] = {}
-    for name in entry.per_request.columns:
-        if match := _HORIZON_COLUMN.match(str(name)):
-            families.setdefault(match.group(1), []).append((float(match.group(2)), str(name)))
+def horizon_errors(entry: ScoredEntry, subset: str) -> tuple[HorizonErrors, ...]:
+    """The mean of each per-horizon metric family the evaluation has, by horizon."""
+    summaries = entry.result.subsets[subset].metrics
     out = []
-    for metric, columns in sorted(families.items()):
-        columns.sort()
-        means = tuple(float(entry.per_request[c].to_numpy(np.float64)[mask].mean()) for _, c in columns)
-        out.append(HorizonErrors(entry.entry_id, subset, metric, tuple(h for h, _ in columns), means))
+    for family in HORIZON_FAMILIES:
+        horizons = [h for h in HORIZONS_S if f"{family}_{h}s" in summaries]
+        if horizons:
+            means = tuple(float(summaries[f"{family}_{h}s"].mean) for h in horizons)
+            out.append(HorizonErrors(entry.entry_id, subset, family, tuple(float(h) for h in horizons), means))
     return tuple(out)
 
 
 def shift_analysis(entries: Sequence[ScoredEntry], tables: Mapping[str, SubsetTable],
                    config: LeaderboardConfig) -> ShiftAnalysis:
     """The whole shift section for ranked ``entries``."""
-    masks = subset_masks(entries[0].per_request["is_ood"].to_numpy(bool))
     retention, horizons = [], []
     for entry in entries:
-        for subset, mask in masks.items():
-            if mask.any():
-                retention.append(retention_curves(entry, subset, mask, config.curve_points))
-                horizons += horizon_errors(entry, subset, mask)
+        for subset in SUBSETS:
+            if entry.result.subsets[subset].n:
+                retention.append(retention_curves(entry, subset, config.curve_points))
+                horizons += horizon_errors(entry, subset)
     return ShiftAnalysis(
         gaps=shift_gaps(tables),
         retention=tuple(retention),

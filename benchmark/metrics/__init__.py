@@ -30,6 +30,7 @@ from benchmark.metrics.resampling import (
     scene_resampled_scores,
     scene_resampled_scores_of,
 )
+from benchmark.metrics.curves import RetentionCurves, retention_curves, shifted_share_curve
 from benchmark.metrics.displacement import HORIZONS_S, ade, displacement_errors, fde, horizon_steps
 from benchmark.metrics.fbeta import FBetaResult, f_beta_retention, official_retention_order
 from benchmark.metrics.ood import ood_roc_auc
@@ -67,6 +68,7 @@ __all__ = [
     "Interval",
     "MetricInputError",
     "PairedBootstrapResult",
+    "RetentionCurves",
     "SceneBootstrapResult",
     "UncertaintyOrder",
     "ade",
@@ -94,9 +96,11 @@ __all__ = [
     "counts_layout",
     "score_counts",
     "retention_curve",
+    "retention_curves",
     "scene_bootstrap",
     "scene_codes",
     "scene_resampled_scores",
     "scene_resampled_scores_of",
+    "shifted_share_curve",
     "sort_uncertainty",
 ]

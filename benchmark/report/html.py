@@ -27,8 +27,8 @@ from benchmark.report.text import esc
 from benchmark.text import clean_text
 
 if TYPE_CHECKING:
-    from benchmark.ladder import LadderResult
     from benchmark.leaderboard import Leaderboard, SubsetTable
+    from benchmark.leaderboard.ladder import LadderResult
 
 
 def _template(name: str) -> str:
@@ -148,7 +148,7 @@ def _metadata_list(items: Mapping[str, Any]) -> str:
 def _entries(board: Leaderboard) -> str:
     parts = []
     for rank, e in enumerate(board.entries, start=1):
-        fixed = {"file": e.path.name, "sha256": e.sha256, "requests": len(e.per_request)}
+        fixed = {"file": e.path.name, "sha256": e.sha256, "requests": e.result.subsets["full"].n}
         parts.append(f'<div class="entry" data-entry="{esc(e.entry_id)}"><h3>#{rank} {esc(e.name)}</h3>'
                      f'{_metadata_list(fixed)}{_metadata_list(dict(e.metadata))}</div>')
     return "".join(parts)

@@ -14,16 +14,16 @@ import numpy as np
 import pandas as pd
 
 from benchmark.errors import BenchmarkError
-from benchmark.ladder import LADDER_COLUMNS, LadderResult
-from benchmark.leaderboard.columns import COLUMNS_BY_KEY, Column
+from benchmark.leaderboard.columns import COLUMNS_BY_KEY, HEADLINE_COLUMNS, Column
+from benchmark.leaderboard.ladder import LadderResult
 from benchmark.report.html_cells import estimate_cell, header, img
 from benchmark.report.text import csv_text, esc
 from benchmark.text import clean_text
 
 
 def _column(key: str) -> Column:
-    if key not in {c.key for c in LADDER_COLUMNS}:
-        raise BenchmarkError(f"ladder column {key!r} is unknown; choose from {[c.key for c in LADDER_COLUMNS]}")
+    if key not in {c.key for c in HEADLINE_COLUMNS}:
+        raise BenchmarkError(f"ladder column {key!r} is unknown; choose from {[c.key for c in HEADLINE_COLUMNS]}")
     return COLUMNS_BY_KEY[key]
 
 
@@ -32,7 +32,7 @@ def ladder_table(result: LadderResult, key: str) -> pd.DataFrame:
 
     Args:
         result: the scored ladder.
-        key: one of ``LADDER_COLUMNS`` (``"r_auc_cnll"``, ``"cnll"``, ``"min_ade"``, ``"min_fde"``).
+        key: one of ``HEADLINE_COLUMNS`` (``"r_auc_cnll"``, ``"cnll"``, ``"min_ade"``, ``"min_fde"``).
 
     Returns:
         (entries, levels) float frame: index ``entry_id`` in the result's order, columns the level numbers
@@ -55,7 +55,7 @@ def ladder_frame(result: LadderResult) -> pd.DataFrame:
                                      "level": s.level, "level_name": csv_text(levels[s.level].name),
                                      "folder": csv_text(levels[s.level].folder), "n_requests": s.n,
                                      "n_scenes": s.n_scenes, "sha256": s.sha256}
-        for c in LADDER_COLUMNS:
+        for c in HEADLINE_COLUMNS:
             cell = s.cells[c.key]
             record[f"{c.key} ({c.direction} is better)"] = cell.value
             record[f"{c.key} ci95_low"], record[f"{c.key} ci95_high"] = cell.low, cell.high
@@ -143,7 +143,7 @@ def ladder_section(result: LadderResult) -> str:
         f'better; a steeper rise means an entry degrades faster under shift.</p>',
         _levels_table(result),
     ]
-    for column in LADDER_COLUMNS:
+    for column in HEADLINE_COLUMNS:
         parts += [f"<h3>{esc(column.label)}</h3>",
                   img(ladder_figure(result, column.key), f"{column.label} by shift severity"),
                   _entry_level_table(result, column.key)]

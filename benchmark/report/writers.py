@@ -1,8 +1,9 @@
-"""Writers of a leaderboard: CSV, JSON, Markdown, rich tables and the HTML report, all atomic.
+"""Writers of a leaderboard: CSV, JSON, Markdown and the HTML report, all atomic (the terminal's tables are
+:mod:`benchmark.report.terminal`'s).
 
 Every output treats entry names and metadata as untrusted text: Markdown escapes HTML and Markdown
-syntax, CSV neutralises cells a spreadsheet would run as a formula, rich shows names as plain text
-(never as console markup), and the HTML page escapes them (see :mod:`benchmark.report.html`).
+syntax, CSV neutralises cells a spreadsheet would run as a formula, and the HTML page escapes them (see
+:mod:`benchmark.report.html`).
 Rejected submissions are listed with their reasons in every output, and never ranked.
 
 Only the HTML page draws figures: it needs matplotlib (the ``report`` extra), imported when the page is
@@ -17,30 +18,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pandas as pd
-from rich import box
-from rich.table import Table
-from rich.text import Text
 
 from benchmark.io import atomic_write_text
-from benchmark.leaderboard.columns import COLUMNS, COMPACT_COLUMNS, Estimate
+from benchmark.leaderboard.columns import COLUMNS, Estimate
 from benchmark.leaderboard.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
-from benchmark.report.display import SUBSET_LABELS, fmt
 from benchmark.optional import require
+from benchmark.report.display import ARROW, SUBSET_LABELS, fmt, interval_text
 from benchmark.report.text import csv_text, markdown_text
 from benchmark.text import clean_text
 
 if TYPE_CHECKING:
-    from benchmark.ladder import LadderResult
     from benchmark.leaderboard import Leaderboard
-
-_ARROW = {"lower": "\u2193", "higher": "\u2191"}
-# plain text tables: a rule under the header, one space between columns, no frame (logs read them best)
-_STYLE = {"box": box.SIMPLE_HEAD, "show_edge": False, "pad_edge": False, "collapse_padding": True,
-          "title_justify": "left"}
-
-
-def _interval(e: Estimate) -> str:
-    return fmt(e.value) if not math.isfinite(e.low) else f"{fmt(e.value)} [{fmt(e.low)}, {fmt(e.high)}]"
+    from benchmark.leaderboard.ladder import LadderResult
 
 
 def table_frame(board: Leaderboard) -> pd.DataFrame:
@@ -99,14 +88,14 @@ def render_markdown(board: Leaderboard) -> str:
     for subset, table in board.tables.items():
         lines += [f"## {SUBSET_LABELS[subset]} ({table.n_requests} requests)", ""]
         header = ["rank", "entry", f"{COLUMNS[0].label} \u2193", "gap to leader \u2193", "p", "significant"]
-        header += [f"{c.label} {_ARROW[c.direction]}" for c in COLUMNS[1:]]
+        header += [f"{c.label} {ARROW[c.direction]}" for c in COLUMNS[1:]]
         lines += ["| " + " | ".join(markdown_text(h) for h in header) + " |", "|" + "---|" * len(header)]
         for row in table.rows:
             v = row.versus_leader
-            cells = [str(row.rank), markdown_text(names[row.entry_id]), markdown_text(_interval(row.cells[COLUMNS[0].key]))]
-            cells += ([markdown_text(_interval(Estimate(v.difference, v.low, v.high))), fmt(v.p_value),
+            cells = [str(row.rank), markdown_text(names[row.entry_id]), markdown_text(interval_text(row.cells[COLUMNS[0].key]))]
+            cells += ([markdown_text(interval_text(Estimate(v.difference, v.low, v.high))), fmt(v.p_value),
                        "yes" if v.significant else "no"] if v else ["leader", "", ""])
-            cells += [markdown_text(_interval(row.cells[c.key])) for c in COLUMNS[1:]]
+            cells += [markdown_text(interval_text(row.cells[c.key])) for c in COLUMNS[1:]]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     if board.rejected:
@@ -123,70 +112,6 @@ def render_markdown(board: Leaderboard) -> str:
         values = " | ".join(published_text(getattr(r, k)) for k, _ in PUBLISHED_COLUMNS)
         lines.append(f"| {markdown_text(r.name)} | {values} | {markdown_text(r.source)} |")
     return "\n".join(lines) + "\n"
-
-
-def _stacked(e: Estimate) -> Text:
-    """The value over its interval: two lines, so that four columns and a name fit 100 characters."""
-    return Text(fmt(e.value) if not math.isfinite(e.low) else f"{fmt(e.value)}\n[{fmt(e.low)}, {fmt(e.high)}]")
-
-
-def rich_tables(board: Leaderboard, wide: bool = False) -> list[Table]:
-    """The three ranked tables and the published table as rich tables; names are plain ``Text``.
-
-    Args:
-        board: the leaderboard.
-        wide: every column, the gap to the leader and its significance, each cell on one line (as the CSV
-            and Markdown files); otherwise the compact tables: rank, entry and the four columns of
-            ``COMPACT_COLUMNS``, each value over its 95% interval: 67 characters and the longest name.
-
-    No column folds or cuts its cells (``no_wrap``): print a table no narrower than its measured width,
-    even past the terminal's, to keep every name and number whole.
-    """
-    names = {e.entry_id: e.name for e in board.entries}
-    tables = []
-    for subset, t in board.tables.items():
-        table = Table(title=f"{SUBSET_LABELS[subset]} ({t.n_requests} requests)", **_STYLE)
-        table.add_column("#", justify="right", no_wrap=True)
-        table.add_column("entry", no_wrap=True)
-        columns = COLUMNS if wide else COMPACT_COLUMNS
-        table.add_column(Text(f"{columns[0].label} \u2193"), justify="right", no_wrap=True)
-        if wide:
-            table.add_column(Text("gap to leader \u2193"), justify="right", no_wrap=True)
-            table.add_column("sig.", justify="center", no_wrap=True)
-        for c in columns[1:]:
-            table.add_column(Text(f"{c.label} {_ARROW[c.direction]}"), justify="right", no_wrap=True)
-        cell = (lambda e: Text(_interval(e))) if wide else _stacked
-        for row in t.rows:
-            v = row.versus_leader
-            cells = [Text(str(row.rank)), Text(names[row.entry_id]), cell(row.cells[columns[0].key])]
-            if wide:
-                cells += ([Text(_interval(Estimate(v.difference, v.low, v.high))),
-                           Text("yes" if v.significant else "no")] if v else [Text("leader"), Text("")])
-            cells += [cell(row.cells[c.key]) for c in columns[1:]]
-            table.add_row(*cells)
-        tables.append(table)
-    published = Table(title="Reported on the real Shifts evaluation set: NOT comparable", caption=PUBLISHED_CAVEAT,
-                      caption_justify="left", **_STYLE)
-    published.add_column("team / method", no_wrap=True)
-    for _, label in PUBLISHED_COLUMNS:
-        published.add_column(Text(f"{label} \u2193"), justify="right", no_wrap=True)
-    for r in PUBLISHED_RESULTS:
-        published.add_row(Text(r.name), *(Text(published_text(getattr(r, k))) for k, _ in PUBLISHED_COLUMNS))
-    tables.append(published)
-    return tables
-
-
-def rejected_lines(board: Leaderboard) -> list[str]:
-    """The rejected submissions as plain lines: a heading, then per entry its id and first reason, and
-    its further reasons indented; empty when none was rejected. Control characters are replaced."""
-    if not board.rejected:
-        return []
-    total = len(board.entries) + len(board.rejected)
-    lines = [f"rejected, not ranked ({len(board.rejected)} of {total} submissions):"]
-    for r in board.rejected:
-        lines.append(f"  {clean_text(r.entry_id)}: {clean_text(r.reasons[0], 1000)}")
-        lines += [f"    {clean_text(x, 1000)}" for x in r.reasons[1:]]
-    return lines
 
 
 def _write_all(texts: dict[str, tuple[Path, str]]) -> dict[str, Path]:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from benchmark.io import atomic_write_text
 from benchmark.provenance import provenance
-from benchmark.world.ladder import LADDER_DIR, LADDER_FILE, LADDER_SCHEMA_VERSION, LEVELS
+from benchmark.world.ladder import EVALUATION_FOLDER, LADDER_DIR, LADDER_FILE, LEVELS, ladder_document
 from benchmark.world.presets import DATA_VERSION, SPLITS, Preset
 from benchmark.world.runs import RunSpec, read_index
 from benchmark.world.sumo_tools import sumo_version
@@ -80,12 +80,10 @@ def assemble_ladder(root: Path, staging: Path, p: Preset, specs: list[RunSpec]) 
     for lv in LEVELS:
         level_root = root / LADDER_DIR / lv.folder
         counts[lv.folder] = assemble_folder(staging, [s for s in specs if s.split == lv.split],
-                                            level_root / "evaluation_pb", level_root / "evaluation_tags.txt",
+                                            level_root / f"{EVALUATION_FOLDER}_pb",
+                                            level_root / f"{EVALUATION_FOLDER}_tags.txt",
                                             p.shard_size)
-    levels = [{"level": lv.level, "name": lv.name, "folder": lv.folder, "description": lv.description}
-              for lv in LEVELS]
-    atomic_write_text(root / LADDER_DIR / LADDER_FILE,
-                      json.dumps({"schema_version": LADDER_SCHEMA_VERSION, "levels": levels}, indent=1) + "\n")
+    atomic_write_text(root / LADDER_DIR / LADDER_FILE, ladder_document(LEVELS))
     return counts
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from benchmark.cli import main
 from synthetic_submissions import synthetic_arrays
-from benchmark.leaderboard.columns import COLUMNS, COMPACT_COLUMNS
+from benchmark.leaderboard.columns import COLUMNS, HEADLINE_COLUMNS
 from benchmark.report.display import fmt
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -89,7 +89,7 @@ def test_piped_leaderboard_fits_100_columns_with_names_and_numbers_whole(files):
         block = tables[label]
         for entry_id, cells in _cells(record, subset).items():
             (row,) = [i for i, line in enumerate(block) if f" {names[entry_id]} " in f"{line} "]
-            for column in COMPACT_COLUMNS:  # the value on the name's line, its interval on the next
+            for column in HEADLINE_COLUMNS:  # the value on the name's line, its interval on the next
                 value, interval = _shown(cells[column.key])
                 assert f" {value}" in block[row], (column.key, value, block[row])
                 assert interval is None or interval in block[row + 1], (column.key, interval, block[row + 1])

@@ -71,16 +71,15 @@ def test_damaged_cache_entry_is_scored_again(benchmark_files, tmp_path, counted)
     assert len(counted) == 2
 
 
-def test_cached_replicates_are_kept_and_an_entry_without_them_gives_the_same_board(benchmark_files, tmp_path,
-                                                                                    counted):
+def test_cached_replicates_are_kept_and_an_entry_that_lost_them_is_scored_again(benchmark_files, tmp_path, counted):
     gt_path, folder = benchmark_files({"a.npz": (0.2, {}), "b.npz": (1.0, {})})
     first = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
     kept = sorted((tmp_path / "cache").glob("*/replicates.npz"))
     assert len(kept) == 2
-    kept[0].unlink()  # as a cache entry written before replicates were kept
+    kept[0].unlink()  # a damaged entry: the paired comparisons need its replicates
     second = leaderboard([folder], ground_truth=gt_path, config=CONFIG, cache_dir=tmp_path / "cache", workers=1)
-    assert len(counted) == 2
-    assert sorted(e.replicates is None for e in second.entries) == [False, True]
+    assert len(counted) == 3
+    assert all(e.replicates is not None for e in second.entries)
     assert second.to_json_dict()["tables"] == first.to_json_dict()["tables"]
 
 

@@ -18,7 +18,10 @@ from benchmark.data.ground_truth import ground_truth_for
 from synthetic_scenes import random_scene
 from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.formats import save_submission
-from benchmark.ladder import LADDER_COLUMNS, read_ladder, score_ladder
+from benchmark.leaderboard import LeaderboardConfig
+from benchmark.leaderboard.columns import HEADLINE_COLUMNS
+from benchmark.leaderboard.ladder import score_ladder
+from benchmark.world.ladder import read_ladder
 from benchmark.report.ladder import ladder_figure, ladder_section, ladder_table, render_ladder_csv, render_ladder_json
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -65,7 +68,8 @@ def ladder_files(tmp_path: Path):
 @pytest.fixture
 def scored(ladder_files):
     ladder, submissions, truths = ladder_files
-    return score_ladder(ladder, submissions, n_resamples=40, seed=1, ground_truths=truths)
+    return score_ladder(ladder, submissions, config=LeaderboardConfig(n_resamples=40, seed=1), ground_truths=truths,
+                        cache_dir=None)
 
 
 def test_read_ladder_sorts_levels_and_resolves_folders(tmp_path):
@@ -79,7 +83,7 @@ def test_read_ladder_sorts_levels_and_resolves_folders(tmp_path):
 def test_every_metric_grows_with_severity_for_every_entry(scored):
     assert [e.entry_id for e in scored.entries] == ["good", "poor"]  # the leaderboard's order on level 0
     assert [e.name for e in scored.entries] == ["GOOD", "POOR"]
-    for column in LADDER_COLUMNS:
+    for column in HEADLINE_COLUMNS:
         table = ladder_table(scored, column.key)
         assert list(table.columns) == [0, 1, 2] and list(table.index) == ["good", "poor"]
         assert (np.diff(table.to_numpy(), axis=1) > 0).all(), (column.key, table)
@@ -99,7 +103,8 @@ def test_intervals_hold_the_estimate_and_are_recorded_with_the_seed(scored):
 
 def test_same_seed_same_intervals(ladder_files, scored):
     ladder, submissions, truths = ladder_files
-    again = score_ladder(ladder, submissions, n_resamples=40, seed=1, ground_truths=truths)
+    again = score_ladder(ladder, submissions, config=LeaderboardConfig(n_resamples=40, seed=1), ground_truths=truths,
+                        cache_dir=None)
     assert [s.cells for s in again.scores] == [s.cells for s in scored.scores]
 
 
@@ -146,7 +151,8 @@ def test_missing_entry_level_files_are_each_named(ladder_files):
     (submissions / "2-severe" / "poor.npz").unlink()
     (submissions / "3-extra").mkdir()
     with pytest.raises(InvalidInputError) as caught:
-        score_ladder(ladder, submissions, n_resamples=0, ground_truths=truths)
+        score_ladder(ladder, submissions, config=LeaderboardConfig(n_resamples=0), ground_truths=truths,
+                     cache_dir=None)
     lines = str(caught.value).splitlines()
     assert len(lines) == 4 and "3 problem(s)" in lines[0]
     assert any(f"entry 'good' has no submission on level 1 ('mild'): expected {submissions / '1-mild' / 'good'}.npz"
@@ -160,7 +166,8 @@ def test_a_submission_for_another_level_is_reported_with_its_file(ladder_files):
     wrong = noisy_submission(truths["2-severe"], 0.3, seed=0)
     save_submission(replace(wrong, scene_id=np.char.add("x-", wrong.scene_id)), submissions / "2-severe" / "good.npz")
     with pytest.raises(InvalidInputError, match=r"2-severe/good\.npz: .*") as caught:
-        score_ladder(ladder, submissions, n_resamples=0, ground_truths=truths)
+        score_ladder(ladder, submissions, config=LeaderboardConfig(n_resamples=0), ground_truths=truths,
+                     cache_dir=None)
     assert "poor.npz" not in str(caught.value)
 
 
@@ -169,8 +176,8 @@ def test_figure_and_section_show_every_level_and_entry(scored):
     assert png.startswith(b"\x89PNG") and len(png) > 5000
     section = ladder_section(scored)
     assert section.startswith('<h2 id="ladder">Shift-severity ladder</h2>')
-    assert section.count("data:image/png;base64,") == len(LADDER_COLUMNS)
-    assert "another city at night" in section and section.count('<tr data-entry="good">') == len(LADDER_COLUMNS)
+    assert section.count("data:image/png;base64,") == len(HEADLINE_COLUMNS)
+    assert "another city at night" in section and section.count('<tr data-entry="good">') == len(HEADLINE_COLUMNS)
     rows = render_ladder_csv(scored).splitlines()
     assert len(rows) == 1 + 6 and rows[0].startswith("entry_id,name,level,level_name,folder,n_requests")
 

@@ -15,7 +15,8 @@ import benchmark.report.writers as writers
 from benchmark.report.html import render_html
 from benchmark.leaderboard import LeaderboardConfig, leaderboard
 from benchmark.text import clean_text
-from benchmark.report.writers import render_csv, render_markdown, rich_tables, write_report
+from benchmark.report.terminal import rich_tables
+from benchmark.report.writers import render_csv, render_markdown, write_report
 
 SCRIPT = "<script>alert(1)</script>"
 FILE_NAME = "<b onmouseover=alert(5)>x.npz"  # a file name cannot hold "/"

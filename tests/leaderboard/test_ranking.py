@@ -93,48 +93,44 @@ def test_collect_reports_missing_and_empty(tmp_path):
         collect_submissions([tmp_path])
 
 
-def test_paired_tests_equal_the_direct_paired_bootstrap_of_each_pair(ranked):
-    from benchmark.leaderboard.cells import paired_rank_test
-    from benchmark.leaderboard.ranking import subset_mask
+def _direct_paired_test(board, leader_id: str, entry_id: str, subset: str):
+    """The paired scene bootstrap of R-AUC cNLL of two entries, drawn afresh from their per-request tables."""
+    from benchmark.metrics import paired_bootstrap
+    from benchmark.results import subset_masks
 
+    a, b = board.entry(entry_id).result.per_request, board.entry(leader_id).result.per_request
+    rows = subset_masks(a["is_ood"].to_numpy(bool))[subset]
+    scenes = a.index.get_level_values("scene_id").to_numpy()[rows]
+    return paired_bootstrap(a["cnll"].to_numpy()[rows], b["cnll"].to_numpy()[rows], scenes, statistic="r_auc",
+                            uncertainty_a=a["uncertainty"].to_numpy()[rows],
+                            uncertainty_b=b["uncertainty"].to_numpy()[rows], n_resamples=CONFIG.n_resamples,
+                            seed=CONFIG.seed)
+
+
+def test_paired_tests_equal_the_direct_paired_bootstrap_of_each_pair(ranked):
     for subset, table in ranked.tables.items():
-        leader = ranked.entry(table.rows[0].entry_id)
         for row in table.rows[1:]:
-            entry = ranked.entry(row.entry_id)
-            direct = paired_rank_test(leader, entry, subset_mask(entry, subset), CONFIG)
+            direct = _direct_paired_test(ranked, table.rows[0].entry_id, row.entry_id, subset)
             got = row.versus_leader
             assert (got.difference, got.low, got.high, got.p_value) == (
-                direct.difference, direct.low, direct.high, direct.p_value), (subset, row.entry_id)
+                direct.difference, direct.interval.low, direct.interval.high, direct.p_value), (subset, row.entry_id)
 
 
-def test_cells_read_from_the_evaluation_equal_cells_scored_again(ranked):
-    from dataclasses import asdict, replace
-
-    from benchmark.leaderboard import rank_entries
-    from benchmark.leaderboard.cells import estimate_cells
-    from benchmark.leaderboard.intervals import f_auc_interval, ood_roc_auc_interval
-
-    assert all(e.replicates is not None for e in ranked.entries)  # read, not scored
-    scored = rank_entries([replace(e, replicates=None) for e in ranked.entries], CONFIG, workers=1)
-    np.testing.assert_equal({s: asdict(t) for s, t in scored.items()},  # NaN equals NaN here
-                            {s: asdict(t) for s, t in ranked.tables.items()})
-    entry = ranked.entries[1]
-    table = entry.per_request
-    cells, _ = estimate_cells(replace(entry, replicates=None), "full", np.ones(len(table), bool), CONFIG)
-    scenes, u = table["scene_id"].to_numpy(), table["uncertainty"].to_numpy(np.float64)
-    f1 = f_auc_interval(table["weighted_ade"].to_numpy(np.float64), u, scenes, n_resamples=200, seed=0)
-    ood = ood_roc_auc_interval(u, table["is_ood"].to_numpy(bool), scenes, n_resamples=200, seed=0)
-    assert (cells["f1_auc_weighted_ade"].low, cells["f1_auc_weighted_ade"].high) == (f1.low, f1.high)
-    assert (cells["ood_roc_auc"].low, cells["ood_roc_auc"].high) == (ood.low, ood.high)
+def test_cells_are_the_evaluation_figures(ranked):
+    entry = ranked.entry("b_middle.npz")
+    row = next(r for r in ranked.tables["shifted"].rows if r.entry_id == "b_middle.npz")
+    summary = entry.result.subsets["shifted"].metrics
+    assert (row.cells["cnll"].value, row.cells["cnll"].low) == (summary["cnll"].mean, summary["cnll"].ci95.low)
+    assert row.cells["r_auc_cnll"].high == summary["cnll"].r_auc_ci95.high
+    f1 = summary["weighted_ade"]
+    assert (row.cells["f1_auc_weighted_ade"].value, row.cells["f1_auc_weighted_ade"].low) == (f1.f_auc,
+                                                                                              f1.f_auc_ci95.low)
 
 
-def test_scenes_out_of_sorted_order_read_from_the_evaluation_equal_the_direct_tests(tmp_path):
-    from dataclasses import asdict, replace
+def test_scenes_out_of_sorted_order_give_the_direct_paired_tests(tmp_path):
+    from dataclasses import replace
 
     from benchmark.formats import save_ground_truth
-    from benchmark.leaderboard import rank_entries
-    from benchmark.leaderboard.cells import paired_rank_test
-    from benchmark.leaderboard.ranking import subset_mask
 
     gt = make_ground_truth()
     order = np.argsort(-np.arange(gt.n) // 4, kind="stable")  # scenes in reverse order
@@ -145,16 +141,11 @@ def test_scenes_out_of_sorted_order_read_from_the_evaluation_equal_the_direct_te
         save_submission(noisy_submission(gt, noise, seed=30 + i), tmp_path / f"s{i}.npz")
     board = leaderboard([tmp_path / "s0.npz", tmp_path / "s1.npz"], ground_truth=tmp_path / "gt.npz", config=CONFIG,
                         cache_dir=None, workers=1)
-    # one scene coding: the evaluation's intervals and replicates are the leaderboard's, whatever the row order
-    scored = rank_entries([replace(e, replicates=None) for e in board.entries], CONFIG, workers=1)
-    np.testing.assert_equal({s: asdict(t) for s, t in scored.items()}, {s: asdict(t) for s, t in board.tables.items()})
-    for subset, table in board.tables.items():
-        leader, row = board.entry(table.rows[0].entry_id), table.rows[1]
-        entry = board.entry(row.entry_id)
-        direct = paired_rank_test(leader, entry, subset_mask(entry, subset), CONFIG)
-        got = row.versus_leader
+    for subset, table in board.tables.items():  # one scene coding: the evaluations' replicates are the direct ones
+        direct = _direct_paired_test(board, table.rows[0].entry_id, table.rows[1].entry_id, subset)
+        got = table.rows[1].versus_leader
         assert (got.difference, got.low, got.high, got.p_value) == (
-            direct.difference, direct.low, direct.high, direct.p_value), subset
+            direct.difference, direct.interval.low, direct.interval.high, direct.p_value), subset
 
 
 def test_ground_truth_without_shifted_requests_ranks_and_reports(tmp_path):

@@ -15,7 +15,8 @@ import pytest
 
 from benchmark.leaderboard import LeaderboardConfig, RejectedSubmissionsError, leaderboard
 from benchmark.report.html import render_html
-from benchmark.report.writers import rejected_lines, render_csv, render_json, render_markdown, write_tables
+from benchmark.report.terminal import rejected_lines
+from benchmark.report.writers import render_csv, render_json, render_markdown, write_tables
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = LeaderboardConfig(n_resamples=30)
