@@ -61,8 +61,9 @@ def main() -> None:
                 times[tree, "filled"].append(run_report(tree, args.ground_truth, Path(tmp)))
     for (tree, kind), runs in times.items():
         wall, cpu = zip(*runs)
-        print(f"{tree}: bench report, {kind} cache: median {statistics.median(wall):.2f} s wall, "
-              f"{statistics.median(cpu):.2f} s CPU (wall of each run: {', '.join(f'{t:.2f}' for t in wall)})")
+        print(f"{tree}: bench report, {kind} cache: wall median {statistics.median(wall):.2f} s, best "
+              f"{min(wall):.2f} s; CPU median {statistics.median(cpu):.2f} s, best {min(cpu):.2f} s "
+              f"(wall of each run: {', '.join(f'{t:.2f}' for t in wall)})")
 
 
 if __name__ == "__main__":
