@@ -10,7 +10,7 @@ from scipy.stats import spearmanr
 from benchmark import metrics
 from benchmark.evaluate import SUBSETS, evaluate
 from benchmark.formats import ground_truth_from_arrays, validate_submission
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 from benchmark.subset_figures import set_metric_names
 
 FAST = {"n_resamples": 20}

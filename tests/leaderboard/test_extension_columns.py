@@ -11,10 +11,11 @@ import pytest
 from rich.console import Console
 
 from benchmark.leaderboard import LeaderboardConfig, leaderboard
-from benchmark.leaderboard.columns import COLUMNS_BY_KEY, COMPACT_COLUMNS, RANK_ORDER
+from benchmark.leaderboard.columns import COLUMNS_BY_KEY, HEADLINE_COLUMNS, RANK_ORDER
 from benchmark.report.html import render_html
 from benchmark.report.text import markdown_text
-from benchmark.report.writers import render_csv, render_markdown, rich_tables
+from benchmark.report.terminal import rich_tables
+from benchmark.report.writers import render_csv, render_markdown
 
 NEW = ("waymo_miss_rate_5s", "waymo_map_5s", "waymo_soft_map_5s", "energy_score", "mode_brier", "mode_ece",
        "spearman_u_cnll", "ood_pr_auc")
@@ -60,7 +61,7 @@ def test_the_new_columns_hold_the_evaluations_figures(board):
 
 
 def test_compact_table_and_ranking_keys_are_unchanged(board):
-    assert [c.key for c in COMPACT_COLUMNS] == ["r_auc_cnll", "cnll", "min_ade", "min_fde"]
+    assert [c.key for c in HEADLINE_COLUMNS] == ["r_auc_cnll", "cnll", "min_ade", "min_fde"]
     assert RANK_ORDER == ("r_auc_cnll", "cnll", "min_ade")
     console = Console(width=100, record=True)
     for table in rich_tables(board):
