@@ -2,6 +2,8 @@
 
 import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -11,7 +13,7 @@ from benchmark import metrics
 from benchmark.errors import BenchmarkError, InvalidInputError
 from benchmark.evaluate import CORE_METRICS, SUBSETS, evaluate, evaluate_files
 from benchmark.formats import convert, ground_truth_from_arrays, save_ground_truth, save_submission, validate_submission
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 
 FAST = {"n_resamples": 50}
 
@@ -149,9 +151,15 @@ class TestIntervals:
         assert m.ci95 is None and m.r_auc_ci95 is None and m.mean is not None
 
 
-def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
-    from benchmark.leaderboard.intervals import f_auc_interval, ood_roc_auc_interval
+def _explicit_resamples(groups, n_resamples, seed):
+    """Index arrays of each scene resample: every request of a drawn scene, once per draw, in input order."""
+    codes, n_scenes = metrics.scene_codes(groups)
+    for counts in metrics.iter_resample_counts(n_scenes, n_resamples, np.random.default_rng(seed)):
+        for row in counts:
+            yield np.repeat(np.arange(len(codes)), row[codes])
 
+
+def test_f_beta_and_ood_intervals_against_the_resamples_built_out():
     sub, gt = make(n=400, seed=3)
     plain = evaluate(sub, gt, **FAST).to_json_dict()
     assert "f_auc_ci95" not in plain["subsets"]["full"]["metrics"]["min_ade"]
@@ -159,12 +167,16 @@ def test_f_beta_and_ood_intervals_are_those_of_the_evaluations_resamples():
     result = evaluate(sub, gt, f_auc_intervals=("min_ade",), ood_interval=True, f_threshold=2.0, **FAST)
     doc = result.to_json_dict()
     table = result.per_request
-    scenes = table.index.get_level_values("scene_id").to_numpy()  # coded sorted, by evaluate and the intervals
-    u = table["uncertainty"].to_numpy()
-    f1 = f_auc_interval(table["min_ade"].to_numpy(), u, scenes, threshold=2.0, n_resamples=50, seed=0)
-    ood = ood_roc_auc_interval(u, table["is_ood"].to_numpy(), scenes, n_resamples=50, seed=0)
-    assert doc["subsets"]["full"]["metrics"]["min_ade"]["f_auc_ci95"] == {"low": f1.low, "high": f1.high}
-    assert doc["subsets"]["full"]["ood_roc_auc_ci95"] == {"low": ood.low, "high": ood.high}
+    scenes = table.index.get_level_values("scene_id").to_numpy()
+    errors, u, is_ood = table["min_ade"].to_numpy(), table["uncertainty"].to_numpy(), table["is_ood"].to_numpy()
+    resamples = list(_explicit_resamples(scenes, FAST["n_resamples"], 0))
+    f1 = np.quantile([metrics.f_beta_retention(errors[i], u[i], threshold=2.0).f_auc for i in resamples],
+                     [0.025, 0.975])
+    ood = np.quantile([metrics.ood_roc_auc(u[i], is_ood[i]) for i in resamples], [0.025, 0.975])
+    got = doc["subsets"]["full"]["metrics"]["min_ade"]["f_auc_ci95"]
+    assert (got["low"], got["high"]) == pytest.approx(tuple(f1), abs=1e-8)
+    got = doc["subsets"]["full"]["ood_roc_auc_ci95"]
+    assert (got["low"], got["high"]) == pytest.approx(tuple(ood), abs=1e-12)
     assert doc["subsets"]["shifted"]["ood_roc_auc_ci95"] is None
     assert doc["subsets"]["full"]["metrics"]["cnll"]["mean"] == plain["subsets"]["full"]["metrics"]["cnll"]["mean"]
     with pytest.raises(BenchmarkError, match="f_auc_intervals names 'cnll', which is not in f_metrics"):
@@ -260,12 +272,14 @@ def test_evaluate_from_python_without_torch():
         "import sys, benchmark\n"
         "from benchmark.evaluate import evaluate\n"
         "from benchmark.formats import validate_submission, ground_truth_from_arrays\n"
-        "from benchmark.formats.synthetic import synthetic_arrays\n"
+        "from synthetic_submissions import synthetic_arrays\n"
         "s, g = synthetic_arrays(24, 2)\n"
         "r = evaluate(validate_submission(s).raise_if_invalid(), ground_truth_from_arrays(g), n_resamples=5)\n"
         "print(r.subsets['full'].n, benchmark.evaluate.evaluate is evaluate, 'torch' in sys.modules)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    tests = str(Path(__file__).parent)  # where synthetic_submissions lives
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert out.stdout.split() == ["24", "True", "False"]
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 from benchmark.optional import EXTRAS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,7 +31,7 @@ SITECUSTOMIZE = f"import sys\nfor name in {OPTIONAL!r}:\n    sys.modules[name] =
 def base(tmp_path_factory):
     """A folder with a ground truth, submissions, a small dataset, and a run of ``bench`` without the extras."""
     from benchmark.data import write_dataset_split
-    from benchmark.data.synthetic import random_scene
+    from synthetic_scenes import random_scene
 
     d = tmp_path_factory.mktemp("base")
     (d / "site").mkdir()
@@ -177,13 +177,14 @@ def test_the_speed_scripts_run_on_the_all_install():
 
     installed = distributions(project["dependencies"] + extras["all"])
     import_names = {d: d for d in installed} | {m: d for modules in EXTRAS.values() for m, d in modules}
+    fixtures = {p.stem for p in (ROOT / "tests").glob("*.py")}  # the test fixtures the scripts put on their path
     missing = []
     for path in sorted((ROOT / "benchmarks").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
             for top in {n.split(".")[0] for n in names}:
-                if top and top not in sys.stdlib_module_names and top not in ("benchmark", "baselines") \
+                if top and top not in sys.stdlib_module_names and top not in ("benchmark", "baselines", *fixtures) \
                         and import_names.get(top) not in installed:
                     missing.append(f"{path.name}: {top}")
     assert missing == []

@@ -28,7 +28,7 @@ import pytest
 
 from benchmark.cli import main
 from benchmark.formats import load_ground_truth, load_submission
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 
 ROOT = Path(__file__).resolve().parents[2]
 NON_ASCII = "dossier é ü/résultat ü"

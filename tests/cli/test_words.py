@@ -12,7 +12,7 @@ import pytest
 from benchmark.cli import main
 from benchmark.cli.common import Output, check_outputs
 from benchmark.errors import BenchmarkError
-from benchmark.formats.synthetic import synthetic_arrays
+from synthetic_submissions import synthetic_arrays
 
 
 def bench(capsys, monkeypatch, *args) -> tuple[int, str, str]:
