@@ -66,6 +66,8 @@ def reproduce(
     progress: bool = True,
     on_entry: Callable[[ReferenceEntry, object], None] | None = None,
     ladder: bool = False,
+    retrain: bool = False,
+    raster_cache: str | os.PathLike[str] | None = None,
 ) -> ReproduceResult:
     """Simulate the benchmark, run every reference baseline on it, rank them and write the report.
 
@@ -84,6 +86,9 @@ def reproduce(
         ladder: also simulate the shift-severity ladder (first use), predict every entry on each of
             its levels (``<submissions_dir>/ladder/<level>/<file_stem>.npz``) and add the ladder to
             the report.
+        retrain: train even where the shipped reference weights are the run's (see
+            :mod:`baselines.reference_weights`); by default they are used instead of training.
+        raster_cache: a folder of lossless raster caches for training and prediction (:func:`baselines.run.open_split`).
     """
     from baselines.registry import get_baseline
     from baselines.run import run_baseline
@@ -103,7 +108,8 @@ def reproduce(
         log.info("running %s -> %s", entry.baseline, out)
         result = run_baseline(entry.baseline, baseline_preset, data_dir=data_dir,
                               epochs=epochs if spec.trains else None, device=device, out=out, seed=seed,
-                              runs_dir=runs_dir, team=entry.team, progress=progress)
+                              runs_dir=runs_dir, team=entry.team, progress=progress, reference=not retrain,
+                              raster_cache=raster_cache)
         if on_entry is not None:
             on_entry(entry, result)
         paths.append(out)

@@ -20,6 +20,7 @@ import torch
 
 from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, score_split, summary_metrics
 from baselines.prediction import Predictor
+from baselines.reference_weights import ReferenceWeights, content_digest, find_reference, read_reference
 from baselines.registry import BaselineSpec, config_from_dict, config_to_dict, get_baseline
 from baselines.checkpoint import load_checkpoint
 from baselines.distributed import check_device, init_distributed, shutdown_distributed
@@ -86,6 +87,8 @@ class TrainedBaseline:
         reused: every member came from a finished checkpoint; nothing was trained now.
         history: per member, its epoch records.
         best_epochs: per member, the 1-based epoch its ``best.pt`` (the loaded weights) holds.
+        reference: the shipped reference weights the members came from (:mod:`baselines.reference_weights`),
+            or None when they were trained (or reused) in ``run_dir``.
     """
 
     spec: BaselineSpec
@@ -98,6 +101,7 @@ class TrainedBaseline:
     reused: bool = False
     history: list[list[EpochRecord]] = field(default_factory=list)
     best_epochs: list[int] = field(default_factory=list)
+    reference: Path | None = None
 
     def predictor(self, device: str | torch.device = "cpu") -> Predictor:
         """The predictor of the trained members (RIP when there are several)."""
@@ -120,8 +124,10 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
                    datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
                    seed: int = 0, runs_dir: str | os.PathLike[str] = "runs", progress: bool = False,
                    loader_workers: int | None = None,
-                   raster_cache: str | os.PathLike[str] | None = None) -> TrainedBaseline:
-    """Train every member of a baseline, or load them when a finished run with the same fingerprint exists.
+                   raster_cache: str | os.PathLike[str] | None = None, reference: bool = True) -> TrainedBaseline:
+    """Train every member of a baseline, or load them when a finished run with the same fingerprint exists,
+    or take the shipped reference weights when they are this very run's (same preset, seed, config and
+    training data, :func:`baselines.reference_weights.find_reference`).
 
     Under ``torchrun`` every rank must call this; all ranks return the trained members.
 
@@ -140,6 +146,7 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
             of the fingerprint, as the weights do not depend on it.
         raster_cache: read the rasters from lossless caches in this folder (built on first use, see
             :func:`open_split`); not part of the fingerprint either: the batches are bitwise the same.
+        reference: take matching reference weights (False: train, as ``--retrain``).
     """
     check_device(device)  # before any data is opened (first use may simulate the whole benchmark)
     spec = get_baseline(name)
@@ -148,6 +155,10 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
     if not spec.trains:
         return TrainedBaseline(spec, preset, config, seed, [spec.factory(config, seed)])
     splits = _splits(data_dir, datasets, ("train", "dev"), raster_cache=raster_cache)
+    if reference and datasets is None:
+        found = find_reference(name, preset, seed, config_to_dict(config), content_digest(splits["train"].index))
+        if found is not None:
+            return _from_reference(spec, config, found)
     ctx = init_distributed(device)
     run_info = {"baseline": name, "preset": preset, "config": config_to_dict(config), "seed": seed,
                 "data": data_fingerprint(splits["train"])}
@@ -168,6 +179,17 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
     return TrainedBaseline(spec, preset, config, seed, members, run_dir, seconds, reused, histories, best_epochs)
 
 
+def _from_reference(spec: BaselineSpec, config: Any, found: ReferenceWeights) -> TrainedBaseline:
+    """A trained baseline made of shipped reference weights."""
+    members = []
+    for m, state in enumerate(found.members):
+        model = spec.factory(config, found.seed + m)
+        model.load_state_dict(state)
+        members.append(model)
+    return TrainedBaseline(spec, found.preset, config, found.seed, members, None, found.train_seconds, True, [],
+                           list(found.best_epochs), found.path)
+
+
 def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...],
             raster: bool = True, raster_cache: Any = None) -> dict[str, Any]:
     if datasets is not None:
@@ -185,14 +207,15 @@ class RunResult:
 
     Attributes:
         trained: the trained baseline.
-        dev, eval: predictions of the dev and eval splits.
+        dev, eval: predictions of the dev and eval splits (of a folder without a train split: of its
+            ``development`` and ``evaluation`` folders whole, None where it has no such folder).
         dev_result, eval_result: their scores by :func:`benchmark.evaluate.evaluate` (None without ground truth).
         submission_path: the eval submission written, or None.
     """
 
     trained: TrainedBaseline
-    dev: SplitPrediction
-    eval: SplitPrediction
+    dev: SplitPrediction | None
+    eval: SplitPrediction | None
     dev_result: EvaluationResult | None
     eval_result: EvaluationResult | None
     submission_path: Path | None
@@ -208,8 +231,12 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
                  out: str | os.PathLike[str] | None = None, pb: bool = False, seed: int = 0,
                  runs_dir: str | os.PathLike[str] = "runs", team: str = "shifts-bench",
                  batch_size: int = 256, progress: bool = False, loader_workers: int | None = None,
-                 raster_cache: str | os.PathLike[str] | None = None) -> RunResult | None:
+                 raster_cache: str | os.PathLike[str] | None = None, reference: bool = True) -> RunResult | None:
     """Train or reuse a baseline, predict dev and eval, write the eval submission, score both.
+
+    A dataset folder without a train split (a shift-severity ladder level, a challenge's public copy)
+    is predicted with the preset's reference weights (:mod:`baselines.reference_weights`), trained on
+    the default benchmark: its ``development`` and ``evaluation`` folders, each whole.
 
     Args:
         out: submission path (``.npz``); None writes nothing. ``pb`` also writes the Shifts protobuf
@@ -217,7 +244,11 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
         team: the submission's ``team`` metadata.
         loader_workers: DataLoader workers per rank in training, and of the dev and eval predictions.
         raster_cache: as :func:`train_baseline`, for training and for the dev and eval predictions.
+        reference: take matching reference weights instead of training (False: ``--retrain``).
         Others: as :func:`train_baseline`; ``datasets`` must then also hold ``"eval"``.
+
+    Raises:
+        BenchmarkError: a folder without a train split and no reference weights of the preset to predict it with.
 
     Returns:
         The result on rank 0; None on the other ranks of a torchrun job. Under torchrun the process
@@ -227,24 +258,70 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     resolve_config(get_baseline(name), preset, epochs)  # unknown names and presets fail before any work
     if datasets is None and data_dir is None:
         data_dir = default_data_dir()
-    trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
-                             seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers,
-                             raster_cache=raster_cache)
+    names = ("dev", "eval")
+    if datasets is None and not _has_train_split(data_dir):
+        trained, names = _reference_only(name, preset, epochs, seed, data_dir), _present(data_dir)
+    else:
+        trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
+                                 seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers,
+                                 raster_cache=raster_cache, reference=reference)
     if shutdown_distributed() != 0:  # training was the distributed part; rank 0 predicts alone
         return None
-    splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster, raster_cache=raster_cache)
+    splits = _splits(data_dir, datasets, tuple(n for n in names if n is not None), raster=trained.spec.needs_raster,
+                     raster_cache=raster_cache)
     predictor = trained.predictor(device)
     metadata = {"team": team, "method": name, "preset": trained.preset, "seed": seed,
                 "training_seconds": round(trained.train_seconds, 3), "package_version": package_version(),
                 "description": trained.spec.description, "config": config_to_dict(trained.config)}
+    if trained.reference is not None:
+        metadata["reference_weights"] = trained.reference.name
     workers = loader_workers or 0
-    dev = predict_dataset(predictor, splits["dev"], batch_size=batch_size, num_workers=workers, metadata=metadata)
-    ev = predict_dataset(predictor, splits["eval"], batch_size=batch_size, num_workers=workers, metadata=metadata)
+    dev_name, eval_name = names
+    dev = ev = None
+    if dev_name is not None:
+        dev = predict_dataset(predictor, splits[dev_name], batch_size=batch_size, num_workers=workers, metadata=metadata)
+    if eval_name is not None:
+        ev = predict_dataset(predictor, splits[eval_name], batch_size=batch_size, num_workers=workers, metadata=metadata)
     path = None
-    if out is not None:
+    if out is not None and ev is not None:
         path = write_submission(ev, out, pb=pb)
-    return RunResult(trained, dev, ev, score_split(dev), _score(ev, data_dir if datasets is None else None, "eval"),
-                     path)
+    folder = data_dir if datasets is None else None
+    dev_result = None if dev is None else score_split(dev) if dev_name == "dev" else _score(dev, folder, dev_name)
+    return RunResult(trained, dev, ev, dev_result, None if ev is None else _score(ev, folder, eval_name), path)
+
+
+def _has_train_split(data_dir: Any) -> bool:
+    """Whether a folder has a train split (a missing folder is left to the split reader to name)."""
+    from benchmark.data.folders import folder_names
+
+    return not Path(data_dir).is_dir() or "train" in folder_names(data_dir)
+
+
+def _present(data_dir: Any) -> tuple[str | None, str | None]:
+    """The folders a folder without a train split is predicted on: development and evaluation, whole."""
+    from benchmark.data.folders import folder_names
+
+    found = folder_names(data_dir)
+    if not {"development", "evaluation"} & set(found):
+        raise BenchmarkError(f"{data_dir}: no train, development or evaluation folder (found: "
+                             f"{', '.join(found) or 'no <split>_pb folder'}); nothing to train on or predict")
+    return tuple(n if n in found else None for n in ("development", "evaluation"))  # type: ignore[return-value]
+
+
+def _reference_only(name: str, preset: str | None, epochs: int | None, seed: int, data_dir: Any) -> TrainedBaseline:
+    """The preset's reference weights, for a folder that has nothing to train on."""
+    spec = get_baseline(name)
+    preset = preset or spec.default_preset
+    config = resolve_config(spec, preset, epochs)
+    if not spec.trains:
+        return TrainedBaseline(spec, preset, config, seed, [spec.factory(config, seed)])
+    found = read_reference(name, preset)
+    if found is None or found.config != config_to_dict(config) or found.seed != seed:
+        what = ("no reference weights of this preset are shipped" if found is None else
+                "the shipped reference weights are of another config or seed (--epochs and --seed must be the preset's)")
+        raise BenchmarkError(f"{data_dir} has no train split to train {name} on, and {what}; train on a folder "
+                             f"with one and predict here with bench predict {name} --checkpoint RUN_DIR --data {data_dir}")
+    return _from_reference(spec, config, found)
 
 
 def _score(split: SplitPrediction, data_dir: Any, name: str) -> EvaluationResult | None:
@@ -312,10 +389,12 @@ def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str] | None = No
     """Inference only: predict one split with a trained checkpoint (and write its submission).
 
     A baseline that does not train (``constant_velocity``) takes no checkpoint: its ``preset`` (the
-    default when None) predicts as it is.
+    default when None) predicts as it is. A learned baseline without a checkpoint predicts with its
+    preset's shipped reference weights (:mod:`baselines.reference_weights`), on any folder.
 
     Raises:
-        BenchmarkError: a learned baseline without a checkpoint, or a checkpoint for one that does not train.
+        BenchmarkError: a learned baseline without a checkpoint and no reference weights of its preset, or
+            a checkpoint for one that does not train.
     """
     check_device(device)
     spec = get_baseline(name)
@@ -324,15 +403,22 @@ def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str] | None = No
             raise BenchmarkError(f"baseline {name!r} does not train and takes no checkpoint; leave --checkpoint out")
         trained = train_baseline(name, preset)
     elif checkpoint is None:
-        raise BenchmarkError(f"baseline {name!r} predicts from trained weights: give --checkpoint (a best.pt or a "
-                             "run folder, e.g. runs/<name>/<preset>-seed<seed>-<fingerprint>)")
+        preset = preset or spec.default_preset
+        found = read_reference(name, preset)
+        config = spec.config(preset)
+        if found is None or found.config != config_to_dict(config):
+            raise BenchmarkError(f"baseline {name!r} predicts from trained weights and no reference weights of its "
+                                 f"preset {preset!r} are shipped: give --checkpoint (a best.pt or a run folder, e.g. "
+                                 "runs/<name>/<preset>-seed<seed>-<fingerprint>)")
+        trained = _from_reference(spec, config, found)
     else:
         trained = load_trained(name, checkpoint, device)
     if dataset is None and data_dir is None:
         data_dir = default_data_dir()
     data = dataset if dataset is not None else open_split(data_dir, split, trained.spec.needs_raster)
     metadata = {"method": name, "preset": trained.preset, "seed": trained.seed, "package_version": package_version(),
-                **({"checkpoint": str(checkpoint)} if checkpoint is not None else {})}
+                **({"checkpoint": str(checkpoint)} if checkpoint is not None else {}),
+                **({"reference_weights": trained.reference.name} if trained.reference is not None else {})}
     prediction = predict_dataset(trained.predictor(device), data, batch_size=batch_size, metadata=metadata)
     path = write_submission(prediction, out, pb=pb) if out is not None else None
     return PredictResult(prediction, _score(prediction, data_dir if dataset is None else None, split), path)

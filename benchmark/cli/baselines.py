@@ -88,8 +88,11 @@ def run_baseline(
     team: Annotated[str, typer.Option("--team", help="Team name in the submission metadata.")] = "shifts-bench",
     loader_workers: LoaderWorkers = None,
     raster_cache: RasterCacheDir = None,
+    retrain: Annotated[bool, typer.Option("--retrain", help="Train even when the shipped reference weights are "
+                                          "this run's (same preset, seed, config and training data).")] = False,
 ) -> None:
-    """Train (or reuse a matching checkpoint), predict dev and eval, write the eval submission, score it."""
+    """Train (or reuse a matching checkpoint or the reference weights), predict dev and eval, write the eval
+    submission, score it. A folder without a train split is predicted with the reference weights."""
     console = _console()
     default_out = Path("submissions") / f"{name}.npz"
     out, pb_out, runs_dir = _outputs(out or default_out, default_out, pb, runs_dir)
@@ -101,18 +104,25 @@ def run_baseline(
     with resumable(RESUME_HINT):
         result = run(name, preset, data_dir=data, epochs=epochs, device=device, out=out, pb=pb, seed=seed,
                      runs_dir=runs_dir, team=team, progress=True, loader_workers=loader_workers,
-                     raster_cache=raster_cache)
+                     raster_cache=raster_cache, reference=not retrain)
     if result is None:  # the other ranks of a torchrun job: rank 0 reports
         return
     trained = result.trained
-    print_whole(console, [splits_table({"dev": result.dev_result, "eval": result.eval_result},
-                                       f"{name} ({trained.preset}, seed {trained.seed})")])
-    if trained.spec.trains:
+    shown = {"dev": result.dev_result} if result.dev is not None else {}
+    shown |= {"eval": result.eval_result} if result.eval is not None else {}
+    print_whole(console, [splits_table(shown, f"{name} ({trained.preset}, seed {trained.seed})")])
+    if trained.reference is not None:
+        console.print(f"reference weights {trained.reference} (trained {trained.train_seconds / 60:.0f} min on the "
+                      "default benchmark); --retrain to train again", markup=False, soft_wrap=True)
+    elif trained.spec.trains:
         state = "reused the finished checkpoints in" if trained.reused else "trained into"
         console.print(f"{state} {trained.run_dir} ({trained.train_seconds:.1f} s of training)")
-    written = " and ".join(str(p) for p in (result.submission_path, pb_out) if p is not None)
-    console.print(f"wrote {written} ({result.eval.submission.n} requests)")
-    _speed(console, device, result.dev, result.eval)
+    if result.submission_path is not None:
+        written = " and ".join(str(p) for p in (result.submission_path, pb_out) if p is not None)
+        console.print(f"wrote {written} ({result.eval.submission.n} requests)")
+    else:
+        console.print("no evaluation folder: no submission written")
+    _speed(console, device, *(p for p in (result.dev, result.eval) if p is not None))
 
 
 def _outputs(out: Path | None, default_out: Path | None, pb: bool, runs_dir: Path | None) -> list[Path | None]:
@@ -186,7 +196,8 @@ def predict(
     device: Device = "cpu",
     batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="Requests per forward pass.")] = 256,
 ) -> None:
-    """Inference only, with a trained checkpoint (constant_velocity needs none); prints metrics and the speed."""
+    """Inference only, with a trained checkpoint (default: the shipped reference weights; constant_velocity
+    needs none); prints metrics and the speed."""
     console = _console()
     out, pb_out, _ = _outputs(out, None, pb, None)
     _require_torch("predict")
@@ -196,7 +207,9 @@ def predict(
 
     result = predict_checkpoint(name, checkpoint, data_dir=data, split=split, out=out, pb=pb, device=device,
                                 batch_size=batch_size)
-    title = f"{name} from {checkpoint}" if checkpoint is not None else name
+    reference = result.prediction.submission.metadata.get("reference_weights")
+    title = (f"{name} from {checkpoint}" if checkpoint is not None else
+             f"{name} with its reference weights ({reference})" if reference else name)
     print_whole(console, [splits_table({split: result.result}, title)])
     if result.submission_path is not None:
         written = " and ".join(str(p) for p in (result.submission_path, pb_out) if p is not None)

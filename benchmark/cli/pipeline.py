@@ -32,6 +32,11 @@ def reproduce_command(
     seed: Annotated[int, typer.Option("--seed", help="Seed of every baseline run and of the resampling.")] = 0,
     ladder: Annotated[bool, typer.Option("--ladder", help="Also score every baseline on the shift-severity ladder.")] = False,
     wide: Annotated[bool, typer.Option("--wide", help="Print every column of the ranked tables, one line per entry.")] = False,
+    retrain: Annotated[bool, typer.Option("--retrain", help="Train the learned baselines even where the shipped "
+                                          "reference weights are their runs'.")] = False,
+    raster_cache: Annotated[Path | None, typer.Option(
+        "--raster-cache", help="Folder for lossless raster caches (drawn once, read back every epoch: about 90 kB "
+        "per request). The weights do not depend on it.")] = None,
 ) -> None:
     """Simulate the benchmark (first use), run every baseline on it, rank them and write the HTML report.
 
@@ -55,11 +60,15 @@ def reproduce_command(
     def announce(entry, result) -> None:  # noqa: ANN001 (typed in baselines.reproduce)
         figures = result.eval_metrics if result is not None else {}
         shown = ", ".join(f"{k} {v:.3f}" for k, v in figures.items() if k in ("r_auc_cnll_all", "cnll_all", "min_ade_all"))
-        console.print(f"{entry.baseline}: wrote {result.submission_path} {shown}", markup=False)
+        reference = (f" (reference weights {result.trained.reference.name}, trained "
+                     f"{result.trained.train_seconds / 60:.0f} min; --retrain to train again)"
+                     if result is not None and result.trained.reference is not None else "")
+        console.print(f"{entry.baseline}: wrote {result.submission_path} {shown}{reference}", markup=False)
 
     with resumable("run the same command again to resume (finished steps are reused)"):
         result = reproduce(preset=preset, submissions_dir=submissions_dir, report_dir=out, runs_dir=runs_dir,
-                           device=device, epochs=epochs, seed=seed, on_entry=announce, ladder=ladder)
+                           device=device, epochs=epochs, seed=seed, on_entry=announce, ladder=ladder,
+                           retrain=retrain, raster_cache=raster_cache)
     from benchmark.report.terminal import rich_tables
 
     print_whole(console, rich_tables(result.board, wide=wide))
