@@ -145,7 +145,21 @@ ROUND3: list[tuple[str, str, str, dict[str, Any]]] = [
     ("cnn", "lr_x3", "AdamW lr 3e-3", {"train.adamw_lr": 3e-3}),
 ]
 
-ROUNDS = {"1": CANDIDATES, "2": ROUND2, "3": ROUND3}
+# the chosen recipes (the presets' new settings): per model the round-3 row of least dev R-AUC cNLL, the
+# simpler one where two are within that model's seed spread there (the winners rows against their seed 1)
+VIT_CHOSEN = {"train.adamw_lr": 1.5e-3, "train.sgd_epochs": 0}
+CNN_CHOSEN = {"train.adamw_lr": 4e-3}
+
+# how each chosen recipe grows with data: the same 3 epochs over 1/2 and all of the training split (the
+# same seeded scene order, so each subset holds the smaller ones); the 1/4 point is round 3's row
+SCALING: list[tuple[str, str, str, dict[str, Any]]] = [
+    ("vit_transformer", "chosen_half", "the chosen recipe on 1/2 of the train split", {**VIT_CHOSEN, "data.fraction": 0.5}),
+    ("cnn", "chosen_half", "the chosen recipe on 1/2 of the train split", {**CNN_CHOSEN, "data.fraction": 0.5}),
+    ("vit_transformer", "chosen_all", "the chosen recipe on all of the train split", {**VIT_CHOSEN, "data.fraction": 1.0}),
+    ("cnn", "chosen_all", "the chosen recipe on all of the train split", {**CNN_CHOSEN, "data.fraction": 1.0}),
+]
+
+ROUNDS = {"1": CANDIDATES, "2": ROUND2, "3": ROUND3, "scaling": SCALING}
 
 
 def candidate_config(model: str, changes: dict[str, Any]) -> Any:
