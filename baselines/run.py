@@ -160,10 +160,7 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         if found is not None:
             return _from_reference(spec, config, found)
     ctx = init_distributed(device)
-    run_info = {"baseline": name, "preset": preset, "config": config_to_dict(config), "seed": seed,
-                "data": data_fingerprint(splits["train"])}
-    key = hashlib.sha256(json.dumps(run_info, sort_keys=True).encode()).hexdigest()[:12]
-    run_dir = Path(runs_dir) / name / f"{preset}-seed{seed}-{key}"
+    run_dir, run_info = run_folder(name, preset, config, seed, splits["train"], runs_dir)
     members, histories, best_epochs, seconds, reused = [], [], [], 0.0, True
     for m in range(config.ensemble.size):
         model = spec.factory(config, seed + m)
@@ -177,6 +174,16 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         seconds += result.train_seconds
         reused &= result.resumed_epochs == config.train.epochs
     return TrainedBaseline(spec, preset, config, seed, members, run_dir, seconds, reused, histories, best_epochs)
+
+
+def run_folder(name: str, preset: str, config: Any, seed: int, train_split: Any,
+               runs_dir: str | os.PathLike[str] = "runs") -> tuple[Path, dict[str, Any]]:
+    """The run folder of a training run, ``<runs_dir>/<name>/<preset>-seed<seed>-<fingerprint>``, and the
+    run info the fingerprint hashes (baseline, preset, full config, seed, training data)."""
+    run_info = {"baseline": name, "preset": preset, "config": config_to_dict(config), "seed": seed,
+                "data": data_fingerprint(train_split)}
+    key = hashlib.sha256(json.dumps(run_info, sort_keys=True).encode()).hexdigest()[:12]
+    return Path(runs_dir) / name / f"{preset}-seed{seed}-{key}", run_info
 
 
 def _from_reference(spec: BaselineSpec, config: Any, found: ReferenceWeights) -> TrainedBaseline:

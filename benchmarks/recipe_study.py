@@ -285,6 +285,35 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+# the rows of each chosen recipe on growing shares of the train split: round 3's quarter, the scaling rows
+SCALING_POINTS = {"vit_transformer": ("lr_x3_adamw_only", "chosen_half", "chosen_all"),
+                  "cnn": ("winners", "chosen_half", "chosen_all")}
+
+
+def scaling_figure(rows: list[dict[str, Any]], path: Path) -> None:
+    """Dev R-AUC cNLL and cNLL against training requests, both models in one figure (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
+    for model, names in SCALING_POINTS.items():
+        found = [next(r for r in rows if r["model"] == model and r["candidate"] == n and r.get("seed", 0) == SEED)
+                 for n in names if any(r["model"] == model and r["candidate"] == n for r in rows)]
+        x = [r["train_requests"] for r in found]
+        for ax, key in zip(axes, ("r_auc_cnll_all", "cnll_all")):
+            ax.plot(x, [r[key] for r in found], marker="o", label=model)
+    for ax, label in zip(axes, ("dev R-AUC cNLL", "dev cNLL")):
+        ax.set_xscale("log")
+        ax.set_xlabel("training requests (3 epochs)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("runs/recipe_study"), help="the study's folder")
@@ -297,9 +326,14 @@ def main() -> None:
     parser.add_argument("--calibration-steps", type=int, default=10, help="timed steps of the calibration")
     parser.add_argument("--only", action="append", default=[], help="MODEL/CANDIDATE to run (repeatable)")
     parser.add_argument("--table", action="store_true", help="print the table of the finished rows and stop")
+    parser.add_argument("--figure", type=Path, default=None,
+                        help="write the data-scaling figure of the chosen recipes (PNG) and stop")
     args = parser.parse_args()
     rows_path = args.out / "rows.jsonl"
     rows = [json.loads(line) for line in rows_path.read_text().splitlines()] if rows_path.exists() else []
+    if args.figure is not None:
+        scaling_figure(rows, args.figure)
+        return
     if args.table:  # the rows of --round (round 1's folder holds only round 1)
         names = {(m, c) for m, c, _, _ in ROUNDS[args.round]}
         print(table([r for r in rows if (r["model"], r["candidate"]) in names]))

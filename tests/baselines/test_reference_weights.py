@@ -126,3 +126,20 @@ def test_bench_run_baseline_says_it_used_the_reference_weights(root, weights, tm
     retrained = CliRunner().invoke(app, [*args, "--retrain"], env={"COLUMNS": "200"})
     assert retrained.exit_code == 0, retrained.output
     assert "trained into" in retrained.output
+
+
+def test_the_shipping_script_writes_only_from_a_finished_run(root, tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "ship_reference_weights.py"
+    spec = importlib.util.spec_from_file_location("ship_reference_weights", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    with pytest.raises(BenchmarkError, match="no finished run of cnn tiny seed 0"):
+        script.ship("cnn", tmp_path / "runs", tmp_path / "w", data_dir=root, preset="tiny")
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "w").exists()  # nothing trained, nothing written
+    trained = train_baseline("cnn", "tiny", data_dir=root, runs_dir=tmp_path / "runs", reference=False)
+    written = script.ship("cnn", tmp_path / "runs", tmp_path / "w", data_dir=root, preset="tiny")
+    found = read_reference("cnn", "tiny", tmp_path / "w")
+    assert written == found.path and found.best_epochs == trained.best_epochs and len(found.members) == 2
