@@ -53,6 +53,10 @@ class ViTConfig:
     # a learned embedding per mode slot added to the mode tokens (DETR's object queries; not the seed's
     # decoder, whose modes differ only by their noise): the slots need not be told apart by the noise alone
     mode_queries: bool = False
+    # what the uncertainty head reads: "modes", the mean of the decoded mode tokens (the seed's; they carry
+    # each request's noise), or "latent", the encoder's latent with the kinematics (a function of the
+    # input alone, as the CNN's U; not the seed's decoder)
+    uncertainty_from: str = "modes"
 
     def __post_init__(self) -> None:
         if self.raster_size % self.patch_size:
@@ -60,6 +64,8 @@ class ViTConfig:
         if self.patch_size % 2 ** len(self.stem):
             raise BenchmarkError(f"a stem of {len(self.stem)} stride-2 convolutions needs a patch_size divisible by "
                                  f"{2 ** len(self.stem)}; got {self.patch_size}")
+        if self.uncertainty_from not in ("modes", "latent"):
+            raise BenchmarkError(f"uncertainty_from must be 'modes' or 'latent'; got {self.uncertainty_from!r}")
         if self.n_embd % self.n_head or self.latent_dim % self.dec_head:
             raise BenchmarkError(f"widths must divide by heads; got n_embd {self.n_embd} / n_head {self.n_head}, "
                                  f"latent_dim {self.latent_dim} / dec_head {self.dec_head}")
@@ -223,7 +229,8 @@ class ViTTransformerModel(nn.Module):
         steps = self.trajectory_head(x).view(b, cfg.num_modes, cfg.horizon, 2)  # (B, K, T, 2) per-step displacements
         trajectories = steps.float().cumsum(dim=2)  # positions, float32 under autocast; the head stays metre-sized
         logits = self.confidence_head(x).squeeze(-1)  # (B, K)
-        return ModelOutput(trajectories, logits, self.uncertainty_head(x.mean(dim=1)).squeeze(-1))
+        u_input = latent if cfg.uncertainty_from == "latent" else x.mean(dim=1)
+        return ModelOutput(trajectories, logits, self.uncertainty_head(u_input).squeeze(-1))
 
 
 def build(config: ViTBaselineConfig, seed: int) -> ViTTransformerModel:

@@ -159,7 +159,24 @@ SCALING: list[tuple[str, str, str, dict[str, Any]]] = [
     ("cnn", "chosen_all", "the chosen recipe on all of the train split", {**CNN_CHOSEN, "data.fraction": 1.0}),
 ]
 
-ROUNDS = {"1": CANDIDATES, "2": ROUND2, "3": ROUND3, "scaling": SCALING}
+# round 4, on round 2's proxy: the transformer's uncertainty is its erratic part (R-AUC / cNLL of 0.21-0.58
+# across rows, the CNN's 0.17-0.28): its U head reads the decoded mode tokens, which carry each request's
+# noise, where the CNN's reads the encoder's features. U read from the latent, with and without learned mode
+# queries (both not the seed's decoder), against the chosen recipe's seed spread; the CNN's chosen recipe
+# with two more seeds and augmentation again, so that both selections rest on as many rows
+ROUND4: list[tuple[str, str, str, dict[str, Any]]] = [
+    ("vit_transformer", "chosen_u_latent", "the chosen recipe, U read from the latent (not the seed's decoder)",
+     {**VIT_CHOSEN, "model.uncertainty_from": "latent"}),
+    ("cnn", "chosen_seed2", "the chosen recipe, seed 2", {**CNN_CHOSEN, "seed": 2}),
+    ("vit_transformer", "chosen_u_latent_queries", "the chosen recipe, U from the latent, mode queries",
+     {**VIT_CHOSEN, "model.uncertainty_from": "latent", "model.mode_queries": True}),
+    ("cnn", "chosen_aug_rot_mirror_seed1", "the chosen recipe, rotation and mirroring, seed 1",
+     {**CNN_CHOSEN, "train.augment": ROT_MIRROR, "seed": 1}),
+    ("vit_transformer", "chosen_seed1", "the chosen recipe, seed 1", {**VIT_CHOSEN, "seed": 1}),
+    ("cnn", "chosen_seed3", "the chosen recipe, seed 3", {**CNN_CHOSEN, "seed": 3}),
+]
+
+ROUNDS = {"1": CANDIDATES, "2": ROUND2, "3": ROUND3, "scaling": SCALING, "4": ROUND4}
 
 
 def candidate_config(model: str, changes: dict[str, Any]) -> Any:

@@ -70,3 +70,24 @@ def test_learned_mode_queries_tell_the_modes_apart_without_the_noise(queries):
         out = model(raster, torch.zeros(2, 4), noise)
     spread = (out.trajectories - out.trajectories[:, :1]).abs().amax().item()
     assert (spread > 1e-4) == queries
+
+
+@pytest.mark.parametrize("source", ["modes", "latent"])
+def test_an_uncertainty_read_from_the_latent_does_not_move_with_the_noise(source):
+    """The seed's U reads the decoded mode tokens, which carry the request's noise; read from the
+    latent it is a function of the input alone."""
+    spec = get_baseline("vit_transformer")
+    config = spec.config("tiny")
+    config = dataclasses.replace(config, model=dataclasses.replace(config.model, uncertainty_from=source))
+    model = spec.factory(config, 0).eval()
+    raster, kinematics = torch.rand(2, 17, 128, 128), torch.randn(2, 4)
+    shape = (2, config.model.num_modes, config.model.noise_dim)
+    with torch.no_grad():
+        first = model(raster, kinematics, torch.randn(shape)).uncertainty
+        second = model(raster, kinematics, torch.randn(shape)).uncertainty
+    assert torch.equal(first, second) == (source == "latent")
+
+
+def test_an_unknown_uncertainty_source_is_refused():
+    with pytest.raises(BenchmarkError, match="uncertainty_from must be 'modes' or 'latent'; got 'cls'"):
+        ViTConfig(uncertainty_from="cls")
