@@ -132,3 +132,44 @@ def find_reference(name: str, preset: str, seed: int, config: dict[str, Any], tr
     if train_digest is not None and found.train_digest != train_digest:
         return None
     return found
+
+
+def required_reference(name: str, preset: str, seed: int, config: dict[str, Any],
+                       data_dir: Any) -> ReferenceWeights:
+    """The shipped weights of ``name`` at ``preset`` with this config and seed, for predicting ``data_dir``,
+    a folder without a train split (any training data: they were trained on the default benchmark).
+
+    Raises:
+        BenchmarkError: none are shipped, or they are of another config or seed.
+    """
+    found = read_reference(name, preset)
+    if found is None or found.config != config or found.seed != seed:
+        what = ("no reference weights of this preset are shipped" if found is None else
+                "the shipped reference weights are of another config or seed (--epochs and --seed must be the preset's)")
+        raise BenchmarkError(f"{data_dir} has no train split to train {name} on, and {what}; train on a folder "
+                             f"with one and predict here with bench predict {name} --checkpoint RUN_DIR --data {data_dir}")
+    return found
+
+
+def has_train_split(data_dir: Any) -> bool:
+    """Whether a folder has a train split (a missing folder is left to the split reader to name)."""
+    from benchmark.data.folders import folder_names
+
+    return not Path(data_dir).is_dir() or "train" in folder_names(data_dir)
+
+
+def prediction_folders(data_dir: Any) -> tuple[str | None, str | None]:
+    """What a folder without a train split is predicted on: its development and evaluation folders, whole
+    (None where it has no such folder).
+
+    Raises:
+        BenchmarkError: it has neither.
+    """
+    from benchmark.data.folders import folder_names
+
+    found = folder_names(data_dir)
+    if not {"development", "evaluation"} & set(found):
+        raise BenchmarkError(f"{data_dir}: no train, development or evaluation folder (found: "
+                             f"{', '.join(found) or 'no <split>_pb folder'}); nothing to train on or predict")
+    dev, evaluation = (n if n in found else None for n in ("development", "evaluation"))
+    return dev, evaluation

@@ -20,56 +20,24 @@ import torch
 
 from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, score_split, summary_metrics
 from baselines.prediction import Predictor
-from baselines.reference_weights import ReferenceWeights, content_digest, find_reference, read_reference
+from baselines.reference_weights import (
+    ReferenceWeights,
+    content_digest,
+    find_reference,
+    has_train_split,
+    prediction_folders,
+    read_reference,
+    required_reference,
+)
 from baselines.registry import BaselineSpec, config_from_dict, config_to_dict, get_baseline
 from baselines.checkpoint import load_checkpoint
+from baselines.datasets import data_fingerprint, default_data_dir, open_split  # open_split is imported from here too
 from baselines.distributed import check_device, init_distributed, shutdown_distributed
 from baselines.train import EpochRecord, train
 from benchmark.errors import BenchmarkError
 from benchmark.evaluate import EvaluationResult
 from benchmark.formats import save_submission
 from benchmark.provenance import package_version
-
-
-def open_split(data_dir: str | os.PathLike[str], split: str, raster: bool = True,
-               raster_cache: str | os.PathLike[str] | None = None) -> Any:
-    """The torch dataset of a named split (``train``, ``dev``, ``eval``, ``dev_in``, ...) of a dataset folder.
-
-    Args:
-        raster: draw the 17 x 128 x 128 rasters (the data layer's default ``RasterConfig``); False for
-            baselines that do not look at them.
-        raster_cache: a folder for lossless raster caches (:mod:`benchmark.data.raster_cache`): the split's
-            rasters are drawn once into ``<raster_cache>/<split>-<key>/`` (or found there) and read back.
-    """
-    from benchmark.data.raster_cache import build_raster_cache, cache_key
-    from benchmark.data.render import RasterConfig
-    from benchmark.data.torch_dataset import RequestDataset
-
-    dataset = RequestDataset(Path(data_dir), split=split, raster_config=RasterConfig() if raster else None)
-    if raster_cache is None or not raster:
-        return dataset
-    index, config = dataset.index, dataset.raster_config
-    path = build_raster_cache(index, config, Path(raster_cache) / f"{split}-{cache_key(index, config)[:16]}")
-    return RequestDataset(index, raster_config=config, raster_cache=path)
-
-
-def default_data_dir() -> Path:
-    """The embedded default benchmark (simulated with SUMO on first use, then cached)."""
-    from benchmark.world.generate import ensure_benchmark  # the package-level lazy export recurses on first use
-
-    return Path(ensure_benchmark("default"))
-
-
-def data_fingerprint(dataset: Any) -> str:
-    """Identifies training data: the split and the folder index's fingerprint of a ``RequestDataset``
-    (which changes when any scene file or the tags file does), or a dataset's own ``fingerprint``."""
-    index = getattr(dataset, "index", None)
-    if index is not None and getattr(index, "fingerprint", ""):
-        return f"{index.split}:{index.n}:{index.fingerprint}"
-    own = getattr(dataset, "fingerprint", None)
-    if own is None:
-        raise BenchmarkError(f"cannot tell which data a {type(dataset).__name__} holds: it has no fingerprint")
-    return str(own)
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,8 +234,8 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     if datasets is None and data_dir is None:
         data_dir = default_data_dir()
     names = ("dev", "eval")
-    if datasets is None and not _has_train_split(data_dir):
-        trained, names = _reference_only(name, preset, epochs, seed, data_dir), _present(data_dir)
+    if datasets is None and not has_train_split(data_dir):
+        trained, names = _reference_only(name, preset, epochs, seed, data_dir), prediction_folders(data_dir)
     else:
         trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
                                  seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers,
@@ -297,24 +265,6 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
     return RunResult(trained, dev, ev, dev_result, None if ev is None else _score(ev, folder, eval_name), path)
 
 
-def _has_train_split(data_dir: Any) -> bool:
-    """Whether a folder has a train split (a missing folder is left to the split reader to name)."""
-    from benchmark.data.folders import folder_names
-
-    return not Path(data_dir).is_dir() or "train" in folder_names(data_dir)
-
-
-def _present(data_dir: Any) -> tuple[str | None, str | None]:
-    """The folders a folder without a train split is predicted on: development and evaluation, whole."""
-    from benchmark.data.folders import folder_names
-
-    found = folder_names(data_dir)
-    if not {"development", "evaluation"} & set(found):
-        raise BenchmarkError(f"{data_dir}: no train, development or evaluation folder (found: "
-                             f"{', '.join(found) or 'no <split>_pb folder'}); nothing to train on or predict")
-    return tuple(n if n in found else None for n in ("development", "evaluation"))  # type: ignore[return-value]
-
-
 def _reference_only(name: str, preset: str | None, epochs: int | None, seed: int, data_dir: Any) -> TrainedBaseline:
     """The preset's reference weights, for a folder that has nothing to train on."""
     spec = get_baseline(name)
@@ -322,13 +272,7 @@ def _reference_only(name: str, preset: str | None, epochs: int | None, seed: int
     config = resolve_config(spec, preset, epochs)
     if not spec.trains:
         return TrainedBaseline(spec, preset, config, seed, [spec.factory(config, seed)])
-    found = read_reference(name, preset)
-    if found is None or found.config != config_to_dict(config) or found.seed != seed:
-        what = ("no reference weights of this preset are shipped" if found is None else
-                "the shipped reference weights are of another config or seed (--epochs and --seed must be the preset's)")
-        raise BenchmarkError(f"{data_dir} has no train split to train {name} on, and {what}; train on a folder "
-                             f"with one and predict here with bench predict {name} --checkpoint RUN_DIR --data {data_dir}")
-    return _from_reference(spec, config, found)
+    return _from_reference(spec, config, required_reference(name, preset, seed, config_to_dict(config), data_dir))
 
 
 def _score(split: SplitPrediction, data_dir: Any, name: str) -> EvaluationResult | None:
