@@ -2,7 +2,7 @@
 
 A plain ``pip install shifts-bench`` scores, validates, converts and ranks (``bench evaluate``,
 ``bench leaderboard``). Drawing the HTML report, training the baselines, simulating the benchmark (on
-a cluster too) and rendering rasters need the extras of ``pyproject.toml``; :data:`EXTRAS` mirrors them
+a cluster too), rendering rasters and serving a challenge need the extras of ``pyproject.toml``; :data:`EXTRAS` mirrors them
 (a test keeps the two in step). A command that needs one checks it first with :func:`require` and raises
 :class:`MissingDependencyError` naming what to install; :func:`missing_module_error` turns an
 ``import`` that failed deeper down into the same error.
@@ -25,6 +25,8 @@ EXTRAS: dict[str, tuple[tuple[str, str], ...]] = {
     "render": (("cv2", "opencv-python-headless"),),
     "report": (("matplotlib", "matplotlib"), ("pyarrow", "pyarrow")),
     "cluster": (("dask", "dask"), ("distributed", "distributed")),
+    "serve": (("starlette", "starlette"), ("uvicorn", "uvicorn"), ("sqlalchemy", "sqlalchemy"),
+              ("jinja2", "jinja2"), ("python_multipart", "python-multipart")),
 }
 
 

@@ -19,7 +19,7 @@ PACKAGES = ("benchmark", "baselines")
 SCORING_PATH = ("benchmark.formats", "benchmark.metrics", "benchmark.evaluate", "benchmark.results",
                 "benchmark.leaderboard", "benchmark.report")
 # the rooms that render the records or sit on top of the library: the only ones that import benchmark.report
-ABOVE_THE_LIBRARY = ("benchmark.report", "benchmark.cli")
+ABOVE_THE_LIBRARY = ("benchmark.report", "benchmark.serve", "benchmark.cli")
 
 
 def _module_files() -> dict[str, Path]:

@@ -31,7 +31,7 @@ from benchmark.errors import BenchmarkError
 
 def _register_commands() -> None:
     # imported for their side effect of adding commands; none imports torch or SUMO at module level
-    from benchmark.cli import baselines, challenge, data, leaderboard, pipeline, scoring, world  # noqa: F401
+    from benchmark.cli import baselines, challenge, data, leaderboard, pipeline, scoring, serve, world  # noqa: F401
 
     _reflow_help(app)
 

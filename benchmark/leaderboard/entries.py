@@ -157,7 +157,7 @@ def _read_submission(path: Path) -> Any:
                              f"({type(error).__name__}: {error})") from error
 
 
-def _reasons(error: BenchmarkError) -> tuple[str, ...]:
+def rejection_reasons(error: BenchmarkError) -> tuple[str, ...]:
     """One line per problem of ``error``, at most MAX_REASONS of them and a count of the rest."""
     if type(error) is InvalidInputError:
         error = InvalidInputError(error.source, error.problems, max_listed=MAX_REASONS)
@@ -170,7 +170,7 @@ def _score_or_reject(path: Path, sha: str, ground_truth: Any, ground_truth_sha25
     try:
         return score_submission(path, sha, ground_truth, ground_truth_sha256, config, cache)
     except BenchmarkError as error:
-        return _Rejection(_reasons(error))
+        return _Rejection(rejection_reasons(error))
 
 
 def _score_submissions(paths: Sequence[Path], shas: Sequence[str], ground_truth: Any, ground_truth_sha256: str,

@@ -23,7 +23,8 @@ from benchmark.optional import EXTRAS
 
 ROOT = Path(__file__).resolve().parents[2]
 OPTIONAL = ("matplotlib", "pyarrow", "fastparquet", "torch", "torchvision", "sumo", "sumolib", "libsumo", "cv2",
-            "selenium", "scipy", "dask", "distributed")
+            "selenium", "scipy", "dask", "distributed", "starlette", "uvicorn", "sqlalchemy", "jinja2",
+            "python_multipart", "httpx")
 SITECUSTOMIZE = f"import sys\nfor name in {OPTIONAL!r}:\n    sys.modules[name] = None\n"
 
 
@@ -85,6 +86,8 @@ ADVISES = {  # command -> the extras it names
     "data generate --cluster": (["data", "generate", "--preset", "tiny", "--out", "gen", "--cluster", "auto"],
                                 "sim,cluster"),
     "list baselines": (["list", "baselines"], "torch"),
+    "serve": (["serve", "data", "-g", "gt.npz"], "serve"),
+    "serve admin add-team": (["serve", "admin", "add-team", "data", "team a"], "serve"),
     "run-baseline": (["run-baseline", "constant_velocity", "--data", "data", "--out", "cv.npz", "--runs-dir", "runs"],
                      "torch"),
     "train-baseline": (["train-baseline", "cnn", "--data", "data", "--runs-dir", "runs"], "torch"),
