@@ -26,7 +26,14 @@ from starlette.routing import Route
 from benchmark.formats import GroundTruth
 from benchmark.serve.board import Board
 from benchmark.serve.config import ServerConfig
-from benchmark.serve.intake import LimitError, accept, check_limits, owned_submission, team_submissions
+from benchmark.serve.intake import (
+    LimitError,
+    accept,
+    check_limits,
+    load_private_ground_truth,
+    owned_submission,
+    team_submissions,
+)
 from benchmark.serve.pages import board_page, render, result_tables
 from benchmark.serve.pool import WorkerPool
 from benchmark.serve.teams import Team, authenticate
@@ -243,14 +250,13 @@ def create_app(config: ServerConfig, start_workers: bool = True) -> Starlette:
     Raises:
         BenchmarkError: the ground truth or the database cannot be opened.
     """
-    from benchmark.formats import load_ground_truth
     from benchmark.io import file_sha256
     from benchmark.leaderboard import GroundTruthInfo
     from benchmark.serve.db import connect
     from benchmark.serve.queue import requeue
 
     engine = connect(config.database_url())
-    ground_truth = load_ground_truth(config.ground_truth)
+    ground_truth = load_private_ground_truth(config.ground_truth)
     info = GroundTruthInfo(config.ground_truth.name, file_sha256(config.ground_truth), int(ground_truth.n),
                            int(np.sum(ground_truth.is_ood)))
     state = State(config, engine, ground_truth, Board(config, info))

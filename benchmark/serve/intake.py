@@ -7,14 +7,17 @@ so that no row ever names a file that is not on disk.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy import Engine, and_, func, insert, select
 
 from benchmark.errors import BenchmarkError
+from benchmark.formats import GroundTruth
 from benchmark.formats.limits import size_text
 from benchmark.serve.config import ServerConfig
 from benchmark.serve.db import submissions
@@ -66,6 +69,16 @@ def check_limits(config: ServerConfig, engine: Engine, team: Team, n_bytes: int 
         raise LimitError(f"team {team.name!r} would pass its {size_text(config.daily_bytes)} of uploads of the day "
                          f"({size_text(int(used))} used, this file {size_text(n_bytes)}); the limit resets at "
                          f"{reset}", reset_at)
+
+
+PRIVATE_SOURCE = "of this challenge"  # how messages name the private ground truth (never by its path)
+
+
+def load_private_ground_truth(path: Path) -> GroundTruth:
+    """The challenge's ground truth, named in every message without its path (kept private)."""
+    from benchmark.formats import load_ground_truth
+
+    return dataclasses.replace(load_ground_truth(path), source=PRIVATE_SOURCE)
 
 
 def checker_reasons(upload: Upload, ground_truth: Any) -> tuple[str, ...]:

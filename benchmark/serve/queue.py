@@ -86,14 +86,14 @@ def score_stored(config: ServerConfig, relative: Path, sha256: str, ground_truth
 
 def work(config: ServerConfig, parent_pid: int) -> None:
     """A worker process's loop: claim, score, record, until the server that started it is gone."""
-    from benchmark.formats import load_ground_truth
     from benchmark.io import file_sha256
     from benchmark.leaderboard.cache import ScoreCache
     from benchmark.serve.db import connect
+    from benchmark.serve.intake import load_private_ground_truth
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s worker %(process)d %(levelname)s %(message)s")
     engine = connect(config.database_url())
-    ground_truth, gt_sha = load_ground_truth(config.ground_truth), file_sha256(config.ground_truth)
+    ground_truth, gt_sha = load_private_ground_truth(config.ground_truth), file_sha256(config.ground_truth)
     cache, me = ScoreCache(config.cache_dir), worker_name()
     while os.getppid() == parent_pid:
         job = claim(engine, me)
