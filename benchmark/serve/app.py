@@ -144,7 +144,7 @@ def submit_page(request: Request) -> Response:
 def board(request: Request) -> Response:
     """``GET /``: the public board."""
     state: State = request.app.state.serve
-    return _html(board_page(state.board.leaderboard(state.engine), "Leaderboard"))
+    return _html(state.board.rendered(state.engine, "html", lambda record: board_page(record, "Leaderboard")))
 
 
 def api_leaderboard(request: Request) -> Response:
@@ -152,9 +152,11 @@ def api_leaderboard(request: Request) -> Response:
     from benchmark.report.writers import render_json
 
     state: State = request.app.state.serve
-    record = state.board.leaderboard(state.engine)
-    text = render_json(record) if record is not None else json.dumps({"entries": [], "tables": {}}) + "\n"
-    return Response(text, media_type="application/json", headers=SECURITY_HEADERS)
+    def text(record: Any) -> str:
+        return render_json(record) if record is not None else json.dumps({"entries": [], "tables": {}}) + "\n"
+
+    return Response(state.board.rendered(state.engine, "json", text), media_type="application/json",
+                    headers=SECURITY_HEADERS)
 
 
 def health(request: Request) -> Response:

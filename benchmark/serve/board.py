@@ -9,6 +9,7 @@ when the set of best submissions changes.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -53,24 +54,43 @@ class Board:
         self.config, self.ground_truth = config, ground_truth
         self.cache = ScoreCache(config.cache_dir)
         self._lock = threading.Lock()
-        self._kept: tuple[tuple, Leaderboard | None] = ((), None)
+        self._kept: tuple[tuple, Leaderboard | None, dict[str, str]] = ((), None, {})
+        self._scores: dict[str, Any] = {}  # sha256 -> its cached score, read once
 
-    def leaderboard(self, engine: Engine) -> Leaderboard | None:
-        """The current board, or None before any submission is scored."""
+    def _current(self, engine: Engine) -> tuple[Leaderboard | None, dict[str, str]]:
         best = best_submissions(engine)
         key = tuple((row.name, row.sha256) for row in best)
         with self._lock:
-            if key and self._kept[0] == key:
-                return self._kept[1]
-            board = self._build(best)
-            self._kept = (key, board)
-            return board
+            if not key or self._kept[0] != key:
+                self._kept = (key, self._build(best), {})
+                shas = {sha for _, sha in key}  # the board holds these; no other score is kept
+                self._scores = {sha: score for sha, score in self._scores.items() if sha in shas}
+            return self._kept[1], self._kept[2]
+
+    def leaderboard(self, engine: Engine) -> Leaderboard | None:
+        """The current board, or None before any submission is scored."""
+        return self._current(engine)[0]
+
+    def rendered(self, engine: Engine, kind: str, render: Callable[[Leaderboard | None], str]) -> str:
+        """``render(board)`` of the current board, kept with it under ``kind`` until the best entries change."""
+        board, views = self._current(engine)
+        if kind not in views:
+            views[kind] = render(board)
+        return views[kind]
+
+    def _score(self, sha256: str) -> Any:
+        if sha256 not in self._scores:
+            cached = self.cache.get(cache_key(sha256, self.ground_truth.sha256,
+                                              self.config.leaderboard.scoring_config()))
+            if cached is None:
+                return None
+            self._scores[sha256] = cached
+        return self._scores[sha256]
 
     def _build(self, best: list[Any]) -> Leaderboard | None:
-        scoring = self.config.leaderboard.scoring_config()
         entries = []
         for row in best:
-            cached = self.cache.get(cache_key(row.sha256, self.ground_truth.sha256, scoring))
+            cached = self._score(row.sha256)
             if cached is None:  # the cache was emptied: `bench serve admin rescore` fills it again
                 continue
             entries.append(ScoredEntry(row.name, entry_name(row.name, cached.metadata),
