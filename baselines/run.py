@@ -22,7 +22,7 @@ from baselines.predict import ModelPredictor, SplitPrediction, predict_dataset, 
 from baselines.prediction import Predictor
 from baselines.registry import BaselineSpec, config_from_dict, config_to_dict, get_baseline
 from baselines.checkpoint import load_checkpoint
-from baselines.distributed import init_distributed, shutdown_distributed
+from baselines.distributed import check_device, init_distributed, shutdown_distributed
 from baselines.train import EpochRecord, train
 from benchmark.errors import BenchmarkError
 from benchmark.evaluate import EvaluationResult
@@ -30,17 +30,26 @@ from benchmark.formats import save_submission
 from benchmark.provenance import package_version
 
 
-def open_split(data_dir: str | os.PathLike[str], split: str, raster: bool = True) -> Any:
+def open_split(data_dir: str | os.PathLike[str], split: str, raster: bool = True,
+               raster_cache: str | os.PathLike[str] | None = None) -> Any:
     """The torch dataset of a named split (``train``, ``dev``, ``eval``, ``dev_in``, ...) of a dataset folder.
 
     Args:
         raster: draw the 17 x 128 x 128 rasters (the data layer's default ``RasterConfig``); False for
             baselines that do not look at them.
+        raster_cache: a folder for lossless raster caches (:mod:`benchmark.data.raster_cache`): the split's
+            rasters are drawn once into ``<raster_cache>/<split>-<key>/`` (or found there) and read back.
     """
+    from benchmark.data.raster_cache import build_raster_cache, cache_key
     from benchmark.data.render import RasterConfig
     from benchmark.data.torch_dataset import RequestDataset
 
-    return RequestDataset(Path(data_dir), split=split, raster_config=RasterConfig() if raster else None)
+    dataset = RequestDataset(Path(data_dir), split=split, raster_config=RasterConfig() if raster else None)
+    if raster_cache is None or not raster:
+        return dataset
+    index, config = dataset.index, dataset.raster_config
+    path = build_raster_cache(index, config, Path(raster_cache) / f"{split}-{cache_key(index, config)[:16]}")
+    return RequestDataset(index, raster_config=config, raster_cache=path)
 
 
 def default_data_dir() -> Path:
@@ -110,7 +119,8 @@ def resolve_config(spec: BaselineSpec, preset: str | None, epochs: int | None) -
 def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.PathLike[str] | None = None,
                    datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
                    seed: int = 0, runs_dir: str | os.PathLike[str] = "runs", progress: bool = False,
-                   loader_workers: int | None = None) -> TrainedBaseline:
+                   loader_workers: int | None = None,
+                   raster_cache: str | os.PathLike[str] | None = None) -> TrainedBaseline:
     """Train every member of a baseline, or load them when a finished run with the same fingerprint exists.
 
     Under ``torchrun`` every rank must call this; all ranks return the trained members.
@@ -128,13 +138,16 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
         progress: rich progress bars.
         loader_workers: DataLoader workers per rank (default: the preset's ``num_workers``); not part
             of the fingerprint, as the weights do not depend on it.
+        raster_cache: read the rasters from lossless caches in this folder (built on first use, see
+            :func:`open_split`); not part of the fingerprint either: the batches are bitwise the same.
     """
+    check_device(device)  # before any data is opened (first use may simulate the whole benchmark)
     spec = get_baseline(name)
     preset = preset or spec.default_preset
     config = resolve_config(spec, preset, epochs)
     if not spec.trains:
         return TrainedBaseline(spec, preset, config, seed, [spec.factory(config, seed)])
-    splits = _splits(data_dir, datasets, ("train", "dev"))
+    splits = _splits(data_dir, datasets, ("train", "dev"), raster_cache=raster_cache)
     ctx = init_distributed(device)
     run_info = {"baseline": name, "preset": preset, "config": config_to_dict(config), "seed": seed,
                 "data": data_fingerprint(splits["train"])}
@@ -156,14 +169,14 @@ def train_baseline(name: str, preset: str | None = None, *, data_dir: str | os.P
 
 
 def _splits(data_dir: Any, datasets: Mapping[str, Any] | None, names: tuple[str, ...],
-            raster: bool = True) -> dict[str, Any]:
+            raster: bool = True, raster_cache: Any = None) -> dict[str, Any]:
     if datasets is not None:
         missing = [n for n in names if n not in datasets]
         if missing:
             raise BenchmarkError(f"datasets must have the splits {', '.join(names)}; missing {', '.join(missing)}")
         return {n: datasets[n] for n in names}
     root = Path(data_dir) if data_dir is not None else default_data_dir()
-    return {n: open_split(root, n, raster) for n in names}
+    return {n: open_split(root, n, raster, raster_cache) for n in names}
 
 
 @dataclass(frozen=True, eq=False)
@@ -194,7 +207,8 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
                  datasets: Mapping[str, Any] | None = None, epochs: int | None = None, device: str = "cpu",
                  out: str | os.PathLike[str] | None = None, pb: bool = False, seed: int = 0,
                  runs_dir: str | os.PathLike[str] = "runs", team: str = "shifts-bench",
-                 batch_size: int = 256, progress: bool = False, loader_workers: int | None = None) -> RunResult | None:
+                 batch_size: int = 256, progress: bool = False, loader_workers: int | None = None,
+                 raster_cache: str | os.PathLike[str] | None = None) -> RunResult | None:
     """Train or reuse a baseline, predict dev and eval, write the eval submission, score both.
 
     Args:
@@ -202,20 +216,23 @@ def run_baseline(name: str, preset: str | None = None, *, data_dir: str | os.Pat
             form beside it (same stem, ``.pb``).
         team: the submission's ``team`` metadata.
         loader_workers: DataLoader workers per rank in training, and of the dev and eval predictions.
+        raster_cache: as :func:`train_baseline`, for training and for the dev and eval predictions.
         Others: as :func:`train_baseline`; ``datasets`` must then also hold ``"eval"``.
 
     Returns:
         The result on rank 0; None on the other ranks of a torchrun job. Under torchrun the process
         group is left after training, so rank 0 predicts and scores alone.
     """
+    check_device(device)
     resolve_config(get_baseline(name), preset, epochs)  # unknown names and presets fail before any work
     if datasets is None and data_dir is None:
         data_dir = default_data_dir()
     trained = train_baseline(name, preset, data_dir=data_dir, datasets=datasets, epochs=epochs, device=device,
-                             seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers)
+                             seed=seed, runs_dir=runs_dir, progress=progress, loader_workers=loader_workers,
+                             raster_cache=raster_cache)
     if shutdown_distributed() != 0:  # training was the distributed part; rank 0 predicts alone
         return None
-    splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster)
+    splits = _splits(data_dir, datasets, ("dev", "eval"), raster=trained.spec.needs_raster, raster_cache=raster_cache)
     predictor = trained.predictor(device)
     metadata = {"team": team, "method": name, "preset": trained.preset, "seed": seed,
                 "training_seconds": round(trained.train_seconds, 3), "package_version": package_version(),
@@ -288,16 +305,34 @@ def load_trained(name: str, checkpoint: str | os.PathLike[str], device: str = "c
     return TrainedBaseline(spec, run.get("preset"), config, seed, members, root if root.is_dir() else root.parent)
 
 
-def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str], *, data_dir: str | os.PathLike[str] | None = None,
-                       dataset: Any | None = None, split: str = "eval", out: str | os.PathLike[str] | None = None,
-                       pb: bool = False, device: str = "cpu", batch_size: int = 256) -> PredictResult:
-    """Inference only: predict one split with a trained checkpoint (and write its submission)."""
-    trained = load_trained(name, checkpoint, device)
+def predict_checkpoint(name: str, checkpoint: str | os.PathLike[str] | None = None, *,
+                       data_dir: str | os.PathLike[str] | None = None, dataset: Any | None = None, split: str = "eval",
+                       out: str | os.PathLike[str] | None = None, pb: bool = False, device: str = "cpu",
+                       batch_size: int = 256, preset: str | None = None) -> PredictResult:
+    """Inference only: predict one split with a trained checkpoint (and write its submission).
+
+    A baseline that does not train (``constant_velocity``) takes no checkpoint: its ``preset`` (the
+    default when None) predicts as it is.
+
+    Raises:
+        BenchmarkError: a learned baseline without a checkpoint, or a checkpoint for one that does not train.
+    """
+    check_device(device)
+    spec = get_baseline(name)
+    if not spec.trains:
+        if checkpoint is not None:
+            raise BenchmarkError(f"baseline {name!r} does not train and takes no checkpoint; leave --checkpoint out")
+        trained = train_baseline(name, preset)
+    elif checkpoint is None:
+        raise BenchmarkError(f"baseline {name!r} predicts from trained weights: give --checkpoint (a best.pt or a "
+                             "run folder, e.g. runs/<name>/<preset>-seed<seed>-<fingerprint>)")
+    else:
+        trained = load_trained(name, checkpoint, device)
     if dataset is None and data_dir is None:
         data_dir = default_data_dir()
     data = dataset if dataset is not None else open_split(data_dir, split, trained.spec.needs_raster)
     metadata = {"method": name, "preset": trained.preset, "seed": trained.seed, "package_version": package_version(),
-                "checkpoint": str(checkpoint)}
+                **({"checkpoint": str(checkpoint)} if checkpoint is not None else {})}
     prediction = predict_dataset(trained.predictor(device), data, batch_size=batch_size, metadata=metadata)
     path = write_submission(prediction, out, pb=pb) if out is not None else None
     return PredictResult(prediction, _score(prediction, data_dir if dataset is None else None, split), path)

@@ -37,9 +37,12 @@ from torch.utils.data import DataLoader
 from baselines.augment import AugmentConfig, augment_batch
 from baselines.batch import model_inputs
 from baselines.checkpoint import make_checkpoint, resume_state, save_checkpoint
-from baselines.distributed import DistributedContext, RankSampler, context
+from baselines.distributed import (
+    DistributedContext, RankSampler, broadcast_from_rank0, context, default_loader_workers, fast_cuda, mean_over_ranks,
+)
 from baselines.losses import motion_loss
 from baselines.registry import config_to_dict
+from baselines.train_progress import progress_bars, show_step
 from benchmark.data.torch_dataset import collate
 from benchmark.errors import BenchmarkError
 
@@ -120,6 +123,7 @@ class EpochRecord:
     seconds: float
     samples_per_s: float
     dev: dict[str, float] = field(default_factory=dict)
+    loader_wait_s: float = 0.0  # of ``seconds``, the time this rank waited for the loader's next batch
 
 
 @dataclass(frozen=True)
@@ -201,6 +205,10 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
     out_dir = Path(out_dir)
     paths = (out_dir / "last.pt", out_dir / "best.pt")
     workers = config.num_workers if num_workers is None else num_workers
+    if ctx.device.type == "cuda":
+        fast_cuda()
+        if num_workers is None and config.num_workers == 0:
+            workers = default_loader_workers()
     sampler, loader = _loader(train_set, config, ctx, seed, workers)
     identity = {"model_config": config_to_dict(model.config), "train_config": config_to_dict(config), "seed": seed,
                 "run": run_info or {}}
@@ -217,17 +225,19 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
         loop.optimizer.load_state_dict(state["optimizer"])
     history = [EpochRecord(**record) for record in state["history"]]
     resumed_epochs = state["epoch"]
-    loop.bars = _progress() if progress and ctx.rank == 0 else None
+    if 0 < resumed_epochs < config.epochs and ctx.rank == 0:
+        log.warning("resuming %s after epoch %d of %d (its last.pt)", out_dir, resumed_epochs, config.epochs)
+    loop.bars = progress_bars() if progress and ctx.rank == 0 else None
 
     with loop.bars or contextlib.nullcontext():
         for epoch in range(state["epoch"], config.epochs):
-            means, lr, seconds = _train_epoch(loop, epoch)
+            means, lr, seconds, wait = _train_epoch(loop, epoch)
             dev = {}
             if dev_set is not None and ctx.rank == 0:
                 dev = evaluate_dev(model, dev_subset(dev_set, config.dev_requests), seed, config.eval_batch_size,
                                    ctx.device, workers)
             record = EpochRecord(epoch + 1, means[0], means[1], means[2], lr, seconds,
-                                 loop.steps_per_epoch * config.global_batch_size / seconds, dev)
+                                 loop.steps_per_epoch * config.global_batch_size / seconds, dev, wait)
             history.append(record)
             if ctx.rank == 0:
                 _save_epoch(loop, state, history, identity, paths)
@@ -236,9 +246,7 @@ def train(model: nn.Module, config: TrainConfig, train_set: Any, dev_set: Any | 
             if on_epoch_end is not None:
                 on_epoch_end(record)
     if ctx.world_size > 1:  # every rank reports the best epoch rank 0 chose
-        best = torch.tensor([state["best_epoch"]])
-        dist.broadcast(best, src=0)
-        state["best_epoch"] = int(best.item())
+        state["best_epoch"] = broadcast_from_rank0(state["best_epoch"], ctx)
     return TrainResult(paths[0], paths[1], state["best_epoch"], history, sum(r.seconds for r in history),
                        resumed_epochs)
 
@@ -268,9 +276,9 @@ def _loader(train_set: Any, config: TrainConfig, ctx: DistributedContext, seed: 
     if config.global_batch_size % ctx.world_size:
         raise BenchmarkError(f"global_batch_size {config.global_batch_size} does not split over {ctx.world_size} ranks")
     per_rank = config.global_batch_size // ctx.world_size
-    sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle)
+    sampler = RankSampler(train_set, seed, ctx.rank, ctx.world_size, config.grouped_shuffle, config.global_batch_size)
     loader = DataLoader(train_set, batch_size=per_rank, sampler=sampler, drop_last=True, collate_fn=collate,
-                        num_workers=workers, pin_memory=ctx.device.type == "cuda")
+                        num_workers=workers, pin_memory=ctx.device.type == "cuda", persistent_workers=workers > 0)
     if len(loader) == 0:
         raise BenchmarkError(f"the training split has {len(train_set)} requests, fewer than one global batch "
                              f"of {config.global_batch_size}")
@@ -290,31 +298,35 @@ def _autocast(config: TrainConfig, ctx: DistributedContext) -> Any:
             else contextlib.nullcontext())
 
 
-def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float]:
+def _train_epoch(loop: _Loop, epoch: int) -> tuple[list[float], float, float, float]:
     """One pass over this rank's share of epoch ``epoch`` (0-based).
 
     Returns:
-        ``(means, lr, seconds)``: the mean loss, NLL and uncertainty RMSE of the epoch's steps (averaged
-        over the ranks), the learning rate of its last step, and its wall time.
+        ``(means, lr, seconds, wait)``: the mean loss, NLL and uncertainty RMSE of the epoch's steps
+        (averaged over the ranks), the learning rate of its last step, its wall time, and the part of it
+        spent waiting for the loader.
     """
     bars = loop.bars
     loop.sampler.set_epoch(epoch)
     loop.net.train()
     task = bars.add_task(f"epoch {epoch + 1}/{loop.config.epochs}", total=loop.steps_per_epoch, loss=math.nan) \
         if bars else None
-    totals = torch.zeros(3, dtype=torch.float64)
+    totals = torch.zeros(3, dtype=torch.float64, device=loop.ctx.device)  # collectives need ctx.device (NCCL)
     lr = math.nan
     start = time.perf_counter()
-    for done_steps, batch in enumerate(loop.loader, start=1):
+    batches, wait = iter(loop.loader), 0.0
+    for done_steps in range(1, loop.steps_per_epoch + 1):
+        asked = time.perf_counter()
+        batch = next(batches)
+        wait += time.perf_counter() - asked
         values, lr = _step(loop, batch, epoch)
         totals += values
         if bars:
-            _show_step(loop, task, epoch, done_steps, values[0].item(), start)
+            show_step(loop, task, epoch, done_steps, values, start)
     if loop.ctx.world_size > 1:
-        dist.all_reduce(totals)
-        totals /= loop.ctx.world_size
+        mean_over_ranks(totals)
     seconds = time.perf_counter() - start
-    return (totals / loop.steps_per_epoch).tolist(), lr, seconds
+    return (totals / loop.steps_per_epoch).tolist(), lr, seconds, wait
 
 
 def _step(loop: _Loop, batch: dict[str, Any], epoch: int) -> tuple[torch.Tensor, float]:
@@ -327,31 +339,23 @@ def _step(loop: _Loop, batch: dict[str, Any], epoch: int) -> tuple[torch.Tensor,
         group["lr"] = lr
     if config.augment.enabled:
         batch = augment_batch(batch, config.augment, (loop.seed, 1 + epoch))
+    # every input of the step is sent before the forward pass (non-blocking from pinned memory on CUDA)
     inputs = model_inputs(batch, device, loop.model.noise_shape, (loop.seed, 1 + epoch))
+    ground_truth = torch.as_tensor(batch["ground_truth"]).to(device, non_blocking=True)
+    has_ground_truth = torch.as_tensor(batch["has_ground_truth"]).to(device, non_blocking=True)
     with loop.autocast:
         out = loop.net(*inputs)
-    loss = motion_loss(out.trajectories, out.logits, out.uncertainty,
-                       torch.as_tensor(batch["ground_truth"]).to(device),
-                       torch.as_tensor(batch["has_ground_truth"]), config.uncertainty_weight)
+    loss = motion_loss(out.trajectories, out.logits, out.uncertainty, ground_truth, has_ground_truth,
+                       config.uncertainty_weight)
     loop.optimizer.zero_grad(set_to_none=True)
     loss.total.backward()
     if config.grad_clip_norm is not None:
         nn.utils.clip_grad_norm_(loop.net.parameters(), config.grad_clip_norm)
     loop.optimizer.step()
     loop.step += 1
-    values = torch.tensor([loss.total.item(), loss.nll.item(), loss.uncertainty_rmse.item()], dtype=torch.float64)
+    # on the device, no host sync: the epoch's means are read once, at its end
+    values = torch.stack([loss.total.detach(), loss.nll, loss.uncertainty_rmse]).to(torch.float64)
     return values, lr
-
-
-def _show_step(loop: _Loop, task: Any, epoch: int, done_steps: int, loss: float, start: float) -> None:
-    """Advances the epoch's bar; without a live bar (a log file), a line every tenth of an epoch instead."""
-    bars, steps = loop.bars, loop.steps_per_epoch
-    bars.update(task, advance=1, loss=loss)
-    if not bars.console.is_terminal and done_steps % max(1, steps // 10) == 0:
-        rate = done_steps * loop.config.global_batch_size / (time.perf_counter() - start)
-        bars.console.print(f"epoch {epoch + 1}/{loop.config.epochs}: {done_steps}/{steps} "
-                           f"steps, loss {loss:.3f}, {rate:.0f} samples/s",
-                           markup=False, highlight=False, soft_wrap=True)
 
 
 def _save_epoch(loop: _Loop, state: dict[str, Any], history: list[EpochRecord], identity: dict[str, Any],
@@ -388,11 +392,3 @@ def selection_score(dev: dict[str, float], select_by: str, train_loss: float) ->
         if value is not None and math.isfinite(value):
             return float(value)
     return train_loss
-
-
-def _progress():
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                    TextColumn("loss {task.fields[loss]:.3f}"), console=Console(stderr=True))

@@ -12,7 +12,16 @@ from pathlib import Path
 
 import typer
 
-from benchmark.cli.common import DEFAULT_WORKERS, EXIT_INVALID_INPUT, app, err_console, resolve_ground_truth
+from benchmark.cli.common import (
+    DEFAULT_WORKERS,
+    EXIT_INVALID_INPUT,
+    Output,
+    app,
+    check_outputs,
+    err_console,
+    renamed,
+    resolve_ground_truth,
+)
 from benchmark.cli.render import print_whole, stdout_console
 from benchmark.errors import BenchmarkError, InvalidInputError
 
@@ -81,12 +90,13 @@ def convert(
     from benchmark.formats import convert as convert_file
 
     try:
-        report = convert_file(src, dst, kind=kind.value)
+        out, = check_outputs(Output(dst, "DST", (".npz", ".pb")))
+        report = convert_file(src, out, kind=kind.value)
     except BenchmarkError as error:
         _fail(error)
     for what in report.dropped:
-        _say(f"note: {what} dropped: the {dst.suffix} format has no place for it", to_stderr=True)
-    _say(f"wrote {dst} ({report.kind.replace('_', ' ')}, {report.n} requests)")
+        _say(f"note: {what} dropped: the {out.suffix.lower()} format has no place for it", to_stderr=True)
+    _say(f"wrote {out} ({report.kind.replace('_', ' ')}, {report.n} requests)")
 
 
 @app.command()
@@ -108,8 +118,10 @@ def evaluate(
         None, "--normalize-weights", help="Opt in to normalising weights (sum or softmax); default: as submitted."
     ),
     wide: bool = typer.Option(
-        False, "--wide", help="Print every metric with its R-AUC and F1-AUC; the JSON always has them all."
+        False, "--wide", help="Print every metric with its R-AUC and F1-AUC, then the extensions (Waymo miss rate and "
+        "mAP, calibration, energy score, OOD PR-AUC); the JSON always has them all."
     ),
+    n_resamples: int | None = typer.Option(None, "--n-resamples", min=0, hidden=True),  # as leaderboard's old name
 ) -> None:
     """Score a submission: aggregates for full / in-distribution / shifted with 95% intervals.
 
@@ -118,14 +130,15 @@ def evaluate(
     from benchmark.evaluate import check_output_path, evaluate_files
 
     try:
-        for path, suffixes in ((json_out, (".json",)), (per_request, (".parquet", ".csv"))):
-            if path is not None:
-                check_output_path(path, suffixes)
+        json_out, per_request = check_outputs(Output(json_out, "--json", (".json",)),
+                                              Output(per_request, "--per-request", (".parquet", ".csv")))
+        if per_request is not None:
+            check_output_path(per_request, (".parquet", ".csv"))  # and pyarrow for .parquet
         result = evaluate_files(
             submission,
             resolve_ground_truth(ground_truth),
             normalize_weights=normalize_weights.value if normalize_weights else None,
-            n_resamples=resamples,
+            n_resamples=renamed(resamples, n_resamples),
             seed=seed,
             workers=workers,
         )
@@ -133,13 +146,17 @@ def evaluate(
         _fail(error)
     for warning in result.warnings:
         _say(f"warning: {warning}", to_stderr=True)
-    if json_out is not None:
-        result.save_json(json_out)
-    if per_request is not None:
-        result.save_per_request(per_request)
-    from benchmark.report.terminal import evaluation_caption, evaluation_table
+    try:
+        if json_out is not None:
+            result.save_json(json_out)
+        if per_request is not None:
+            result.save_per_request(per_request)
+    except BenchmarkError as error:
+        _fail(error)
+    from benchmark.report.terminal import evaluation_caption, evaluation_table, extension_table
 
     console = stdout_console()
     console.print(f"{result.submission_source} vs {result.ground_truth_source}", markup=False, soft_wrap=True)
-    print_whole(console, [evaluation_table(result, wide)])
+    print_whole(console, [evaluation_table(result, wide), extension_table(result)] if wide
+                else [evaluation_table(result)])
     console.print(evaluation_caption(result, wide), markup=False)

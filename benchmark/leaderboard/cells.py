@@ -30,6 +30,9 @@ def cell(subset: SubsetResult, column: Column) -> Estimate:
         return Estimate.undefined()
     if column.statistic == "ood_roc_auc":
         return estimate(subset.ood_roc_auc, subset.ood_roc_auc_ci95)
+    if column.statistic == "value":  # a subset figure (an extension): no interval
+        figure = subset.set_metrics.get(column.metric)
+        return estimate(None if figure is None else figure.value, None)
     summary = subset.metrics.get(column.metric)
     if summary is None:
         return Estimate.undefined()

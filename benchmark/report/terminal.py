@@ -20,7 +20,7 @@ from benchmark.leaderboard.cells import cell, estimate
 from benchmark.leaderboard.columns import COLUMNS, HEADLINE_COLUMNS, Column, Estimate
 from benchmark.leaderboard.published import PUBLISHED_CAVEAT, PUBLISHED_COLUMNS, PUBLISHED_RESULTS, published_text
 from benchmark.report.display import ARROW, SUBSET_LABELS, fmt, interval_text
-from benchmark.results import CORE_METRICS, SUBSETS, EvaluationResult
+from benchmark.results import SUBSETS, EvaluationResult
 from benchmark.text import clean_text
 
 if TYPE_CHECKING:
@@ -103,7 +103,7 @@ def evaluation_table(result: EvaluationResult, wide: bool = False) -> Table:
     """One evaluation by subset (``bench evaluate``).
 
     Compact: one row per headline column, one column per subset, each value with its 95% interval. Wide:
-    one row per official metric, per subset its mean with interval, R-AUC and F1-AUC.
+    one row per metric (the extensions marked so), per subset its mean with interval, R-AUC and F1-AUC.
     """
     subsets = list(result.subsets.values())
     table = Table(**_STYLE)
@@ -120,12 +120,42 @@ def evaluation_table(result: EvaluationResult, wide: bool = False) -> Table:
         table.add_column(f"{subset.name} (n={subset.n}) mean", justify="right", no_wrap=True)
         table.add_column("R-AUC", justify="right", no_wrap=True)
         table.add_column("F1-AUC", justify="right", no_wrap=True)
-    for name in CORE_METRICS:
-        cells = [name, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
+    from benchmark.metrics.per_request import EXTENSION_METRICS
+
+    for name in subsets[0].metrics:  # the official ones, then the extensions, marked so
+        label = f"{name} (extension)" if name in EXTENSION_METRICS else name
+        cells = [label, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
         for subset in subsets:
             m = subset.metrics[name]
             f_auc = fmt(m.f_auc) if name in result.config.f_metrics else ""
             cells += [interval_text(estimate(m.mean, m.ci95)), fmt(m.r_auc), f_auc]
+        table.add_row(*cells)
+    return table
+
+
+def extension_table(result: EvaluationResult) -> Table:
+    """Every extension, not in the Shifts scorer (docs/metrics.md): the per-request ones (mean with its
+    interval, R-AUC), then the subset figures (Waymo mAP, mode ECE, Spearman of U, OOD PR-AUC: a value)."""
+    from benchmark.metrics import EXTENSION_METRICS
+
+    subsets = list(result.subsets.values())
+    table = Table(title="extensions (not in the Shifts scorer; docs/metrics.md)", **_STYLE)
+    table.add_column("extension", no_wrap=True)
+    table.add_column("better", no_wrap=True)
+    for subset in subsets:
+        table.add_column(f"{subset.name} (n={subset.n})", justify="right", no_wrap=True)
+        table.add_column("R-AUC", justify="right", no_wrap=True)
+    for name in (m for m in EXTENSION_METRICS if m in subsets[0].metrics):
+        cells = [name, "lower" if subsets[0].metrics[name].lower_is_better else "higher"]
+        for subset in subsets:
+            m = subset.metrics[name]
+            cells += [interval_text(estimate(m.mean, m.ci95)), fmt(m.r_auc)]
+        table.add_row(*cells)
+    for name, figure in subsets[0].set_metrics.items():
+        cells = [name, "lower" if figure.lower_is_better else "higher"]
+        for subset in subsets:
+            value = subset.set_metrics.get(name)
+            cells += [fmt(value.value) if value is not None else "", ""]
         table.add_row(*cells)
     return table
 
@@ -135,8 +165,9 @@ def evaluation_caption(result: EvaluationResult, wide: bool = False) -> str:
     config = result.config
     f_auc = (f" F1-AUC: F-beta retention at {config.f_threshold:g} m, beta {config.f_beta:g} (higher is better)."
              if wide else "")
-    return (f"mean [{config.confidence:.0%} scene-bootstrap interval, {config.n_resamples} resamples, seed "
-            f"{config.seed}]. R-AUC: area under the retention curve by uncertainty (lower is better).{f_auc} "
+    interval = (f"mean [{config.confidence:.0%} scene-bootstrap interval, {config.n_resamples} resamples, seed "
+                f"{config.seed}]" if config.n_resamples else "mean (no intervals: 0 resamples)")
+    return (f"{interval}. R-AUC: area under the retention curve by uncertainty (lower is better).{f_auc} "
             f"OOD ROC-AUC of uncertainty: {fmt(result.subsets['full'].ood_roc_auc)}.")
 
 

@@ -151,7 +151,7 @@ def test_missing_entry_level_files_are_each_named(ladder_files):
     (submissions / "2-severe" / "poor.npz").unlink()
     (submissions / "3-extra").mkdir()
     with pytest.raises(InvalidInputError) as caught:
-        score_ladder(ladder, submissions, config=LeaderboardConfig(n_resamples=0), ground_truths=truths,
+        score_ladder(ladder, submissions, config=LeaderboardConfig(n_resamples=10), ground_truths=truths,
                      cache_dir=None)
     lines = str(caught.value).splitlines()
     assert len(lines) == 4 and "3 problem(s)" in lines[0]
@@ -166,7 +166,7 @@ def test_a_submission_for_another_level_is_reported_with_its_file(ladder_files):
     wrong = noisy_submission(truths["2-severe"], 0.3, seed=0)
     save_submission(replace(wrong, scene_id=np.char.add("x-", wrong.scene_id)), submissions / "2-severe" / "good.npz")
     with pytest.raises(InvalidInputError, match=r"2-severe/good\.npz: .*") as caught:
-        score_ladder(ladder, submissions, config=LeaderboardConfig(n_resamples=0), ground_truths=truths,
+        score_ladder(ladder, submissions, config=LeaderboardConfig(n_resamples=10), ground_truths=truths,
                      cache_dir=None)
     assert "poor.npz" not in str(caught.value)
 
