@@ -46,7 +46,8 @@ class Leaderboard:
     Attributes:
         entries: every scored entry, in overall rank order.
         tables: subset -> ranked table.
-        shift: the in-distribution vs shifted analysis, curves and per-tag tables.
+        shift: the in-distribution vs shifted analysis, curves and per-tag tables; None on a board built
+            without it (the challenge server's: its cost grows with every entry's requests).
         ground_truth: the ground truth's identity.
         config: the leaderboard configuration.
         rejected: the submissions that could not be scored, in the order given; not ranked.
@@ -56,7 +57,7 @@ class Leaderboard:
 
     entries: tuple[ScoredEntry, ...]
     tables: Mapping[str, SubsetTable]
-    shift: ShiftAnalysis
+    shift: ShiftAnalysis | None
     ground_truth: GroundTruthInfo
     config: LeaderboardConfig
     rejected: tuple[RejectedEntry, ...] = ()
@@ -73,7 +74,7 @@ class Leaderboard:
     def to_json_dict(self) -> dict[str, Any]:
         """A JSON-able dict of the whole record (NaN written as null)."""
         ranked = COLUMNS_BY_KEY[RANK_COLUMN]
-        return json_safe(
+        record = json_safe(
             {
                 "schema_version": self.schema_version,
                 **{k: v for k, v in self.provenance.items() if k != "schema_version"},
@@ -97,19 +98,21 @@ class Leaderboard:
                     {"entry_id": r.entry_id, "file": r.path.name, "sha256": r.sha256, "reasons": list(r.reasons)}
                     for r in self.rejected
                 ],
-                "tables": {s: asdict(t) for s, t in self.tables.items()},
-                "shift": self.shift.to_json_dict(),
+                "shift": None if self.shift is None else self.shift.to_json_dict(),
                 "published": {
                     "caveat": PUBLISHED_CAVEAT,
                     "rows": [asdict(r) for r in PUBLISHED_RESULTS],
                 },
             }
         )
+        tables = {s: t.to_json_dict() for s, t in self.tables.items()}  # already JSON-safe
+        return {**{k: v for k, v in record.items() if k not in ("shift", "published")}, "tables": tables,
+                "shift": record["shift"], "published": record["published"]}
 
 
 def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthInfo,
                       config: LeaderboardConfig = LeaderboardConfig(),
-                      rejected: Sequence[RejectedEntry] = ()) -> Leaderboard:
+                      rejected: Sequence[RejectedEntry] = (), with_shift: bool = True) -> Leaderboard:
     """Rank scored entries and select the shift analysis from their evaluations.
 
     Args:
@@ -117,6 +120,8 @@ def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthI
         ground_truth: identity of the ground truth.
         config: the leaderboard configuration.
         rejected: submissions that could not be scored, kept on the record to be listed.
+        with_shift: also select the shift analysis (its curves sort every entry's per-request table);
+            False leaves ``shift`` None and needs no per-request table.
 
     Raises:
         RejectedSubmissionsError: no entry to rank, but some submissions were rejected (listing them).
@@ -131,7 +136,8 @@ def build_leaderboard(entries: Iterable[ScoredEntry], ground_truth: GroundTruthI
     tables = rank_entries(entries, config)
     by_id = {e.entry_id: e for e in entries}
     ranked = tuple(by_id[row.entry_id] for row in tables["full"].rows)
-    return Leaderboard(ranked, tables, shift_analysis(ranked, tables, config), ground_truth, config, tuple(rejected))
+    shift = shift_analysis(ranked, tables, config) if with_shift else None
+    return Leaderboard(ranked, tables, shift, ground_truth, config, tuple(rejected))
 
 
 def leaderboard(submissions: Sequence[str | Path] = (), *, ground_truth: str | Path,

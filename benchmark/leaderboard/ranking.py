@@ -15,8 +15,10 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from benchmark import metrics
+from benchmark.json_values import json_number
 from benchmark.leaderboard.cells import subset_cells
 from benchmark.leaderboard.columns import RANK_ORDER, RANKED_METRIC, Estimate
 from benchmark.leaderboard.config import LeaderboardConfig
@@ -77,6 +79,22 @@ class SubsetTable:
     n_requests: int
     n_scenes: int
     rows: tuple[Row, ...]
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The table as ``dataclasses.asdict`` gives it, undefined numbers as None (written directly: a
+        board of a thousand entries has fifty thousand cells)."""
+        def row(r: Row) -> dict[str, Any]:
+            v = r.versus_leader
+            return {"entry_id": r.entry_id, "rank": r.rank,
+                    "cells": {k: {"value": json_number(e.value), "low": json_number(e.low),
+                                  "high": json_number(e.high)} for k, e in r.cells.items()},
+                    "versus_leader": None if v is None else {
+                        "difference": json_number(v.difference), "low": json_number(v.low),
+                        "high": json_number(v.high), "p_value": json_number(v.p_value),
+                        "significant": bool(v.significant)}}
+
+        return {"subset": self.subset, "n_requests": int(self.n_requests), "n_scenes": int(self.n_scenes),
+                "rows": [row(r) for r in self.rows]}
 
 
 def rank_key(cells: Mapping[str, Estimate], entry_id: str) -> tuple[float | str, ...]:
