@@ -26,7 +26,7 @@ EXTRAS: dict[str, tuple[tuple[str, str], ...]] = {
     "report": (("matplotlib", "matplotlib"), ("pyarrow", "pyarrow")),
     "cluster": (("dask", "dask"), ("distributed", "distributed")),
     "serve": (("starlette", "starlette"), ("uvicorn", "uvicorn"), ("sqlalchemy", "sqlalchemy"),
-              ("jinja2", "jinja2"), ("python_multipart", "python-multipart")),
+              ("jinja2", "jinja2"), ("python_multipart", "python-multipart"), ("matplotlib", "matplotlib")),
 }
 
 

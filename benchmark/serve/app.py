@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import logging
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -20,7 +21,7 @@ import numpy as np
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
-from starlette.responses import HTMLResponse, JSONResponse, Response
+from starlette.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from starlette.routing import Route
 
 from benchmark.formats import GroundTruth
@@ -34,13 +35,17 @@ from benchmark.serve.intake import (
     owned_submission,
     team_submissions,
 )
-from benchmark.serve.pages import board_page, render, result_tables
+from benchmark.serve.pages import board_page, render, result_tables, retention_plots
 from benchmark.serve.pool import WorkerPool
+from benchmark.serve.selection import clear_selection, select_submission, selected_id
 from benchmark.serve.teams import Team, authenticate
 from benchmark.serve.uploads import UploadError, receive
 
+log = logging.getLogger(__name__)
+
 TOKEN_COOKIE = "bench_token"
-SECURITY_HEADERS = {"Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; form-action 'self'; "
+SECURITY_HEADERS = {"Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; img-src data:; "
+                    "form-action 'self'; "
                     "frame-ancestors 'none'", "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer"}
 AUTH_STATUS = {"missing": 401, "invalid": 401, "revoked": 403}
 AUTH_TEXT = {"missing": "no token: send 'Authorization: Bearer <team token>'",
@@ -144,19 +149,20 @@ def submit_page(request: Request) -> Response:
 def board(request: Request) -> Response:
     """``GET /``: the public board."""
     state: State = request.app.state.serve
-    return _html(state.board.rendered(state.engine, "html", lambda record: board_page(record, "Leaderboard")))
+    return _html(state.board.view(state.engine, "html"))
+
+
+def board_json(record: Any) -> str:
+    """The board's record as ``bench leaderboard`` writes leaderboard.json, without its indentation (an
+    indented dump takes the pure-Python encoder: a minute at a thousand entries)."""
+    value = record.to_json_dict() if record is not None else {"entries": [], "tables": {}}
+    return json.dumps(value, allow_nan=False, separators=(",", ":")) + "\n"
 
 
 def api_leaderboard(request: Request) -> Response:
     """``GET /api/leaderboard``: the board's record, as ``bench leaderboard`` writes leaderboard.json."""
-    from benchmark.report.writers import render_json
-
     state: State = request.app.state.serve
-    def text(record: Any) -> str:
-        return render_json(record) if record is not None else json.dumps({"entries": [], "tables": {}}) + "\n"
-
-    return Response(state.board.rendered(state.engine, "json", text), media_type="application/json",
-                    headers=SECURITY_HEADERS)
+    return Response(state.board.view(state.engine, "json"), media_type="application/json", headers=SECURITY_HEADERS)
 
 
 def health(request: Request) -> Response:
@@ -209,24 +215,29 @@ def submission_page(request: Request) -> Response:
     cached = _evaluation(state, row)
     metadata = sorted((str(k), json.dumps(v) if not isinstance(v, str) else v)
                       for k, v in (cached.metadata if cached else {}).items())
+    selected = selected_id(state.engine, team.id)
+    plots = retention_plots(cached.result, state.config.leaderboard.curve_points) if cached else []
     return _html(render("submission.html", title=f"Submission {row.id}", row=row, team=team.name,
                         score=fmt(row.score), reasons=[r for r in row.reasons.splitlines() if r],
-                        tables=result_tables(cached.result if cached else None), metadata=metadata))
+                        tables=result_tables(cached.result if cached else None), metadata=metadata,
+                        selected=selected == row.id, chosen=selected is not None, plots=plots))
 
 
-def _row_json(row: Any) -> dict[str, Any]:
+def _row_json(row: Any, selected: int | None) -> dict[str, Any]:
     return {"id": row.id, "file_name": row.file_name, "sha256": row.sha256, "n_bytes": row.n_bytes,
             "status": row.status, "score_r_auc_cnll": row.score, "created_at": row.created_at,
-            "reasons": [r for r in row.reasons.splitlines() if r]}
+            "selected": row.id == selected, "reasons": [r for r in row.reasons.splitlines() if r]}
 
 
 def api_submission(request: Request) -> Response:
     """``GET /api/submissions/ID``: the owner's submission as JSON; 404 for anyone else's."""
     try:
-        _, row, _ = _own_row(request)
+        state, row, team = _own_row(request)
     except UploadError as error:
         return _json({"error": str(error)}, error.status)
-    return _json(_row_json(row)) if row is not None else _json({"error": "no such submission of your team"}, 404)
+    if row is None:
+        return _json({"error": "no such submission of your team"}, 404)
+    return _json(_row_json(row, selected_id(state.engine, team.id)))
 
 
 def api_submissions(request: Request) -> Response:
@@ -236,13 +247,51 @@ def api_submissions(request: Request) -> Response:
         team = _owner(request, state)
     except UploadError as error:
         return _json({"error": str(error)}, error.status)
-    return _json({"team": team.name, "submissions": [_row_json(r) for r in team_submissions(state.engine, team.id)]})
+    selected = selected_id(state.engine, team.id)
+    return _json({"team": team.name, "selected": selected,
+                  "submissions": [_row_json(r, selected) for r in team_submissions(state.engine, team.id)]})
 
 
-async def _supervise(pool: WorkerPool) -> None:
+def api_select(request: Request) -> Response:
+    """``POST /api/submissions/ID/select``: show this scored submission on the board instead of the team's
+    best; ``DELETE`` the same path: show the best again. 404 for another team's, 409 for one not scored."""
+    state: State = request.app.state.serve
+    try:
+        team = _owner(request, state)
+        if request.method == "DELETE":
+            clear_selection(state.engine, team)
+        else:
+            select_submission(state.engine, team, request.path_params["submission_id"])
+    except UploadError as error:
+        return _json({"error": str(error)}, error.status)
+    return _json({"team": team.name, "selected": selected_id(state.engine, team.id)})
+
+
+async def form_select(request: Request) -> Response:
+    """``POST /submissions/ID/select`` (the owner's page): ``show=this`` selects it, ``show=best`` clears the
+    selection; answers with the page again."""
+    state: State = request.app.state.serve
+    form = await request.form(max_files=0, max_fields=4)
+    try:
+        team = _owner(request, state)
+        if form.get("show") == "best":
+            clear_selection(state.engine, team)
+        else:
+            select_submission(state.engine, team, request.path_params["submission_id"])
+    except UploadError as error:
+        return _html(render("submit.html", title="Not shown", message=str(error), reasons=[], submission_id=None),
+                     error.status)
+    return RedirectResponse(f"/submissions/{request.path_params['submission_id']}", 303, headers=SECURITY_HEADERS)
+
+
+async def _supervise(state: State) -> None:
     while True:
         await asyncio.sleep(1.0)
-        await run_in_threadpool(pool.check)
+        await run_in_threadpool(state.pool.check)
+        try:
+            await run_in_threadpool(state.board.refresh, state.engine)
+        except Exception:  # noqa: BLE001 (a request builds it again and answers with the error)
+            log.exception("the board could not be built")
 
 
 def create_app(config: ServerConfig, start_workers: bool = True) -> Starlette:
@@ -261,7 +310,8 @@ def create_app(config: ServerConfig, start_workers: bool = True) -> Starlette:
     ground_truth = load_private_ground_truth(config.ground_truth)
     info = GroundTruthInfo(config.ground_truth.name, file_sha256(config.ground_truth), int(ground_truth.n),
                            int(np.sum(ground_truth.is_ood)))
-    state = State(config, engine, ground_truth, Board(config, info))
+    views = {"html": lambda record: board_page(record, "Leaderboard"), "json": board_json}
+    state = State(config, engine, ground_truth, Board(config, info, views))
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette):  # noqa: ANN202
@@ -270,7 +320,7 @@ def create_app(config: ServerConfig, start_workers: bool = True) -> Starlette:
         if start_workers:
             state.pool = WorkerPool(config, engine)
             state.pool.start()
-            task = asyncio.create_task(_supervise(state.pool))
+            task = asyncio.create_task(_supervise(state))
         yield
         if task is not None:
             task.cancel()
@@ -281,7 +331,9 @@ def create_app(config: ServerConfig, start_workers: bool = True) -> Starlette:
               Route("/api/submissions", api_submit, methods=["POST"]),
               Route("/api/submissions", api_submissions, methods=["GET"]),
               Route("/api/submissions/{submission_id:int}", api_submission),
-              Route("/submissions/{submission_id:int}", submission_page)]
+              Route("/api/submissions/{submission_id:int}/select", api_select, methods=["POST", "DELETE"]),
+              Route("/submissions/{submission_id:int}", submission_page),
+              Route("/submissions/{submission_id:int}/select", form_select, methods=["POST"])]
     app = Starlette(routes=routes, lifespan=lifespan)
     app.state.serve = state
     return app

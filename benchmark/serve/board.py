@@ -1,39 +1,29 @@
-"""The public board: each visible team's best scored submission, ranked by the leaderboard itself.
+"""The public board: the scored submission each visible team shows (its best, or the one it selected),
+ranked by the leaderboard itself.
 
 Nothing is scored here: every entry is read from the score cache the workers filled (the same entries
 ``bench leaderboard`` reads for the same files), and :func:`benchmark.leaderboard.build_leaderboard`
-ranks them, with its intervals and paired comparisons against the leader. The record is rebuilt only
-when the set of best submissions changes.
+ranks them, with its intervals and paired comparisons against the leader. The board is the ranked tables
+without the report's shift analysis (whose curves sort each entry's per-request table: a minute at a
+thousand entries), so an entry is kept without its per-request table. The record is rebuilt only when the
+set of shown submissions changes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, and_, select
+from sqlalchemy import Engine
 
 from benchmark.leaderboard import GroundTruthInfo, Leaderboard, ScoredEntry, build_leaderboard
 from benchmark.leaderboard.cache import ScoreCache, cache_key
 from benchmark.serve.config import ServerConfig
-from benchmark.serve.db import submissions, teams
+from benchmark.serve.selection import shown_submissions
 from benchmark.text import clean_text
-
-
-def best_submissions(engine: Engine) -> list[Any]:
-    """(team name, submission id, sha256, suffix, score) of each visible team's best scored submission:
-    lowest R-AUC cNLL, the earlier one on a tie; by team name."""
-    query = (select(teams.c.name, submissions.c.id, submissions.c.sha256, submissions.c.suffix, submissions.c.score)
-             .join(teams, teams.c.id == submissions.c.team_id)
-             .where(and_(submissions.c.status == "scored", teams.c.hidden.is_(False)))
-             .order_by(teams.c.name, submissions.c.score, submissions.c.id))
-    best: dict[str, Any] = {}
-    with engine.connect() as db:
-        for row in db.execute(query):
-            best.setdefault(row.name, row)
-    return list(best.values())
 
 
 def entry_name(team: str, metadata: dict[str, Any]) -> str:
@@ -43,27 +33,31 @@ def entry_name(team: str, metadata: dict[str, Any]) -> str:
 
 
 class Board:
-    """Builds the :class:`~benchmark.leaderboard.Leaderboard` of the best submissions, kept until they change.
+    """Builds the :class:`~benchmark.leaderboard.Leaderboard` of the shown submissions and its views (the
+    page, the JSON), kept until the shown submissions change.
 
     Args:
         config: the server's settings (its leaderboard settings and score cache).
         ground_truth: the identity of the ground truth the workers score against.
+        views: kind -> the function that renders a board (None before any submission is scored).
     """
 
-    def __init__(self, config: ServerConfig, ground_truth: GroundTruthInfo) -> None:
-        self.config, self.ground_truth = config, ground_truth
+    def __init__(self, config: ServerConfig, ground_truth: GroundTruthInfo,
+                 views: Mapping[str, Callable[[Leaderboard | None], str]]) -> None:
+        self.config, self.ground_truth, self.views = config, ground_truth, dict(views)
         self.cache = ScoreCache(config.cache_dir)
         self._lock = threading.Lock()
-        self._kept: tuple[tuple, Leaderboard | None, dict[str, str]] = ((), None, {})
+        self._kept: tuple[tuple, Leaderboard | None, dict[str, str]] | None = None
         self._scores: dict[str, Any] = {}  # sha256 -> its cached score, read once
 
     def _current(self, engine: Engine) -> tuple[Leaderboard | None, dict[str, str]]:
-        best = best_submissions(engine)
-        key = tuple((row.name, row.sha256) for row in best)
+        shown = shown_submissions(engine)
+        key = tuple((row.name, row.id, row.sha256) for row in shown)
         with self._lock:
-            if not key or self._kept[0] != key:
-                self._kept = (key, self._build(best), {})
-                shas = {sha for _, sha in key}  # the board holds these; no other score is kept
+            if self._kept is None or self._kept[0] != key:
+                board = self._build(shown)
+                self._kept = (key, board, {kind: render(board) for kind, render in self.views.items()})
+                shas = {sha for *_, sha in key}  # the board holds these; no other score is kept
                 self._scores = {sha: score for sha, score in self._scores.items() if sha in shas}
             return self._kept[1], self._kept[2]
 
@@ -71,12 +65,14 @@ class Board:
         """The current board, or None before any submission is scored."""
         return self._current(engine)[0]
 
-    def rendered(self, engine: Engine, kind: str, render: Callable[[Leaderboard | None], str]) -> str:
-        """``render(board)`` of the current board, kept with it under ``kind`` until the best entries change."""
-        board, views = self._current(engine)
-        if kind not in views:
-            views[kind] = render(board)
-        return views[kind]
+    def view(self, engine: Engine, kind: str) -> str:
+        """The current board rendered as ``kind`` (one of ``views``)."""
+        return self._current(engine)[1][kind]
+
+    def refresh(self, engine: Engine) -> None:
+        """Build the board and its views now if the shown submissions changed (the server calls this every
+        second, so that a request seldom waits for a build)."""
+        self._current(engine)
 
     def _score(self, sha256: str) -> Any:
         if sha256 not in self._scores:
@@ -84,7 +80,8 @@ class Board:
                                               self.config.leaderboard.scoring_config()))
             if cached is None:
                 return None
-            self._scores[sha256] = cached
+            slim = dataclasses.replace(cached.result, per_request=cached.result.per_request.iloc[:0])
+            self._scores[sha256] = dataclasses.replace(cached, result=slim)
         return self._scores[sha256]
 
     def _build(self, best: list[Any]) -> Leaderboard | None:
@@ -96,4 +93,5 @@ class Board:
             entries.append(ScoredEntry(row.name, entry_name(row.name, cached.metadata),
                                        Path(f"submission-{row.id}{row.suffix}"), row.sha256, cached.metadata,
                                        cached.result, cached.replicates))
-        return build_leaderboard(entries, self.ground_truth, self.config.leaderboard) if entries else None
+        return (build_leaderboard(entries, self.ground_truth, self.config.leaderboard, with_shift=False)
+                if entries else None)

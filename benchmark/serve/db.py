@@ -63,6 +63,13 @@ submissions = Table(
     Column("scored_at", Float, nullable=True),
 )
 
+selections = Table(  # the entry a team chose to show on the board instead of its best
+    "selections", metadata,
+    Column("team_id", Integer, ForeignKey("teams.id"), primary_key=True),
+    Column("submission_id", Integer, ForeignKey("submissions.id"), nullable=False),
+    Column("selected_at", Float, nullable=False),
+)
+
 
 def sqlite_file(url: str) -> Path | None:
     """The file of a SQLite URL, None for another database (or SQLite in memory)."""

@@ -3,6 +3,7 @@ untrusted text) over the leaderboard's own tables, with the report's number form
 
 from __future__ import annotations
 
+import base64
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -70,3 +71,21 @@ def result_tables(result: EvaluationResult | None) -> list[dict[str, Any]]:
              "cells": [(c.label, interval_text(e)) for c, e in zip(COLUMNS, subset_cells(subset).values(),
                                                                     strict=True)]}
             for name, subset in result.subsets.items()]
+
+
+def retention_plots(result: EvaluationResult, curve_points: int) -> list[dict[str, str]]:
+    """The cNLL retention curve of one evaluation on each subset with requests, drawn by the report's
+    :func:`~benchmark.report.plots.retention_figure` as a PNG ``data:`` URL (the page loads nothing)."""
+    from benchmark.leaderboard import ScoredEntry
+    from benchmark.leaderboard.shift import retention_curves
+    from benchmark.report.plots import retention_figure
+
+    entry = ScoredEntry("submission", "this submission", Path("submission"), "", {}, result)
+    plots = []
+    for name, subset in result.subsets.items():
+        if subset.n:
+            png = retention_figure([retention_curves(entry, name, curve_points)], {"submission": "this submission"},
+                                   name)
+            plots.append({"label": SUBSET_LABELS[name], "src": "data:image/png;base64,"
+                          + base64.b64encode(png).decode("ascii")})
+    return plots

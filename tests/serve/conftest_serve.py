@@ -21,7 +21,7 @@ from lb_constructed import make_ground_truth, noisy_submission  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 HOST = "127.0.0.1"  # never any other address
-START_TIMEOUT_S = 60
+START_TIMEOUT_S = 300  # a bound, not a timing: a loaded machine starts Python slowly
 
 
 def bench(*args: str, cwd: Path) -> subprocess.CompletedProcess:

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import base64
+import html
 import io
 import json
+import re
 import zipfile
 
 import httpx
 import numpy as np
 from conftest_serve import Server, add_team, auth, bench, upload
+
+from benchmark.leaderboard.columns import COLUMNS
+from benchmark.report.display import SUBSET_LABELS
 
 
 def _stored_files(root):
@@ -192,3 +198,50 @@ def test_a_team_sees_only_its_own_submissions_and_the_daily_limit_answers_429(ch
     assert own.status_code == 200 and own.json()["file_name"] == "s0.npz"
     assert beta_list["submissions"] == []
     assert set(probes) == {404}
+
+
+def test_a_team_selects_which_scored_submission_the_board_shows(challenge):
+    alpha, beta = add_team(challenge, "alpha"), add_team(challenge, "beta")
+    server = Server(challenge).start()
+    try:
+        best, worse = (upload(server, alpha, challenge / "subs" / name).json() for name in ("s0.npz", "s2.npz"))
+        theirs = upload(server, beta, challenge / "subs" / "s1.npz").json()
+        rejected = upload(server, alpha, _empty(challenge)).json()
+        server.wait_scored(alpha, 3)
+        server.wait_scored(beta, 1)
+
+        def shown():
+            record = httpx.get(server.url + "/api/leaderboard", timeout=30).json()
+            return {e["entry_id"]: e["name"] for e in record["entries"]}
+
+        by_default = shown()
+        select = httpx.post(server.url + f"/api/submissions/{worse['id']}/select", headers=auth(alpha), timeout=10)
+        selected = shown()
+        page = httpx.get(server.url + worse["url"], headers=auth(alpha), timeout=30).text
+        refused = [httpx.post(server.url + f"/api/submissions/{i}/select", headers=auth(alpha), timeout=10)
+                   for i in (theirs["id"], rejected["id"])]
+        anonymous = httpx.post(server.url + f"/api/submissions/{best['id']}/select", timeout=10)
+        listing = httpx.get(server.url + "/api/submissions", headers=auth(alpha), timeout=10).json()
+        cookies = {"bench_token": alpha}
+        form = httpx.post(server.url + f"/submissions/{worse['id']}/select", data={"show": "best"}, cookies=cookies,
+                          timeout=10)
+        after_form = shown()
+    finally:
+        server.stop()
+    assert by_default == {"alpha": "alpha / noise 0.1", "beta": "beta / noise 0.6"}
+    assert select.status_code == 200 and select.json()["selected"] == worse["id"]
+    assert selected == {"alpha": "alpha / noise 2.5", "beta": "beta / noise 0.6"}
+    assert 'id="show-best"' in page and "shown on the board (selected)" in page
+    plots = re.findall(r'<img class="retention" src="data:image/png;base64,([^"]+)" alt="([^"]+)"', page)
+    assert [alt for _, alt in plots] == ["cNLL retention, " + label for label in SUBSET_LABELS.values()]
+    assert all(base64.b64decode(data).startswith(b"\x89PNG") for data, _ in plots)
+    assert all(page.count(f"<th>{html.escape(c.label)}</th>") == len(SUBSET_LABELS) for c in COLUMNS)  # every metric
+    assert [r.status_code for r in refused] == [404, 409] and "only a scored submission" in refused[1].json()["error"]
+    assert anonymous.status_code == 401
+    assert listing["selected"] == worse["id"] and [r["selected"] for r in listing["submissions"]].count(True) == 1
+    assert form.status_code == 303 and after_form == by_default
+
+
+def _empty(root):
+    (root / "empty.npz").write_bytes(b"")
+    return root / "empty.npz"
