@@ -55,7 +55,7 @@ def _fill_board(root: Path, n_entries: int) -> None:
     from benchmark.serve.db import connect, submissions
     from benchmark.serve.teams import add_team
 
-    engine = connect(ServerConfig(root / "challenge", root / "gt.npz").database_url())
+    engine = connect(ServerConfig(root / "challenge").database_url())
     with engine.connect() as db:
         scored = [dict(r._mapping) for r in db.execute(select(submissions).where(submissions.c.status == "scored"))]
     rng = random.Random(0)

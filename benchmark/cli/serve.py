@@ -45,37 +45,65 @@ def _engine(challenge_dir: Path, database: str | None):  # noqa: ANN202 (sqlalch
         from benchmark.errors import BenchmarkError
 
         raise BenchmarkError(f"challenge folder {challenge_dir} does not exist (bench challenge prepare --out)")
-    return connect(ServerConfig(challenge_dir, Path(), database).database_url())
+    return connect(ServerConfig(challenge_dir, database=database).database_url())
 
 
 @serve_app.command("start")
 def serve_command(
     challenge_dir: ChallengeDir,
-    ground_truth: Annotated[Path, typer.Option("--ground-truth", "-g", help="The private ground truth "
-                                               "(bench challenge prepare --ground-truth).")],
+    ground_truth: Annotated[Path | None, typer.Option("--ground-truth", "-g", help="The private ground truth "
+                                                      "(bench challenge prepare --ground-truth) of a challenge of "
+                                                      "one phase; without it, the phases of <DIR>/phases.toml.",
+                                                      show_default=False)] = None,
+    phases: Annotated[Path | None, typer.Option(help="A phases file instead of <DIR>/phases.toml: [[phase]] "
+                                                "tables of name, ground_truth, daily_submissions, daily_mb, open.",
+                                                show_default=False)] = None,
     host: Annotated[str, typer.Option(help="Address to listen on (put a TLS reverse proxy in front).")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port to listen on.")] = 8000,
     database: Database = None,
     workers: Annotated[int, typer.Option(help="Scoring processes.")] = 2,
-    daily_submissions: Annotated[int, typer.Option(help="Accepted submissions per team per UTC day.")] = 5,
-    daily_mb: Annotated[float, typer.Option(help="Megabytes of accepted uploads per team per UTC day.")] = 10_240,
+    daily_submissions: Annotated[int | None, typer.Option(help="Accepted submissions per team per UTC day (with "
+                                                          "--ground-truth; default 5).", show_default=False)] = None,
+    daily_mb: Annotated[float | None, typer.Option(help="Megabytes of accepted uploads per team per UTC day (with "
+                                                   "--ground-truth; default 10737).", show_default=False)] = None,
     max_upload_mb: Annotated[float, typer.Option(help="The largest upload accepted, in megabytes.")] = 2048,
     n_resamples: Annotated[int, typer.Option(help="Scene-bootstrap resamples (as bench leaderboard's).")] = 1000,
     seed: Annotated[int, typer.Option(help="Seed of all resampling (as bench leaderboard's).")] = 0,
 ) -> None:
-    """Serve the challenge: the board at /, uploads at /submit and POST /api/submissions, scored by worker
-    processes with bench leaderboard's code and score cache. One server per database."""
+    """Serve the challenge: the current phase's board at /, each phase's at /phases/NAME, uploads at /submit
+    and POST /api/submissions, scored by worker processes with bench leaderboard's code and score cache.
+    One server per database."""
     from benchmark.leaderboard import LeaderboardConfig
     from benchmark.optional import require
     from benchmark.serve.config import ServerConfig
     from benchmark.serve.run import serve
 
     require("serve", purpose="bench serve")
-    config = ServerConfig(challenge_dir, ground_truth, database, workers=workers,
-                          max_upload_bytes=int(max_upload_mb * 1e6), daily_submissions=daily_submissions,
-                          daily_bytes=int(daily_mb * 1e6),
+    config = ServerConfig(challenge_dir, _phases(challenge_dir, ground_truth, phases, daily_submissions, daily_mb),
+                          database, workers=workers, max_upload_bytes=int(max_upload_mb * 1e6),
                           leaderboard=LeaderboardConfig(n_resamples=n_resamples, seed=seed))
     serve(config, host, port)
+
+
+def _phases(challenge_dir: Path, ground_truth: Path | None, phases_file: Path | None, daily_submissions: int | None,
+            daily_mb: float | None) -> tuple:
+    """One phase of ``--ground-truth`` and the daily options, or the phases of the phases file."""
+    from benchmark.errors import BenchmarkError
+    from benchmark.serve.config import DEFAULT_DAILY_BYTES, DEFAULT_DAILY_SUBMISSIONS, PHASES_FILE, Phase, load_phases
+
+    default = challenge_dir / PHASES_FILE
+    if ground_truth is not None:
+        if phases_file is not None or default.is_file():
+            raise BenchmarkError(f"give either --ground-truth or a phases file ({phases_file or default}), not both")
+        return (Phase("main", ground_truth,
+                      DEFAULT_DAILY_SUBMISSIONS if daily_submissions is None else daily_submissions,
+                      DEFAULT_DAILY_BYTES if daily_mb is None else int(daily_mb * 1e6)),)
+    if daily_submissions is not None or daily_mb is not None:
+        raise BenchmarkError("--daily-submissions and --daily-mb go with --ground-truth; a phases file sets each "
+                             "phase's limits (daily_submissions, daily_mb)")
+    if phases_file is None and not default.is_file():
+        raise BenchmarkError(f"no ground truth: give --ground-truth GT, or write the phases in {default}")
+    return load_phases(phases_file or default)
 
 
 @admin_app.command("add-team")
@@ -132,5 +160,5 @@ def rescore_command(challenge_dir: ChallengeDir,
     from benchmark.serve.config import ServerConfig
     from benchmark.serve.queue import rescore
 
-    n = rescore(ServerConfig(challenge_dir, Path(), database), _engine(challenge_dir, database), submission)
+    n = rescore(ServerConfig(challenge_dir, database=database), _engine(challenge_dir, database), submission)
     stdout_console().print(f"{n} submission(s) queued for scoring", markup=False, soft_wrap=True)

@@ -1,8 +1,8 @@
-"""The challenge server's web application (Starlette): the board, uploads over the API and a form, the
-owner's pages, health.
+"""The challenge server's web application (Starlette): each phase's board, uploads over the API and a form,
+health; the owner's routes are :mod:`benchmark.serve.owner`'s.
 
-No route serves a file: the board and pages are rendered from the database and the score cache, and
-nothing under the challenge folder (the ground truth, stored submissions) is reachable by any path.
+No route serves a file: the boards and pages are rendered from the database and the score cache, and
+nothing under the challenge folder (the ground truths, stored submissions) is reachable by any path.
 The request handlers receive and check uploads; the scoring happens in the worker processes.
 """
 
@@ -12,130 +12,97 @@ import asyncio
 import contextlib
 import json
 import logging
-import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
-from starlette.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
+from starlette.responses import Response
 from starlette.routing import Route
 
-from benchmark.formats import GroundTruth
+from benchmark.serve import owner
 from benchmark.serve.board import Board
-from benchmark.serve.config import ServerConfig
-from benchmark.serve.intake import (
-    LimitError,
-    accept,
-    check_limits,
-    load_private_ground_truth,
-    owned_submission,
-    team_submissions,
+from benchmark.serve.config import Phase, ServerConfig
+from benchmark.serve.http import (
+    SECURITY_HEADERS,
+    TOKEN_COOKIE,
+    State,
+    bearer,
+    html,
+    json_answer,
+    phase_of,
+    refusal,
+    state_of,
+    team_of,
 )
-from benchmark.serve.pages import board_page, render, result_tables, retention_plots
+from benchmark.serve.intake import accept, check_limits, load_private_ground_truth
+from benchmark.serve.pages import board_page, render
 from benchmark.serve.pool import WorkerPool
-from benchmark.serve.selection import clear_selection, select_submission, selected_id
-from benchmark.serve.teams import Team, authenticate
+from benchmark.serve.teams import Team
 from benchmark.serve.uploads import UploadError, receive
 
 log = logging.getLogger(__name__)
 
-TOKEN_COOKIE = "bench_token"
-SECURITY_HEADERS = {"Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; img-src data:; "
-                    "form-action 'self'; "
-                    "frame-ancestors 'none'", "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer"}
-AUTH_STATUS = {"missing": 401, "invalid": 401, "revoked": 403}
-AUTH_TEXT = {"missing": "no token: send 'Authorization: Bearer <team token>'",
-             "invalid": "the token is not valid", "revoked": "the team's token has been revoked"}
 
-
-@dataclass
-class State:
-    """What the handlers share: the settings, the database, the ground truth (for the checker), the board."""
-
-    config: ServerConfig
-    engine: Any
-    ground_truth: GroundTruth
-    board: Board
-    pool: WorkerPool | None = None
-
-
-def _html(text: str, status: int = 200, **kwargs: Any) -> HTMLResponse:
-    return HTMLResponse(text, status, headers=SECURITY_HEADERS, **kwargs)
-
-
-def _json(value: Any, status: int = 200, headers: dict[str, str] | None = None) -> JSONResponse:
-    return JSONResponse(value, status, headers={**SECURITY_HEADERS, **(headers or {})})
-
-
-def _bearer(request: Request) -> str | None:
-    scheme, _, token = request.headers.get("authorization", "").partition(" ")
-    return token.strip() if scheme.lower() == "bearer" and token.strip() else None
-
-
-def _team(state: State, token: str | None) -> Team:
-    team, why = authenticate(state.engine, token)
-    if team is None:
-        raise UploadError(AUTH_STATUS[why], AUTH_TEXT[why])
-    return team
-
-
-def _refusal(error: UploadError) -> dict[str, Any]:
-    headers = {}
-    if isinstance(error, LimitError):
-        headers["Retry-After"] = str(max(1, int(error.reset_at - time.time())))
-    return {"status": error.status, "headers": headers,
-            "body": {"error": str(error), **({"reset_at": error.reset_at} if isinstance(error, LimitError) else {})}}
-
-
-async def _receive_and_accept(request: Request, state: State, team_of: Any) -> Any:
-    """Receive the body (``team_of(fields)`` authorises before the file is written) and accept the file."""
+async def _receive_and_accept(request: Request, state: State, team_from: Any, phase_name: str | None) -> Any:
+    """Receive the body and accept the file for its phase: ``team_from(fields)`` authorises, and the phase
+    (``phase_name``, else the form's ``phase`` field, else the current one) is checked, before the file is
+    written."""
     config = state.config
-    holder: dict[str, Team] = {}
+    holder: dict[str, Any] = {}
 
     def before_file(fields: Any) -> None:
-        holder["team"] = team = team_of(fields)
-        check_limits(config, state.engine, team)
+        holder["team"] = team = team_from(fields)
+        holder["phase"] = phase = phase_of(state, phase_name or fields.get("phase"))
+        check_limits(state.engine, team, phase)
 
     config.tmp_dir.mkdir(parents=True, exist_ok=True)
     upload = await receive(request.stream(), request.headers.get("content-type", ""),
                            request.headers.get("content-length"), config.tmp_dir, config.max_upload_bytes,
                            before_file)
-    accepted = await run_in_threadpool(accept, config, state.engine, holder["team"], upload, state.ground_truth)
+    phase: Phase = holder["phase"]
+    accepted = await run_in_threadpool(accept, config, state.engine, holder["team"], upload, phase,
+                                       state.ground_truths[phase.name])
     return holder["team"], accepted, upload.fields
 
 
 async def api_submit(request: Request) -> Response:
-    """``POST /api/submissions``: 202 queued, 422 rejected with every reason, 401/403/413/415/429 refused."""
-    state: State = request.app.state.serve
+    """``POST /api/submissions[?phase=NAME]``: 202 queued, 422 rejected with every reason,
+    401/403/404/413/415/429 refused (403 also for a closed phase)."""
+    state = state_of(request)
     try:
-        team = _team(state, _bearer(request))  # before a byte of the body is read
-        _, accepted, _ = await _receive_and_accept(request, state, lambda fields: team)
+        team: Team = team_of(state, bearer(request))  # before a byte of the body is read
+        phase_of(state, request.query_params.get("phase"))
+        _, accepted, _ = await _receive_and_accept(request, state, lambda fields: team,
+                                                   request.query_params.get("phase"))
     except UploadError as error:
-        refusal = _refusal(error)
-        return _json(refusal["body"], refusal["status"], refusal["headers"])
+        return refusal(error)
     body = {"id": accepted.submission_id, "status": accepted.status, "sha256": accepted.sha256,
-            "reasons": list(accepted.reasons), "url": f"/submissions/{accepted.submission_id}"}
-    return _json(body, 202 if accepted.status == "queued" else 422)
+            "phase": accepted.phase, "reasons": list(accepted.reasons), "url": f"/submissions/{accepted.submission_id}"}
+    return json_answer(body, 202 if accepted.status == "queued" else 422)
+
+
+def _submit_page(state: State, message: str = "", reasons: tuple[str, ...] = (), submission_id: int | None = None,
+                 status: int = 200) -> Response:
+    open_phases = [p.name for p in state.config.phases if p.open]
+    return html(render("submit.html", title="Submit", message=message, reasons=list(reasons),
+                       submission_id=submission_id, phases=open_phases,
+                       current=state.config.phase(None).name), status)
 
 
 async def form_submit(request: Request) -> Response:
-    """``POST /submit``: the upload form (token field first, then the file); answers with the form again."""
-    state: State = request.app.state.serve
-    title = "Submit"
+    """``POST /submit``: the upload form (token and phase fields first, then the file); answers with the form."""
+    state = state_of(request)
     try:
         _, accepted, fields = await _receive_and_accept(request, state,
-                                                        lambda fields: _team(state, fields.get("token")))
+                                                        lambda fields: team_of(state, fields.get("token")), None)
     except UploadError as error:
-        return _html(render("submit.html", title=title, message=str(error), reasons=[], submission_id=None),
-                     error.status)
-    message = (f"accepted: submission {accepted.submission_id} is queued for scoring" if accepted.status == "queued"
-               else f"rejected: submission {accepted.submission_id} cannot be scored")
-    response = _html(render("submit.html", title=title, message=message, reasons=list(accepted.reasons),
-                            submission_id=accepted.submission_id), 202 if accepted.status == "queued" else 422)
+        return _submit_page(state, str(error), status=error.status)
+    message = (f"accepted: submission {accepted.submission_id} is queued for scoring in phase {accepted.phase!r}"
+               if accepted.status == "queued" else f"rejected: submission {accepted.submission_id} cannot be scored")
+    response = _submit_page(state, message, accepted.reasons, accepted.submission_id,
+                            202 if accepted.status == "queued" else 422)
     response.set_cookie(TOKEN_COOKIE, fields.get("token", ""), httponly=True, samesite="strict",
                         secure=request.url.scheme == "https")
     return response
@@ -143,13 +110,17 @@ async def form_submit(request: Request) -> Response:
 
 def submit_page(request: Request) -> Response:
     """``GET /submit``: the upload form."""
-    return _html(render("submit.html", title="Submit", message="", reasons=[], submission_id=None))
+    return _submit_page(state_of(request))
 
 
 def board(request: Request) -> Response:
-    """``GET /``: the public board."""
-    state: State = request.app.state.serve
-    return _html(state.board.view(state.engine, "html"))
+    """``GET /`` (the current phase's board) and ``GET /phases/NAME`` (any phase's)."""
+    state = state_of(request)
+    try:
+        phase = phase_of(state, request.path_params.get("phase"))
+    except UploadError as error:
+        return html(render("message.html", title="Not found", message=str(error)), 404)
+    return html(state.boards[phase.name].view(state.engine, "html"))
 
 
 def board_json(record: Any) -> str:
@@ -160,158 +131,73 @@ def board_json(record: Any) -> str:
 
 
 def api_leaderboard(request: Request) -> Response:
-    """``GET /api/leaderboard``: the board's record, as ``bench leaderboard`` writes leaderboard.json."""
-    state: State = request.app.state.serve
-    return Response(state.board.view(state.engine, "json"), media_type="application/json", headers=SECURITY_HEADERS)
+    """``GET /api/leaderboard[?phase=NAME]``: a phase's board record, as ``bench leaderboard`` writes
+    leaderboard.json (the current phase's by default)."""
+    state = state_of(request)
+    try:
+        phase = phase_of(state, request.query_params.get("phase"))
+    except UploadError as error:
+        return refusal(error)
+    return Response(state.boards[phase.name].view(state.engine, "json"), media_type="application/json",
+                    headers=SECURITY_HEADERS)
 
 
 def health(request: Request) -> Response:
-    """``GET /health``: submissions by status and running workers."""
+    """``GET /health``: submissions by status, running workers, the phases."""
     from sqlalchemy import func, select
 
     from benchmark.serve.db import submissions
 
-    state: State = request.app.state.serve
+    state = state_of(request)
     with state.engine.connect() as db:
         counts = dict(db.execute(select(submissions.c.status, func.count()).group_by(submissions.c.status)).all())
     workers = state.pool.alive() if state.pool else 0
-    return _json({"status": "ok", "workers": workers, "submissions": counts})
-
-
-def _owner(request: Request, state: State) -> Team:
-    return _team(state, _bearer(request) or request.cookies.get(TOKEN_COOKIE))
-
-
-def _own_row(request: Request) -> tuple[State, Any, Any]:
-    """The state, the requested submission of the caller's team (or None) and the caller's team."""
-    state: State = request.app.state.serve
-    team = _owner(request, state)
-    raw = request.path_params["submission_id"]
-    return state, owned_submission(state.engine, team.id, raw), team
-
-
-def _evaluation(state: State, row: Any) -> Any:
-    from benchmark.leaderboard.cache import cache_key
-
-    if row.status != "scored":
-        return None
-    cached = state.board.cache.get(cache_key(row.sha256, state.board.ground_truth.sha256,
-                                             state.config.leaderboard.scoring_config()))
-    return cached
-
-
-def submission_page(request: Request) -> Response:
-    """``GET /submissions/ID``: the owner's page (bearer token, or the form's cookie); 404 for anyone else."""
-    from benchmark.report.display import fmt
-
-    try:
-        state, row, team = _own_row(request)
-    except UploadError as error:
-        return _html(render("submit.html", title="Sign in", message=str(error), reasons=[], submission_id=None),
-                     error.status)
-    if row is None:
-        return _html(render("submit.html", title="Not found", message="no such submission of your team",
-                            reasons=[], submission_id=None), 404)
-    cached = _evaluation(state, row)
-    metadata = sorted((str(k), json.dumps(v) if not isinstance(v, str) else v)
-                      for k, v in (cached.metadata if cached else {}).items())
-    selected = selected_id(state.engine, team.id)
-    plots = retention_plots(cached.result, state.config.leaderboard.curve_points) if cached else []
-    return _html(render("submission.html", title=f"Submission {row.id}", row=row, team=team.name,
-                        score=fmt(row.score), reasons=[r for r in row.reasons.splitlines() if r],
-                        tables=result_tables(cached.result if cached else None), metadata=metadata,
-                        selected=selected == row.id, chosen=selected is not None, plots=plots))
-
-
-def _row_json(row: Any, selected: int | None) -> dict[str, Any]:
-    return {"id": row.id, "file_name": row.file_name, "sha256": row.sha256, "n_bytes": row.n_bytes,
-            "status": row.status, "score_r_auc_cnll": row.score, "created_at": row.created_at,
-            "selected": row.id == selected, "reasons": [r for r in row.reasons.splitlines() if r]}
-
-
-def api_submission(request: Request) -> Response:
-    """``GET /api/submissions/ID``: the owner's submission as JSON; 404 for anyone else's."""
-    try:
-        state, row, team = _own_row(request)
-    except UploadError as error:
-        return _json({"error": str(error)}, error.status)
-    if row is None:
-        return _json({"error": "no such submission of your team"}, 404)
-    return _json(_row_json(row, selected_id(state.engine, team.id)))
-
-
-def api_submissions(request: Request) -> Response:
-    """``GET /api/submissions``: the caller's team's submissions, newest first."""
-    state: State = request.app.state.serve
-    try:
-        team = _owner(request, state)
-    except UploadError as error:
-        return _json({"error": str(error)}, error.status)
-    selected = selected_id(state.engine, team.id)
-    return _json({"team": team.name, "selected": selected,
-                  "submissions": [_row_json(r, selected) for r in team_submissions(state.engine, team.id)]})
-
-
-def api_select(request: Request) -> Response:
-    """``POST /api/submissions/ID/select``: show this scored submission on the board instead of the team's
-    best; ``DELETE`` the same path: show the best again. 404 for another team's, 409 for one not scored."""
-    state: State = request.app.state.serve
-    try:
-        team = _owner(request, state)
-        if request.method == "DELETE":
-            clear_selection(state.engine, team)
-        else:
-            select_submission(state.engine, team, request.path_params["submission_id"])
-    except UploadError as error:
-        return _json({"error": str(error)}, error.status)
-    return _json({"team": team.name, "selected": selected_id(state.engine, team.id)})
-
-
-async def form_select(request: Request) -> Response:
-    """``POST /submissions/ID/select`` (the owner's page): ``show=this`` selects it, ``show=best`` clears the
-    selection; answers with the page again."""
-    state: State = request.app.state.serve
-    form = await request.form(max_files=0, max_fields=4)
-    try:
-        team = _owner(request, state)
-        if form.get("show") == "best":
-            clear_selection(state.engine, team)
-        else:
-            select_submission(state.engine, team, request.path_params["submission_id"])
-    except UploadError as error:
-        return _html(render("submit.html", title="Not shown", message=str(error), reasons=[], submission_id=None),
-                     error.status)
-    return RedirectResponse(f"/submissions/{request.path_params['submission_id']}", 303, headers=SECURITY_HEADERS)
+    phases = [{"name": p.name, "open": p.open, "current": p == state.config.phase(None)} for p in state.config.phases]
+    return json_answer({"status": "ok", "workers": workers, "submissions": counts, "phases": phases})
 
 
 async def _supervise(state: State) -> None:
     while True:
         await asyncio.sleep(1.0)
         await run_in_threadpool(state.pool.check)
-        try:
-            await run_in_threadpool(state.board.refresh, state.engine)
-        except Exception:  # noqa: BLE001 (a request builds it again and answers with the error)
-            log.exception("the board could not be built")
+        for phase_board in state.boards.values():
+            try:
+                await run_in_threadpool(phase_board.refresh, state.engine)
+            except Exception:  # noqa: BLE001 (a request builds it again and answers with the error)
+                log.exception("the board of phase %r could not be built", phase_board.phase)
+
+
+def _boards(config: ServerConfig) -> tuple[dict[str, Any], dict[str, Board]]:
+    """Each phase's ground truth (loaded once) and board."""
+    from benchmark.io import file_sha256
+    from benchmark.leaderboard import GroundTruthInfo
+
+    truths, boards = {}, {}
+    links = [(p.name, f"/phases/{p.name}") for p in config.phases]
+    for phase in config.phases:
+        truths[phase.name] = gt = load_private_ground_truth(phase.ground_truth)
+        info = GroundTruthInfo(phase.ground_truth.name, file_sha256(phase.ground_truth), int(gt.n),
+                               int(np.sum(gt.is_ood)))
+        title = "Leaderboard" if len(config.phases) == 1 else f"Leaderboard: phase {phase.name}"
+        views = {"html": lambda record, title=title, phase=phase: board_page(record, title, phase, links),
+                 "json": board_json}
+        boards[phase.name] = Board(config, phase.name, info, views)
+    return truths, boards
 
 
 def create_app(config: ServerConfig, start_workers: bool = True) -> Starlette:
-    """The application: loads the ground truth once, requeues what a stopped server was scoring, and (with
-    ``start_workers``) runs the scoring workers for its life.
+    """The application: loads each phase's ground truth once, requeues what a stopped server was scoring,
+    and (with ``start_workers``) runs the scoring workers for its life.
 
     Raises:
-        BenchmarkError: the ground truth or the database cannot be opened.
+        BenchmarkError: a ground truth or the database cannot be opened.
     """
-    from benchmark.io import file_sha256
-    from benchmark.leaderboard import GroundTruthInfo
     from benchmark.serve.db import connect
     from benchmark.serve.queue import requeue
 
     engine = connect(config.database_url())
-    ground_truth = load_private_ground_truth(config.ground_truth)
-    info = GroundTruthInfo(config.ground_truth.name, file_sha256(config.ground_truth), int(ground_truth.n),
-                           int(np.sum(ground_truth.is_ood)))
-    views = {"html": lambda record: board_page(record, "Leaderboard"), "json": board_json}
-    state = State(config, engine, ground_truth, Board(config, info, views))
+    truths, boards = _boards(config)
+    state = State(config, engine, truths, boards)
 
     @contextlib.asynccontextmanager
     async def lifespan(app: Starlette):  # noqa: ANN202
@@ -326,14 +212,15 @@ def create_app(config: ServerConfig, start_workers: bool = True) -> Starlette:
             task.cancel()
             state.pool.stop()
 
-    routes = [Route("/", board), Route("/health", health), Route("/submit", submit_page, methods=["GET"]),
-              Route("/submit", form_submit, methods=["POST"]), Route("/api/leaderboard", api_leaderboard),
+    routes = [Route("/", board), Route("/phases/{phase}", board), Route("/health", health),
+              Route("/submit", submit_page, methods=["GET"]), Route("/submit", form_submit, methods=["POST"]),
+              Route("/api/leaderboard", api_leaderboard),
               Route("/api/submissions", api_submit, methods=["POST"]),
-              Route("/api/submissions", api_submissions, methods=["GET"]),
-              Route("/api/submissions/{submission_id:int}", api_submission),
-              Route("/api/submissions/{submission_id:int}/select", api_select, methods=["POST", "DELETE"]),
-              Route("/submissions/{submission_id:int}", submission_page),
-              Route("/submissions/{submission_id:int}/select", form_select, methods=["POST"])]
+              Route("/api/submissions", owner.api_submissions, methods=["GET"]),
+              Route("/api/submissions/{submission_id:int}", owner.api_submission),
+              Route("/api/submissions/{submission_id:int}/select", owner.api_select, methods=["POST", "DELETE"]),
+              Route("/submissions/{submission_id:int}", owner.submission_page),
+              Route("/submissions/{submission_id:int}/select", owner.form_select, methods=["POST"])]
     app = Starlette(routes=routes, lifespan=lifespan)
     app.state.serve = state
     return app

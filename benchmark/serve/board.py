@@ -1,5 +1,5 @@
-"""The public board: the scored submission each visible team shows (its best, or the one it selected),
-ranked by the leaderboard itself.
+"""A phase's public board: the scored submission each visible team shows there (its best, or the one it
+selected), ranked by the leaderboard itself.
 
 Nothing is scored here: every entry is read from the score cache the workers filled (the same entries
 ``bench leaderboard`` reads for the same files), and :func:`benchmark.leaderboard.build_leaderboard`
@@ -38,20 +38,21 @@ class Board:
 
     Args:
         config: the server's settings (its leaderboard settings and score cache).
-        ground_truth: the identity of the ground truth the workers score against.
+        phase: the phase whose submissions it ranks.
+        ground_truth: the identity of the phase's ground truth, which the workers score against.
         views: kind -> the function that renders a board (None before any submission is scored).
     """
 
-    def __init__(self, config: ServerConfig, ground_truth: GroundTruthInfo,
+    def __init__(self, config: ServerConfig, phase: str, ground_truth: GroundTruthInfo,
                  views: Mapping[str, Callable[[Leaderboard | None], str]]) -> None:
-        self.config, self.ground_truth, self.views = config, ground_truth, dict(views)
+        self.config, self.phase, self.ground_truth, self.views = config, phase, ground_truth, dict(views)
         self.cache = ScoreCache(config.cache_dir)
         self._lock = threading.Lock()
         self._kept: tuple[tuple, Leaderboard | None, dict[str, str]] | None = None
         self._scores: dict[str, Any] = {}  # sha256 -> its cached score, read once
 
     def _current(self, engine: Engine) -> tuple[Leaderboard | None, dict[str, str]]:
-        shown = shown_submissions(engine)
+        shown = shown_submissions(engine, self.phase)
         key = tuple((row.name, row.id, row.sha256) for row in shown)
         with self._lock:
             if self._kept is None or self._kept[0] != key:

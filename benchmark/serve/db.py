@@ -51,6 +51,7 @@ submissions = Table(
     "submissions", metadata,
     Column("id", Integer, primary_key=True),
     Column("team_id", Integer, ForeignKey("teams.id"), nullable=False, index=True),
+    Column("phase", String(40), nullable=False, index=True),  # the phase it was submitted to
     Column("file_name", String(300), nullable=False),  # as uploaded (cleaned), shown to the owner only
     Column("sha256", String(64), nullable=True, index=True),
     Column("suffix", String(8), nullable=False),
@@ -63,9 +64,10 @@ submissions = Table(
     Column("scored_at", Float, nullable=True),
 )
 
-selections = Table(  # the entry a team chose to show on the board instead of its best
+selections = Table(  # the entry a team chose to show on a phase's board instead of its best
     "selections", metadata,
     Column("team_id", Integer, ForeignKey("teams.id"), primary_key=True),
+    Column("phase", String(40), primary_key=True),
     Column("submission_id", Integer, ForeignKey("submissions.id"), nullable=False),
     Column("selected_at", Float, nullable=False),
 )

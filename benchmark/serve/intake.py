@@ -1,4 +1,5 @@
-"""Accepting a submission: the team's daily limits, the checker's verdict on the received file, its row.
+"""Accepting a submission to a phase: the team's daily limits there, the checker's verdict on the received
+file against the phase's ground truth, its row.
 
 A file the checker rejects gets a ``rejected`` row with every reason (it is not kept and does not count
 against the limits); one it accepts is stored by content and then gets a ``queued`` row, in that order,
@@ -19,7 +20,7 @@ from sqlalchemy import Engine, and_, func, insert, select
 from benchmark.errors import BenchmarkError
 from benchmark.formats import GroundTruth
 from benchmark.formats.limits import size_text
-from benchmark.serve.config import ServerConfig
+from benchmark.serve.config import Phase, ServerConfig
 from benchmark.serve.db import submissions
 from benchmark.serve.teams import Team
 from benchmark.serve.uploads import Upload, UploadError, store
@@ -35,11 +36,13 @@ class LimitError(UploadError):
 
 @dataclass(frozen=True)
 class Accepted:
-    """The answer to an upload: the row's id, its status (queued or rejected) and the checker's reasons."""
+    """The answer to an upload: the row's id, its status (queued or rejected), its phase and the checker's
+    reasons."""
 
     submission_id: int
     status: str
     sha256: str
+    phase: str
     reasons: tuple[str, ...] = ()
 
 
@@ -48,27 +51,31 @@ def _day_start(now: float) -> float:
     return day.timestamp()
 
 
-def check_limits(config: ServerConfig, engine: Engine, team: Team, n_bytes: int = 0, now: float | None = None) -> None:
-    """Refuse an upload of ``n_bytes`` more when the team has reached a daily limit (UTC days).
+def check_limits(engine: Engine, team: Team, phase: Phase, n_bytes: int = 0, now: float | None = None) -> None:
+    """Refuse an upload of ``n_bytes`` more to ``phase`` when it is closed or the team has reached one of its
+    daily limits there (UTC days).
 
     Raises:
+        UploadError: 403, the phase is closed.
         LimitError: naming the limit, the team's use of it and when it resets.
     """
+    if not phase.open:
+        raise UploadError(403, f"phase {phase.name!r} is closed: it takes no more submissions (its board stays)")
     now = time.time() if now is None else now
     start = _day_start(now)
     with engine.connect() as db:
         count, used = db.execute(select(func.count(), func.coalesce(func.sum(submissions.c.n_bytes), 0)).where(and_(
-            submissions.c.team_id == team.id, submissions.c.created_at >= start,
+            submissions.c.team_id == team.id, submissions.c.phase == phase.name, submissions.c.created_at >= start,
             submissions.c.status != "rejected"))).one()
     reset_at = start + 86_400
     reset = dt.datetime.fromtimestamp(reset_at, dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    if count >= config.daily_submissions:
-        raise LimitError(f"team {team.name!r} has made its {config.daily_submissions} submissions of the day; "
-                         f"the limit resets at {reset}", reset_at)
-    if used + n_bytes > config.daily_bytes:
-        raise LimitError(f"team {team.name!r} would pass its {size_text(config.daily_bytes)} of uploads of the day "
-                         f"({size_text(int(used))} used, this file {size_text(n_bytes)}); the limit resets at "
-                         f"{reset}", reset_at)
+    if count >= phase.daily_submissions:
+        raise LimitError(f"team {team.name!r} has made its {phase.daily_submissions} submissions of the day in phase "
+                         f"{phase.name!r}; the limit resets at {reset}", reset_at)
+    if used + n_bytes > phase.daily_bytes:
+        raise LimitError(f"team {team.name!r} would pass its {size_text(phase.daily_bytes)} of uploads of the day in "
+                         f"phase {phase.name!r} ({size_text(int(used))} used, this file {size_text(n_bytes)}); the "
+                         f"limit resets at {reset}", reset_at)
 
 
 PRIVATE_SOURCE = "of this challenge"  # how messages name the private ground truth (never by its path)
@@ -104,26 +111,28 @@ def checker_reasons(upload: Upload, ground_truth: Any) -> tuple[str, ...]:
     return tuple(line.replace(str(upload.path), upload.file_name) for line in reasons)
 
 
-def accept(config: ServerConfig, engine: Engine, team: Team, upload: Upload, ground_truth: Any) -> Accepted:
-    """Check the received file and record it: stored and queued, or rejected with every reason (not kept).
+def accept(config: ServerConfig, engine: Engine, team: Team, upload: Upload, phase: Phase,
+           ground_truth: Any) -> Accepted:
+    """Check the file received for ``phase`` against its ground truth and record it: stored and queued, or
+    rejected with every reason (not kept).
 
     Raises:
-        LimitError: the file would pass the team's daily bytes (nothing stored then).
+        LimitError: the file would pass the team's daily bytes in the phase (nothing stored then).
     """
     try:
-        check_limits(config, engine, team, upload.n_bytes)
+        check_limits(engine, team, phase, upload.n_bytes)
         reasons = checker_reasons(upload, ground_truth)
         if not reasons:
             store(upload, config.files_dir)
     finally:
         if upload.path.parent != config.files_dir / upload.sha256[:2]:
             upload.path.unlink(missing_ok=True)
-    row = {"team_id": team.id, "file_name": upload.file_name, "sha256": upload.sha256, "suffix": upload.suffix,
+    row = {"team_id": team.id, "phase": phase.name, "file_name": upload.file_name, "sha256": upload.sha256, "suffix": upload.suffix,
            "n_bytes": upload.n_bytes, "status": "rejected" if reasons else "queued", "reasons": "\n".join(reasons),
            "created_at": time.time()}
     with engine.begin() as db:
         submission_id = int(db.execute(insert(submissions).values(**row)).inserted_primary_key[0])
-    return Accepted(submission_id, row["status"], upload.sha256, reasons)
+    return Accepted(submission_id, row["status"], upload.sha256, phase.name, reasons)
 
 
 def team_submissions(engine: Engine, team_id: int) -> list[Any]:

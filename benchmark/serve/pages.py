@@ -13,6 +13,7 @@ from benchmark.leaderboard.cells import subset_cells
 from benchmark.leaderboard.columns import COLUMNS
 from benchmark.report.display import ARROW, SUBSET_LABELS, fmt, interval_text
 from benchmark.results import EvaluationResult
+from benchmark.serve.config import Phase
 
 TEMPLATES = Path(__file__).with_name("templates")
 
@@ -57,10 +58,11 @@ def board_tables(board: Leaderboard | None) -> list[dict[str, Any]]:
     return tables
 
 
-def board_page(board: Leaderboard | None, title: str) -> str:
-    """``GET /``: the ranked tables of each team's best entry."""
+def board_page(board: Leaderboard | None, title: str, phase: Phase, links: list[tuple[str, str]]) -> str:
+    """A phase's board: the ranked tables of the entry each team shows, and links to every phase's board."""
     return render("board.html", title=title, columns=_columns(), tables=board_tables(board),
-                  alpha=None if board is None else board.config.alpha)
+                  alpha=None if board is None else board.config.alpha, phase=phase,
+                  links=links if len(links) > 1 else [])
 
 
 def result_tables(result: EvaluationResult | None) -> list[dict[str, Any]]:

@@ -1,12 +1,13 @@
 """The scoring queue: workers claim queued submissions and score them with ``bench leaderboard``'s code.
 
-A worker is a process of its own (never the web server's request handler). It claims the oldest queued
-submission with one conditional ``UPDATE`` (only a row still ``queued`` moves to ``scoring``, named after
-the worker), scores the stored file with :func:`benchmark.leaderboard.score_submission` through the
-shared score cache (so a file submitted twice is scored once, and ``bench leaderboard`` on the same
-files reads the same entries), and records ``scored`` with its R-AUC cNLL or ``rejected`` with every
-reason, again only while the row is still its own. A server that starts requeues whatever was being
-scored when it stopped; one whose worker dies requeues that worker's row and starts another.
+A worker is a process of its own (never the web server's request handler), holding every phase's ground
+truth. It claims the oldest queued submission with one conditional ``UPDATE`` (only a row still
+``queued`` moves to ``scoring``, named after the worker), scores the stored file against its phase's
+ground truth with :func:`benchmark.leaderboard.score_submission` through the shared score cache (so a
+file submitted twice is scored once, and ``bench leaderboard`` on the same files reads the same
+entries), and records ``scored`` with its R-AUC cNLL or ``rejected`` with every reason, again only while
+the row is still its own. A server that starts requeues whatever was being scored when it stopped; one
+whose worker dies requeues that worker's row and starts another.
 """
 
 from __future__ import annotations
@@ -31,8 +32,9 @@ def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def claim(engine: Engine, worker: str) -> tuple[int, Path, str] | None:
-    """Move the oldest queued submission to ``scoring`` for ``worker``: (id, stored file, sha256), or None."""
+def claim(engine: Engine, worker: str) -> tuple[int, Path, str, str] | None:
+    """Move the oldest queued submission to ``scoring`` for ``worker``: (id, stored file, sha256, phase), or
+    None."""
     oldest = select(func.min(submissions.c.id)).where(submissions.c.status == "queued").scalar_subquery()
     with engine.begin() as db:
         moved = db.execute(update(submissions).where(and_(submissions.c.id == oldest,
@@ -40,10 +42,10 @@ def claim(engine: Engine, worker: str) -> tuple[int, Path, str] | None:
                            .values(status="scoring", worker=worker)).rowcount
         if not moved:
             return None
-        row = db.execute(select(submissions.c.id, submissions.c.sha256, submissions.c.suffix)
+        row = db.execute(select(submissions.c.id, submissions.c.sha256, submissions.c.suffix, submissions.c.phase)
                          .where(and_(submissions.c.status == "scoring", submissions.c.worker == worker))
                          .order_by(submissions.c.id.desc())).first()
-    return int(row.id), Path(row.sha256[:2]) / f"{row.sha256}{row.suffix}", row.sha256
+    return int(row.id), Path(row.sha256[:2]) / f"{row.sha256}{row.suffix}", row.sha256, row.phase
 
 
 def finish(engine: Engine, submission_id: int, worker: str, score: float | None, reasons: tuple[str, ...]) -> bool:
@@ -93,16 +95,19 @@ def work(config: ServerConfig, parent_pid: int) -> None:
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s worker %(process)d %(levelname)s %(message)s")
     engine = connect(config.database_url())
-    ground_truth, gt_sha = load_private_ground_truth(config.ground_truth), file_sha256(config.ground_truth)
+    truths = {p.name: (load_private_ground_truth(p.ground_truth), file_sha256(p.ground_truth)) for p in config.phases}
     cache, me = ScoreCache(config.cache_dir), worker_name()
     while os.getppid() == parent_pid:
         job = claim(engine, me)
         if job is None:
             time.sleep(config.poll_s)
             continue
-        submission_id, relative, sha = job
+        submission_id, relative, sha, phase = job
         started = time.perf_counter()
-        score, reasons = score_stored(config, relative, sha, ground_truth, gt_sha, cache)
+        if phase in truths:
+            score, reasons = score_stored(config, relative, sha, *truths[phase], cache)
+        else:  # a phase taken out of phases.toml since it was submitted
+            score, reasons = None, (f"phase {phase!r} is not served any more; nothing was scored",)
         recorded = finish(engine, submission_id, me, score, reasons)
         log.info("submission %d %s in %.1f s%s", submission_id, "scored" if not reasons else "rejected",
                  time.perf_counter() - started, "" if recorded else " (requeued meanwhile: not recorded)")

@@ -11,8 +11,8 @@ def serve(config: ServerConfig, host: str = "127.0.0.1", port: int = 8000) -> No
     """Serve ``config``'s challenge on ``host:port`` until interrupted (SIGINT or SIGTERM).
 
     Raises:
-        BenchmarkError: the database is served by another process, or the ground truth, challenge folder
-            or database cannot be opened.
+        BenchmarkError: the database is served by another process, or a phase's ground truth, the
+            challenge folder or the database cannot be opened.
     """
     import uvicorn
 
@@ -22,8 +22,11 @@ def serve(config: ServerConfig, host: str = "127.0.0.1", port: int = 8000) -> No
 
     if not config.challenge_dir.is_dir():
         raise BenchmarkError(f"challenge folder {config.challenge_dir} does not exist (bench challenge prepare --out)")
-    if not config.ground_truth.is_file():
-        raise BenchmarkError(f"ground truth {config.ground_truth} does not exist")
+    if not config.phases:
+        raise BenchmarkError("a challenge server needs at least one phase")
+    for phase in config.phases:
+        if not phase.ground_truth.is_file():
+            raise BenchmarkError(f"ground truth {phase.ground_truth} of phase {phase.name!r} does not exist")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s %(message)s")
     with server_lock(config.database_url()):
         app = create_app(config)

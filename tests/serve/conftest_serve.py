@@ -49,9 +49,10 @@ class Server:
 
     def start(self, wait: bool = True) -> Server:
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        args = [sys.executable, "-m", "benchmark", "serve", str(self.root / "challenge"), "-g",
-                str(self.root / "gt.npz"), "--host", HOST, "--port", str(self.port), "--n-resamples", "50",
-                "--workers", "1", *self.extra]
+        phases = (self.root / "challenge" / "phases.toml").is_file()  # else one phase of gt.npz
+        args = [sys.executable, "-m", "benchmark", "serve", str(self.root / "challenge"),
+                *([] if phases else ["-g", str(self.root / "gt.npz")]), "--host", HOST, "--port", str(self.port),
+                "--n-resamples", "50", "--workers", "1", *self.extra]
         self.process = subprocess.Popen(args, cwd=self.root, env=env, stdout=open(self.log, "w"),
                                         stderr=subprocess.STDOUT, start_new_session=True)
         if wait:
@@ -113,7 +114,7 @@ def add_team(root: Path, name: str, cli: bool = False) -> str:
     from benchmark.serve.db import connect
     from benchmark.serve.teams import add_team as add
 
-    engine = connect(ServerConfig(root / "challenge", root / "gt.npz").database_url())
+    engine = connect(ServerConfig(root / "challenge").database_url())
     try:
         return add(engine, name)[1]
     finally:
