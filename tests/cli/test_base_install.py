@@ -180,13 +180,14 @@ def test_the_speed_scripts_run_on_the_all_install():
 
     installed = distributions(project["dependencies"] + extras["all"])
     import_names = {d: d for d in installed} | {m: d for modules in EXTRAS.values() for m, d in modules}
+    fixtures = {p.stem for p in (ROOT / "tests").rglob("*.py")}  # the test helpers a script puts on its path
     missing = []
     for path in sorted((ROOT / "benchmarks").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
             for top in {n.split(".")[0] for n in names}:
-                if top and top not in sys.stdlib_module_names and top not in ("benchmark", "baselines") \
+                if top and top not in sys.stdlib_module_names and top not in ("benchmark", "baselines", *fixtures) \
                         and import_names.get(top) not in installed:
                     missing.append(f"{path.name}: {top}")
     assert missing == []
