@@ -11,8 +11,10 @@ HTTP, as a team does:
 - scoring: ``--scored`` distinct submissions sent at once, timed until the ``--workers`` workers have
   scored them all (submissions per minute);
 - the board: ``--board-entries`` teams, each with a scored submission (rows added to the database, each
-  naming one of the files scored above), then ``GET /`` and ``GET /api/leaderboard`` timed: the first
-  request builds the record, the next ones reuse it until the best entries change.
+  naming one of the files scored above), then ``GET /`` and ``GET /api/leaderboard`` timed, with the
+  server process's CPU seconds beside the wall time (a loaded machine stretches the wall time only):
+  the first request waits for the record and its views to be built, the next ones reuse them until the
+  shown entries change.
 
 Prints the figures; asserts nothing.
 """
@@ -20,6 +22,7 @@ Prints the figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import os
 import random
 import statistics
 import sys
@@ -67,14 +70,23 @@ def _fill_board(root: Path, n_entries: int) -> None:
     engine.dispose()
 
 
-def _timed(get, repeat: int) -> list[float]:
-    times = []
+def _cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) the process has used, its children not counted (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _timed(get, repeat: int, pid: int) -> tuple[list[float], list[float]]:
+    """Wall seconds of each call, and the server process's CPU seconds during it (what a loaded machine
+    does not inflate)."""
+    times, cpu = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), _cpu_s(pid)
         answer = get()
         times.append(time.perf_counter() - start)
+        cpu.append(_cpu_s(pid) - start_cpu)
         answer.raise_for_status()
-    return times
+    return times, cpu
 
 
 def main() -> None:
@@ -124,10 +136,11 @@ def _report(server, token, large, distinct, root, args, httpx, upload) -> None: 
           f"{args.workers} workers: {len(distinct) / minutes:.1f} submissions/min")
     _fill_board(root, args.board_entries)
     for path in ("/", "/api/leaderboard"):
-        first = _timed(lambda: httpx.get(server.url + path, timeout=3600), 1)[0]
-        warm = _timed(lambda: httpx.get(server.url + path, timeout=3600), 5)
-        print(f"board: GET {path} with {args.board_entries} entries: first {first:.2f} s, then median "
-              f"{statistics.median(warm) * 1000:.0f} ms")
+        (first,), (first_cpu,) = _timed(lambda: httpx.get(server.url + path, timeout=3600), 1, server.process.pid)
+        warm, warm_cpu = _timed(lambda: httpx.get(server.url + path, timeout=3600), 5, server.process.pid)
+        print(f"board: GET {path} with {args.board_entries} entries: first {first:.2f} s ({first_cpu:.2f} CPU s "
+              f"in the server), then median {statistics.median(warm) * 1000:.0f} ms "
+              f"({statistics.median(warm_cpu) * 1000:.0f} CPU ms)")
 
 
 if __name__ == "__main__":
