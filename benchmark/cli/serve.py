@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import click
 import typer
@@ -11,6 +11,9 @@ from typer.core import TyperGroup
 
 from benchmark.cli.common import app
 from benchmark.cli.render import stdout_console
+
+if TYPE_CHECKING:
+    from benchmark.serve.config import Phase
 
 
 class _ServeGroup(TyperGroup):
@@ -86,7 +89,7 @@ def serve_command(
 
 
 def _phases(challenge_dir: Path, ground_truth: Path | None, phases_file: Path | None, daily_submissions: int | None,
-            daily_mb: float | None) -> tuple:
+            daily_mb: float | None) -> tuple[Phase, ...]:
     """One phase of ``--ground-truth`` and the daily options, or the phases of the phases file."""
     from benchmark.errors import BenchmarkError
     from benchmark.serve.config import DEFAULT_DAILY_BYTES, DEFAULT_DAILY_SUBMISSIONS, PHASES_FILE, Phase, load_phases
