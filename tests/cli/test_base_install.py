@@ -180,7 +180,8 @@ def test_the_speed_scripts_run_on_the_all_install():
 
     installed = distributions(project["dependencies"] + extras["all"])
     import_names = {d: d for d in installed} | {m: d for modules in EXTRAS.values() for m, d in modules}
-    fixtures = {p.stem for p in (ROOT / "tests").rglob("*.py")}  # the test helpers a script puts on its path
+    # the test fixtures the scripts put on their path (bench_serve.py's are under tests/serve/)
+    fixtures = {p.stem for p in (ROOT / "tests").rglob("*.py")}
     missing = []
     for path in sorted((ROOT / "benchmarks").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
