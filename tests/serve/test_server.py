@@ -229,7 +229,7 @@ def test_a_team_selects_which_scored_submission_the_board_shows(challenge):
     finally:
         server.stop()
     assert by_default == {"alpha": "alpha / noise 0.1", "beta": "beta / noise 0.6"}
-    assert select.status_code == 200 and select.json()["selected"] == worse["id"]
+    assert select.status_code == 200 and select.json()["selected"] == {"main": worse["id"]}
     assert selected == {"alpha": "alpha / noise 2.5", "beta": "beta / noise 0.6"}
     assert 'id="show-best"' in page and "shown on the board (selected)" in page
     plots = re.findall(r'<img class="retention" src="data:image/png;base64,([^"]+)" alt="([^"]+)"', page)
@@ -238,7 +238,8 @@ def test_a_team_selects_which_scored_submission_the_board_shows(challenge):
     assert all(page.count(f"<th>{html.escape(c.label)}</th>") == len(SUBSET_LABELS) for c in COLUMNS)  # every metric
     assert [r.status_code for r in refused] == [404, 409] and "only a scored submission" in refused[1].json()["error"]
     assert anonymous.status_code == 401
-    assert listing["selected"] == worse["id"] and [r["selected"] for r in listing["submissions"]].count(True) == 1
+    assert listing["selected"] == {"main": worse["id"]}  # per phase
+    assert [r["selected"] for r in listing["submissions"]].count(True) == 1
     assert form.status_code == 303 and after_form == by_default
 
 
