@@ -28,17 +28,7 @@ def ood_roc_auc(uncertainty: np.ndarray, is_ood: np.ndarray, *, order: Uncertain
     Raises:
         MetricInputError: shapes differ, U is not finite, or ``is_ood`` is not boolean.
     """
-    labels = as_vector(is_ood, "is_ood")
-    if labels.dtype != np.bool_:
-        if labels.dtype.kind not in "iu" or np.any((labels != 0) & (labels != 1)):
-            raise MetricInputError(f"is_ood must be boolean (or 0/1 integers); got dtype {labels.dtype}")
-        labels = labels.astype(bool)
-    if order is None:
-        order = sort_uncertainty(uncertainty)
-    if order.n != labels.shape[0]:
-        raise MetricInputError(
-            f"uncertainty and is_ood must have the same length N; got {order.n} and {labels.shape[0]}"
-        )
+    labels, order = _labels_and_order(uncertainty, is_ood, order)
     n_pos = int(labels.sum())
     n_neg = labels.shape[0] - n_pos
     if n_pos == 0 or n_neg == 0:
@@ -62,13 +52,7 @@ def ood_pr_auc(uncertainty: np.ndarray, is_ood: np.ndarray, *, order: Uncertaint
     Returns:
         The area in [0, 1]; NaN when either class is empty.
     """
-    labels = as_vector(is_ood, "is_ood").astype(bool)
-    if order is None:
-        order = sort_uncertainty(uncertainty)
-    if order.n != labels.shape[0]:
-        raise MetricInputError(
-            f"uncertainty and is_ood must have the same length N; got {order.n} and {labels.shape[0]}"
-        )
+    labels, order = _labels_and_order(uncertainty, is_ood, order)
     n_pos = int(labels.sum())
     if n_pos == 0 or n_pos == labels.shape[0]:
         return float("nan")
@@ -76,3 +60,20 @@ def ood_pr_auc(uncertainty: np.ndarray, is_ood: np.ndarray, *, order: Uncertaint
     flagged = np.cumsum(order.group_sizes[::-1])
     true_flagged = np.cumsum(positives)
     return float(np.sum(positives * (true_flagged / flagged)) / n_pos)
+
+
+def _labels_and_order(uncertainty: np.ndarray, is_ood: np.ndarray,
+                      order: UncertaintyOrder | None) -> tuple[np.ndarray, UncertaintyOrder]:
+    """is_ood as a bool vector (bool, or 0/1 integers) and the sort of U, checked to be of one length."""
+    labels = as_vector(is_ood, "is_ood")
+    if labels.dtype != np.bool_:
+        if labels.dtype.kind not in "iu" or np.any((labels != 0) & (labels != 1)):
+            raise MetricInputError(f"is_ood must be boolean (or 0/1 integers); got dtype {labels.dtype}")
+        labels = labels.astype(bool)
+    if order is None:
+        order = sort_uncertainty(uncertainty)
+    if order.n != labels.shape[0]:
+        raise MetricInputError(
+            f"uncertainty and is_ood must have the same length N; got {order.n} and {labels.shape[0]}"
+        )
+    return labels, order
