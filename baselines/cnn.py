@@ -158,13 +158,14 @@ SPEC = BaselineSpec(
                         warmup_epochs=1.0, grad_clip_norm=None),
             EnsembleConfig(size=3),
         ),
-        # trains in minutes on a laptop CPU; the kinematics input makes up for the short training. An epoch
-        # costs about 1.2x one of vit_transformer cpu_small (a step of 64 takes ~1.3x as long, data aside)
+        # trains in about an hour on 2 cores; the kinematics input makes up for the short training. Its
+        # schedule is the recipe study's choice (docs/training.md): AdamW at 4e-3; 8 epochs take about the
+        # wall time of vit_transformer cpu_small's 6 (an epoch costs about 0.75x one of it)
         "cpu": CNNBaselineConfig(
             CNNConfig(width_mult=0.35, stages=MOBILENET_V2_STAGES[:5], head_channels=256, feature_dim=128,
                       use_kinematics=True),
-            TrainConfig(adamw_epochs=4, sgd_epochs=0, global_batch_size=64, adamw_lr=1e-3, weight_decay=0.0,
-                        warmup_epochs=0.5),
+            TrainConfig(adamw_epochs=8, sgd_epochs=0, global_batch_size=64, adamw_lr=4e-3, weight_decay=0.0,
+                        warmup_epochs=1.0),
         ),
         # seconds, for tests and smoke runs; two members so that RIP runs too
         "tiny": CNNBaselineConfig(

@@ -179,10 +179,20 @@ ROUND4: list[tuple[str, str, str, dict[str, Any]]] = [
 ROUNDS = {"1": CANDIDATES, "2": ROUND2, "3": ROUND3, "scaling": SCALING, "4": ROUND4}
 
 
+# the CPU presets' schedules as they were when the study ran (every candidate is a change against these);
+# the presets now hold the chosen recipes at the full budget
+STUDY_BASE: dict[str, dict[str, Any]] = {
+    "vit_transformer": {"adamw_epochs": 4, "sgd_epochs": 2, "adamw_lr": 5e-4, "warmup_epochs": 0.5},
+    "cnn": {"adamw_epochs": 4, "sgd_epochs": 0, "adamw_lr": 1e-3, "warmup_epochs": 0.5},
+}
+
+
 def candidate_config(model: str, changes: dict[str, Any]) -> Any:
-    """The model's CPU preset with ``changes`` applied and its schedule compressed to the proxy epochs."""
+    """The study's base (the model's CPU preset, its schedule as in ``STUDY_BASE``) with ``changes`` applied
+    and its schedule compressed to the proxy epochs."""
     spec = get_baseline(model)
     config = spec.config(spec.default_preset)
+    config = dataclasses.replace(config, train=dataclasses.replace(config.train, **STUDY_BASE[model]))
     rooms: dict[str, dict[str, Any]] = {"model": {}, "train": {}}
     for key, value in changes.items():
         if key in ("seed", "data.fraction"):
