@@ -142,9 +142,9 @@ def required_reference(name: str, preset: str, seed: int, config: dict[str, Any]
     Raises:
         BenchmarkError: none are shipped, or they are of another config or seed.
     """
-    found = read_reference(name, preset)
-    if found is None or found.config != config or found.seed != seed:
-        what = ("no reference weights of this preset are shipped" if found is None else
+    found = find_reference(name, preset, seed, config, None)
+    if found is None:
+        what = ("no reference weights of this preset are shipped" if read_reference(name, preset) is None else
                 "the shipped reference weights are of another config or seed (--epochs and --seed must be the preset's)")
         raise BenchmarkError(f"{data_dir} has no train split to train {name} on, and {what}; train on a folder "
                              f"with one and predict here with bench predict {name} --checkpoint RUN_DIR --data {data_dir}")
