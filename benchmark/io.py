@@ -144,7 +144,8 @@ def exclusive_lock(path: str | os.PathLike[str], on_wait: Callable[[str], None] 
     """Hold an exclusive advisory lock (``flock``) on ``path`` for the ``with`` block.
 
     When another process holds it, ``on_wait`` is called once with that holder's description (its
-    pid, written into the file by whoever holds the lock) and the call blocks until the lock is free.
+    pid, written into the file by whoever holds the lock) and the call blocks until the lock is free;
+    an ``on_wait`` that raises refuses to wait (the exception leaves the call, no lock taken).
     The lock goes with the process: a killed holder releases it.
     """
     import fcntl
@@ -154,7 +155,10 @@ def exclusive_lock(path: str | os.PathLike[str], on_wait: Callable[[str], None] 
     with open(target, "a+", encoding="utf-8") as f:
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            held = True
         except BlockingIOError:
+            held = False
+        if not held:
             f.seek(0)
             holder = f.read().strip() or "another process"
             if on_wait is not None:

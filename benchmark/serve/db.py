@@ -9,7 +9,6 @@ the server's life, and a second server on the same file stops with a clear error
 from __future__ import annotations
 
 import contextlib
-import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from sqlalchemy import (
 )
 
 from benchmark.errors import BenchmarkError
+from benchmark.io import exclusive_lock
 
 STATUSES = ("queued", "scoring", "scored", "rejected")
 DATABASE_FILE = "serve.sqlite"
@@ -116,27 +116,14 @@ def server_lock(url: str) -> Iterator[None]:
     Raises:
         BenchmarkError: another server process serves this database (its pid named).
     """
-    import fcntl
-
     path = sqlite_file(url)
     if path is None:
         yield
         return
-    lock = path.with_name(path.name + ".lock")
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock, "a+", encoding="utf-8") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.seek(0)
-            holder = f.read().strip() or "another process"
-            raise BenchmarkError(f"the database {path} is in use by another server ({holder}); stop that "
-                                 "server first, or give this one another --database") from None
-        f.seek(0)
-        f.truncate()
-        f.write(f"process {os.getpid()}")
-        f.flush()
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+
+    def refuse(holder: str) -> None:
+        raise BenchmarkError(f"the database {path} is in use by another server ({holder}); stop that "
+                             "server first, or give this one another --database")
+
+    with exclusive_lock(path.with_name(path.name + ".lock"), on_wait=refuse):
+        yield
