@@ -49,3 +49,16 @@ def data_fingerprint(dataset: Any) -> str:
     if own is None:
         raise BenchmarkError(f"cannot tell which data a {type(dataset).__name__} holds: it has no fingerprint")
     return str(own)
+
+
+def whole_scenes(index: Any, requests: int, seed: int) -> Any:
+    """The scenes of a ``RequestIndex`` in a seeded random order, whole, until at least ``requests``
+    requests are in (all of them when it holds fewer): a smaller training set that keeps scenes intact,
+    and holds every smaller one drawn with the same seed."""
+    import numpy as np
+
+    order = np.random.default_rng(seed).permutation(index.num_scenes)
+    counts = np.bincount(index.request_scene, minlength=index.num_scenes)[order]
+    keep = np.zeros(index.num_scenes, bool)
+    keep[order[: int(np.searchsorted(np.cumsum(counts), requests)) + 1]] = True
+    return index.select(scenes=keep)

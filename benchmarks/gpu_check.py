@@ -43,6 +43,7 @@ class Stop(Exception):
 
 def job(baseline: str, device: str, steps: int, data: Path):
     """The config (two epochs of ``steps / 2`` steps) and the training subset of one check."""
+    from baselines.datasets import whole_scenes
     from baselines.registry import get_baseline
     from baselines.run import open_split
     from benchmark.data.torch_dataset import RequestDataset
@@ -54,11 +55,8 @@ def job(baseline: str, device: str, steps: int, data: Path):
     config = dataclasses.replace(config, train=train, ensemble=dataclasses.replace(config.ensemble, size=1))
     full = open_split(data, "train")
     per_epoch = max(1, steps // 2) * train.global_batch_size
-    order = np.random.default_rng(0).permutation(full.index.num_scenes)
-    counts = np.bincount(full.index.request_scene, minlength=full.index.num_scenes)[order]
-    keep = np.zeros(full.index.num_scenes, bool)
-    keep[order[: int(np.searchsorted(np.cumsum(counts), per_epoch)) + 1]] = True
-    return spec, config, RequestDataset(full.index.select(scenes=keep), raster_config=full.raster_config), full.index.n
+    subset = whole_scenes(full.index, per_epoch, seed=0)
+    return spec, config, RequestDataset(subset, raster_config=full.raster_config), full.index.n
 
 
 def run_check(baseline: str, device: str, steps: int, data: Path, out: Path) -> dict:

@@ -36,12 +36,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from baselines.augment import AugmentConfig
 from baselines.batch import model_inputs
 from baselines.checkpoint import load_checkpoint
+from baselines.datasets import whole_scenes
 from baselines.losses import motion_loss
 from baselines.registry import get_baseline
 from baselines.run import default_data_dir, open_split
@@ -251,13 +251,7 @@ def calibrate(spec: Any, config: Any, train_set: Any, steps: int) -> dict[str, f
 def cached_subset(train_set: RequestDataset, requests: int, cache: Path) -> RequestDataset:
     """Whole scenes of the training split in a fixed seeded order, until ``requests`` requests are in,
     with their rasters from a lossless cache under ``cache``."""
-    index = train_set.index
-    counts = np.bincount(index.request_scene, minlength=index.num_scenes)
-    order = np.random.default_rng(12345).permutation(index.num_scenes)
-    take = order[: int(np.searchsorted(np.cumsum(counts[order]), requests)) + 1]
-    keep = np.zeros(index.num_scenes, bool)
-    keep[take] = True
-    sub = index.select(scenes=keep)
+    sub = whole_scenes(train_set.index, requests, seed=12345)
     path = build_raster_cache(sub, train_set.raster_config, cache / f"train-{cache_key(sub, train_set.raster_config)[:16]}")
     return RequestDataset(sub, raster_config=train_set.raster_config, raster_cache=path)
 
