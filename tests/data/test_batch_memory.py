@@ -41,7 +41,11 @@ def test_batches_stay_right_when_a_worker_is_killed(dataset):
     kept = [next(it) for _ in range(3)]
     snapshots = [_copy(b) for b in kept]
     with pytest.raises(RuntimeError, match="DataLoader worker"):
-        os.kill(it._workers[0].pid, signal.SIGKILL)
+        worker = it._workers[0]
+        os.kill(worker.pid, signal.SIGKILL)
+        # torch's SIGCHLD handler raises the error in whatever runs when the signal lands: wait for the
+        # death here so that it lands inside this block (in the join or the loop), never in pytest itself
+        worker.join(timeout=60)
         for _ in it:
             pass
     del it
