@@ -158,9 +158,9 @@ SPEC = BaselineSpec(
                         warmup_epochs=1.0, grad_clip_norm=None),
             EnsembleConfig(size=3),
         ),
-        # trains in about an hour on 2 cores; the kinematics input makes up for the short training. Its
-        # schedule is the recipe study's choice (docs/training.md): AdamW at 4e-3; 8 epochs take about the
-        # wall time of vit_transformer cpu_small's 6 (an epoch costs about 0.75x one of it)
+        # trains in about 45 minutes on 2 cores; the kinematics input makes up for the short training. Its
+        # schedule is the recipe study's choice (docs/training.md): AdamW at 4e-3, 8 epochs, about the
+        # wall time of vit_transformer cpu_small's 8
         "cpu": CNNBaselineConfig(
             CNNConfig(width_mult=0.35, stages=MOBILENET_V2_STAGES[:5], head_channels=256, feature_dim=128,
                       use_kinematics=True),

@@ -252,12 +252,13 @@ SPEC = BaselineSpec(
                         warmup_epochs=1.0, sgd_lr=1e-3, restart_epochs=10),
         ),
         # the same architecture at CPU size; its schedule is the recipe study's choice (docs/training.md):
-        # AdamW at 1.5e-3 to the end, no SGD phase, 6 epochs (about an hour on 2 cores, as the CNN's cpu)
+        # AdamW at 1.5e-3 to the end, no SGD phase; 8 epochs take about the wall time of the CNN's cpu
+        # preset (an epoch ~323 s alone on 2 cores with the raster cache, the CNN's ~335 s)
         "cpu_small": ViTBaselineConfig(
             ViTConfig(n_layer=4, n_head=4, n_embd=128, latent_dim=128, dec_layer=2, dec_head=4, dec_ff=256,
                       use_kinematics=True),
-            TrainConfig(adamw_epochs=6, sgd_epochs=0, global_batch_size=64, adamw_lr=1.5e-3, weight_decay=1e-2,
-                        warmup_epochs=0.75, sgd_lr=1e-3, restart_epochs=1),
+            TrainConfig(adamw_epochs=8, sgd_epochs=0, global_batch_size=64, adamw_lr=1.5e-3, weight_decay=1e-2,
+                        warmup_epochs=1.0, sgd_lr=1e-3, restart_epochs=1),
         ),
         # seconds, for tests and smoke runs
         "tiny": ViTBaselineConfig(
