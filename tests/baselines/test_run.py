@@ -97,10 +97,13 @@ def test_default_data_is_the_default_simulated_benchmark(monkeypatch, tmp_path):
     assert run_module.default_data_dir() == tmp_path and asked == ["default"]
 
 
-def test_constant_velocity_predicts_without_a_checkpoint_and_a_learned_model_asks_for_one(tmp_path):
+def test_constant_velocity_predicts_without_a_checkpoint_and_a_learned_model_asks_for_one(tmp_path, monkeypatch):
+    from baselines import reference_weights
+
     result = predict_checkpoint("constant_velocity", dataset=split(6, "eval"))
     assert result.prediction.submission.n == 6 and "checkpoint" not in result.prediction.submission.metadata
     with pytest.raises(BenchmarkError, match="takes no checkpoint"):
         predict_checkpoint("constant_velocity", tmp_path / "best.pt", dataset=split(6, "eval"))
+    monkeypatch.setattr(reference_weights, "WEIGHTS_DIR", tmp_path / "none")  # no weights shipped
     with pytest.raises(BenchmarkError, match="give --checkpoint"):
         predict_checkpoint("cnn", dataset=split(6, "eval"))
