@@ -7,27 +7,19 @@ figure fails this test instead of passing silently.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
 from benchmark.data import ground_truth_for
+from benchmark_scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORD = ROOT / "docs" / "reference_scores.json"
 
 
-def _script():
-    """``benchmarks/reference_scores.py``, whose functions write the record: the test checks with the same ones."""
-    spec = importlib.util.spec_from_file_location("reference_scores", ROOT / "benchmarks" / "reference_scores.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-reference = _script()
+reference = load_script("reference_scores")  # the functions that write the record check it here
 differences, markdown_table = reference.differences, reference.markdown_table
 read_reference, reference_record = reference.read_reference, reference.reference_record
 

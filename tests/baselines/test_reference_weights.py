@@ -13,6 +13,7 @@ from baselines.run import open_split, predict_checkpoint, run_baseline, train_ba
 from benchmark.data import write_dataset_split
 from benchmark.errors import BenchmarkError
 from benchmark.formats import load_submission
+from benchmark_scripts import load_script
 from synthetic_scenes import random_scene
 
 MOSCOW, SKOLKOVO, ANN_ARBOR, DRY = 1, 2, 4, 1
@@ -129,13 +130,7 @@ def test_bench_run_baseline_says_it_used_the_reference_weights(root, weights, tm
 
 
 def test_the_shipping_script_writes_only_from_a_finished_run(root, tmp_path):
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "ship_reference_weights.py"
-    spec = importlib.util.spec_from_file_location("ship_reference_weights", path)
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = load_script("ship_reference_weights")
     with pytest.raises(BenchmarkError, match="no finished run of cnn tiny seed 0"):
         script.ship("cnn", tmp_path / "runs", tmp_path / "w", data_dir=root, preset="tiny")
     assert not (tmp_path / "runs").exists() and not (tmp_path / "w").exists()  # nothing trained, nothing written
