@@ -8,6 +8,17 @@ import pytest
 from conftest_serve import Server, add_team
 from test_browser import _driver
 
+PAGE_WAIT_S = 60  # a form post or a link is a navigation: the next page is awaited, not assumed
+
+
+def _element(driver, element_id: str):
+    """The element ``element_id`` of the page the browser is on once it has loaded (waits for the navigation)."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    return WebDriverWait(driver, PAGE_WAIT_S).until(expected_conditions.presence_of_element_located((By.ID, element_id)))
+
 
 @pytest.mark.browser
 def test_a_team_uploads_through_the_form_and_finds_itself_on_the_board(challenge):
@@ -21,10 +32,10 @@ def test_a_team_uploads_through_the_form_and_finds_itself_on_the_board(challenge
         driver.find_element(By.ID, "token").send_keys(token)
         driver.find_element(By.ID, "file").send_keys(str(challenge / "subs" / "s1.npz"))
         driver.find_element(By.ID, "send").click()
-        assert "accepted" in driver.find_element(By.ID, "message").text
-        driver.find_element(By.ID, "submission-link").click()  # the form's cookie identifies the team
+        assert "accepted" in _element(driver, "message").text
+        _element(driver, "submission-link").click()  # the form's cookie identifies the team
         deadline = time.monotonic() + 180
-        while driver.find_element(By.ID, "status").text != "scored" and time.monotonic() < deadline:
+        while _element(driver, "status").text != "scored" and time.monotonic() < deadline:
             time.sleep(0.5)
             driver.refresh()
         assert driver.find_element(By.ID, "status").text == "scored"
