@@ -159,8 +159,8 @@ SPEC = BaselineSpec(
             EnsembleConfig(size=3),
         ),
         # trains in about 45 minutes on 2 cores; the kinematics input makes up for the short training. Its
-        # schedule is the recipe study's choice (docs/training.md): AdamW at 4e-3, 8 epochs, about the
-        # wall time of vit_transformer cpu_small's 8
+        # schedule is the recipe study's choice (docs/training.md): AdamW at 4e-3, 8 epochs, the samples
+        # of vit_transformer cpu_small's 8 at about its cost per sample
         "cpu": CNNBaselineConfig(
             CNNConfig(width_mult=0.35, stages=MOBILENET_V2_STAGES[:5], head_channels=256, feature_dim=128,
                       use_kinematics=True),

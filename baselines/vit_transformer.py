@@ -252,8 +252,8 @@ SPEC = BaselineSpec(
                         warmup_epochs=1.0, sgd_lr=1e-3, restart_epochs=10),
         ),
         # the same architecture at CPU size; its schedule is the recipe study's choice (docs/training.md):
-        # AdamW at 1.5e-3 to the end, no SGD phase; 8 epochs take about the wall time of the CNN's cpu
-        # preset (an epoch ~323 s alone on 2 cores with the raster cache, the CNN's ~335 s)
+        # AdamW at 1.5e-3 to the end, no SGD phase; 8 epochs, the CNN's cpu preset's samples at its cost
+        # per sample (bench_baselines.py --train-loop: the same to 1-8% in one process)
         "cpu_small": ViTBaselineConfig(
             ViTConfig(n_layer=4, n_head=4, n_embd=128, latent_dim=128, dec_layer=2, dec_head=4, dec_ff=256,
                       use_kinematics=True),
